@@ -1,0 +1,201 @@
+"""Scenario configuration: frozen dataclasses read from YAML.
+
+Every key a file may hold is a dataclass field below, with its unit in its name. Unknown keys, wrong types and
+out-of-range values raise :class:`ConfigError` naming the file, the key and the value, so a typo never runs
+silently with a default. ``python -m quadsim.run`` turns a ConfigError into one line and exit status 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG_DIR = ROOT / "configs"
+MODEL_PATH = ROOT / "models" / "planar_quadrotor.xml"
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot be used; ``str()`` is one line naming file, key and value."""
+
+    def __init__(self, key: str, value: Any, reason: str, source: str | None = None):
+        self.key, self.value, self.reason, self.source = key, value, reason, source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{key} = {value!r}: {reason}")
+
+    def within(self, prefix: str = "", source: str | None = None) -> "ConfigError":
+        key = f"{prefix}.{self.key}" if prefix else self.key
+        return ConfigError(key, self.value, self.reason, source or self.source)
+
+
+def _require(ok: bool, key: str, value: Any, reason: str) -> None:
+    if not ok:
+        raise ConfigError(key, value, reason)
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        _require(value > 0 and math.isfinite(value), name, value, "must be a positive finite number")
+
+
+def _non_negative(obj: Any, *names: str) -> None:
+    for name in names:
+        value = getattr(obj, name)
+        _require(value >= 0 and math.isfinite(value), name, value, "must be a non-negative finite number")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The vehicle MuJoCo simulates (the paper's values, Sec. III-A)."""
+
+    mass_kg: float = 1.5
+    pitch_inertia_kgm2: float = 0.057
+    gravity_mps2: float = 9.81
+    arm_length_m: float = 0.2  # rotor distance from the centre of mass
+    max_rotor_thrust_n: float = 15.0  # each rotor; thrust is clipped to [0, max]
+    motor_time_constant_s: float = 0.0  # first-order rotor lag; 0 = off (a model-mismatch knob)
+
+    def __post_init__(self):
+        _positive(self, "mass_kg", "pitch_inertia_kgm2", "gravity_mps2", "arm_length_m", "max_rotor_thrust_n")
+        _non_negative(self, "motor_time_constant_s")
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Physics step (MuJoCo RK4) and control/filter step; the second must be an integer multiple of the first."""
+
+    physics_step_s: float = 0.001
+    control_step_s: float = 0.01
+    duration_s: float = 60.0
+
+    def __post_init__(self):
+        _positive(self, "physics_step_s", "control_step_s", "duration_s")
+        ratio = self.control_step_s / self.physics_step_s
+        _require(abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s", self.control_step_s,
+                 f"must be an integer multiple of physics_step_s = {self.physics_step_s}")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.control_step_s / self.physics_step_s))
+
+    def n_control_steps(self, duration_s: float | None = None) -> int:
+        return int(round((self.duration_s if duration_s is None else duration_s) / self.control_step_s))
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down."""
+
+    p_n: float = 0.0
+    h: float = 10.0
+    u: float = 0.0
+    w: float = 0.0
+    theta: float = 0.0
+    q: float = 0.0
+
+    def as_array(self):
+        import numpy as np
+
+        return np.array([self.p_n, self.h, self.u, self.w, self.theta, self.q])
+
+
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """One scenario: vehicle, timing and initial state (wind, sensors and filters extend it)."""
+
+    name: str = "scenario"
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    initial_state: InitialState = field(default_factory=InitialState)
+    source: str = field(default="<defaults>", compare=False)
+
+
+# --- generic loading -------------------------------------------------------------------------------------------
+
+
+def _type_name(tp: Any) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp: Any, key: str) -> Any:
+    """Check ``value`` against the annotation ``tp`` (float, int, str, bool, Optional, tuple, dataclass)."""
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _convert(value, inner, key)
+    if dataclasses.is_dataclass(tp):
+        return build(tp, value, prefix=key)
+    if origin is tuple:
+        (item_tp, _) = typing.get_args(tp)
+        _require(isinstance(value, list), key, value, "must be a list")
+        return tuple(_convert(v, item_tp, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp is float:
+        _require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value,
+                 "must be a number (write 1.0e-6, not 1e-6: YAML reads the latter as text)")
+        return float(value)
+    if tp is int:
+        _require(isinstance(value, int) and not isinstance(value, bool), key, value, "must be an integer")
+        return value
+    if tp is bool:
+        _require(isinstance(value, bool), key, value, "must be true or false")
+        return value
+    if tp is str:
+        _require(isinstance(value, str), key, value, "must be a string")
+        return value
+    raise TypeError(f"unsupported config annotation {tp!r} for {key}")
+
+
+def build(cls: type, data: Any, *, prefix: str = "") -> Any:
+    """Make dataclass ``cls`` from a mapping, rejecting unknown keys; errors carry the dotted key."""
+    if data is None:
+        data = {}
+    _require(isinstance(data, dict), prefix or "<top level>", data, "must be a mapping")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
+    for key in data:
+        if key not in fields:
+            raise ConfigError(f"{prefix}.{key}" if prefix else str(key), data[key],
+                              f"unknown key (known: {', '.join(fields)})")
+    kwargs = {name: _convert(data[name], hints[name], f"{prefix}.{name}" if prefix else name)
+              for name in fields if name in data}
+    try:
+        return cls(**kwargs)
+    except ConfigError as err:
+        raise err.within(prefix) from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; a missing or malformed file is a ConfigError naming it."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as err:
+        raise ConfigError("file", str(path), f"cannot be read ({err.strerror or err})", str(path)) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else "file"
+        raise ConfigError(where, "", f"is not valid YAML ({getattr(err, 'problem', err)})", str(path)) from None
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Read a scenario YAML file (see ``configs/``)."""
+    data = load_yaml(path)
+    try:
+        config = build(ScenarioConfig, data)
+    except ConfigError as err:
+        raise err.within(source=str(path)) from None
+    return dataclasses.replace(config, source=str(path))

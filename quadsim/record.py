@@ -1,0 +1,130 @@
+"""Rerun recordings of a finished trial (SPEC section 7): an observer of the arrays, never of the physics.
+
+Everything is written column-wise (``rr.send_columns``) on the ``sim_time`` timeline, so a 60 s run with three
+filters costs a handful of calls. The file appears only when complete: it is written beside its target and
+renamed into place.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterable
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from estimators.model import STATE_NAMES
+
+TIMELINE = "sim_time"
+TRUTH_COLOR = (40, 40, 40)
+MEASUREMENT_COLOR = (150, 150, 150)
+
+
+class Recording:
+    """A recording stream bound to one output file, with helpers for time series and the 3-D vehicle."""
+
+    def __init__(self, path: str | Path, *, recording_id: str, application_id: str = "quadsim"):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._partial = self.path.with_name(f".{self.path.name}.partial")
+        self.stream = rr.RecordingStream(application_id, recording_id=recording_id)
+        self.stream.save(self._partial)
+
+    def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray) -> None:
+        """One scalar series, ``values`` of shape (n,) at ``time_s`` (n,)."""
+        rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=time_s)],
+                        columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=float)), recording=self.stream)
+
+    def states(self, prefix: str, time_s: np.ndarray, states: np.ndarray, names: Iterable[str] = STATE_NAMES):
+        for i, name in enumerate(names):
+            self.scalars(f"{prefix}/{name}", time_s, states[:, i])
+
+    def style(self, entity: str, color: tuple[int, int, int], name: str, *, width: float = 1.5) -> None:
+        self.stream.log(entity, rr.SeriesLines(colors=[color], names=[name], widths=[width]), static=True)
+
+    def points_style(self, entity: str, color: tuple[int, int, int], name: str) -> None:
+        self.stream.log(entity, rr.SeriesPoints(colors=[color], names=[name], marker_sizes=[1.5]), static=True)
+
+    def vehicle(self, entity: str, time_s: np.ndarray, states: np.ndarray, color: tuple[int, int, int]) -> None:
+        """A vehicle at ``states[:, (p_n, h, theta)]`` over time, with its path drawn as a line."""
+        p_n, h, theta = states[:, 0], states[:, 1], states[:, 4]
+        translation = np.stack([p_n, np.zeros_like(p_n), h], axis=1)
+        # Rotation of theta about -y (nose-up positive), as an xyzw quaternion.
+        half = 0.5 * theta
+        quaternion = np.stack([np.zeros_like(half), -np.sin(half), np.zeros_like(half), np.cos(half)], axis=1)
+        rr.send_columns(f"{entity}/body", indexes=[rr.TimeColumn(TIMELINE, duration=time_s)],
+                        columns=rr.Transform3D.columns(translation=translation, quaternion=quaternion),
+                        recording=self.stream)
+        log = self.stream.log
+        log(f"{entity}/body/frame", rr.Boxes3D(centers=[[0, 0, 0], [0, 0, 0]],
+                                               half_sizes=[[0.06, 0.06, 0.025], [0.2, 0.012, 0.012]],
+                                               colors=[color], fill_mode="solid"), static=True)
+        log(f"{entity}/body/rotors", rr.Cylinders3D(centers=[[0.2, 0, 0.03], [-0.2, 0, 0.03]], lengths=[0.008, 0.008],
+                                                    radii=[0.09, 0.09], colors=[(220, 70, 50), (50, 110, 220)]),
+            static=True)
+        log(f"{entity}/path", rr.LineStrips3D([translation], colors=[color], radii=[0.01]), static=True)
+
+    def close(self, blueprint: rrb.BlueprintLike | None = None) -> Path:
+        """Send the blueprint, finish the file and move it into place."""
+        if blueprint is not None:
+            self.stream.send_blueprint(blueprint)
+        self.stream.flush()
+        self.stream.disconnect()
+        os.replace(self._partial, self.path)
+        return self.path
+
+    def abandon(self) -> None:
+        """Drop a recording that failed half-way; an earlier file at ``path`` stays as it was."""
+        self.stream.disconnect()
+        self._partial.unlink(missing_ok=True)
+
+
+def write_truth(rec: Recording, time_s: np.ndarray, state: np.ndarray) -> None:
+    """``/truth/*`` series and the true vehicle under ``/world/truth``."""
+    for name in STATE_NAMES:
+        rec.style(f"/truth/{name}", TRUTH_COLOR, "truth", width=2.0)
+    rec.states("/truth", time_s, state)
+    rec.vehicle("/world/truth", time_s, state, TRUTH_COLOR)
+
+
+def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Blueprint:
+    """The layout a recording opens with: the 3-D view beside position plots, then the other states."""
+    position = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}", f"/measurement/{name}"]
+                                   + [f"/estimate/{f}/{name}" for f in filters])
+                for name in ("p_n", "h")]
+    others = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}"]
+                                 + [f"/estimate/{f}/{name}" for f in filters])
+              for name in STATE_NAMES[2:]]
+    left = [rrb.Spatial3DView(name="vehicle", origin="/world")]
+    if wind:
+        left.append(rrb.TimeSeriesView(name="wind", origin="/wind"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(*left),
+            rrb.Vertical(*position, rrb.Grid(*others)),
+            column_shares=[2, 3],
+        ),
+        collapse_panels=True,
+    )
+
+
+def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read every scalar series of a recording back with rerun's own reader: ``{entity: (time_s, values)}``."""
+    series: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for chunk in rr.chunk.RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if TIMELINE not in names or "Scalars:scalars" not in names:
+            continue
+        t = batch.column(TIMELINE).to_numpy().astype("timedelta64[ns]").astype(np.int64) * 1e-9
+        v = batch.column("Scalars:scalars").flatten().to_numpy(zero_copy_only=False).astype(float)  # one scalar a row
+        series.setdefault(chunk.entity_path, []).append((t, v))
+    out = {}
+    for entity, parts in series.items():
+        t = np.concatenate([p[0] for p in parts])
+        v = np.concatenate([p[1] for p in parts])
+        order = np.argsort(t, kind="stable")
+        out[entity] = (t[order], v[order])
+    return out
