@@ -18,7 +18,7 @@ import rerun.blueprint as rrb
 from estimators.model import STATE_NAMES
 
 TIMELINE = "sim_time"
-TRUTH_COLOR = (40, 40, 40)
+TRUTH_COLOR = (235, 235, 235)
 MEASUREMENT_COLOR = (150, 150, 150)
 
 
@@ -86,6 +86,7 @@ def write_truth(rec: Recording, time_s: np.ndarray, state: np.ndarray) -> None:
     for name in STATE_NAMES:
         rec.style(f"/truth/{name}", TRUTH_COLOR, "truth", width=2.0)
     rec.states("/truth", time_s, state)
+    rec.stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.vehicle("/world/truth", time_s, state, TRUTH_COLOR)
 
 
@@ -97,7 +98,9 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Bluepri
     others = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}"]
                                  + [f"/estimate/{f}/{name}" for f in filters])
               for name in STATE_NAMES[2:]]
-    left = [rrb.Spatial3DView(name="vehicle", origin="/world")]
+    camera = rrb.archetypes.EyeControls3D(position=[0.0, -4.0, 10.6], look_target=[0.0, 0.0, 10.0],
+                                           eye_up=[0.0, 0.0, 1.0], tracking_entity="/world/truth/body")
+    left = [rrb.Spatial3DView(name="vehicle (side view, north to the right)", origin="/world", eye_controls=camera)]
     if wind:
         left.append(rrb.TimeSeriesView(name="wind", origin="/wind"))
     return rrb.Blueprint(
