@@ -7,6 +7,7 @@ in the same process, alternating, best of several repeats. Goal: wrapper overhea
 """
 
 import argparse
+import dataclasses
 import time
 
 import mujoco
@@ -75,6 +76,27 @@ def main():
     print(f"physics steps per second ({args.seconds:g} s simulated per repeat, best of {args.repeats}):")
     for name, rate in rates.items():
         print(f"  {name:42s} {rate:12,.0f}   overhead vs bare: {bare / rate - 1:+6.1%}")
+    wind_against_calm()
+
+
+def wind_against_calm(duration_s: float = 60.0):
+    """Wall time of a whole truth run (simulate_truth) in the paper's hurricane against the same run in calm air."""
+    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.trial import simulate_truth
+
+    hurricane = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    calm = dataclasses.replace(hurricane, wind=dataclasses.replace(hurricane.wind, model="none"))
+    times = {}
+    for name, config in (("calm (no hook, nstep in C)", calm), ("hurricane (turbulence + drag hook)", hurricane)):
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            simulate_truth(config, seed=0, duration_s=duration_s)
+            best = min(best, time.perf_counter() - t0)
+        times[name] = best
+    print(f"a {duration_s:g} s truth run, best of 3:")
+    for name, t in times.items():
+        print(f"  {name:36s} {t:6.3f} s  ({duration_s / t:5.0f}x real time)")
 
 
 if __name__ == "__main__":

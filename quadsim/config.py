@@ -108,14 +108,89 @@ class InitialState:
         return np.array([self.p_n, self.h, self.u, self.w, self.theta, self.q])
 
 
+WIND_MODELS = ("von_karman", "dryden", "paper", "none")
+_DIRECT_TURBULENCE = ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m")
+
+
+@dataclass(frozen=True)
+class WindConfig:
+    """Turbulence (SPEC section 2) and how it pushes the vehicle (section 3).
+
+    Parameters come from ``altitude_m`` and ``w20_mps`` (MIL-F-8785C low altitude) unless all four of
+    ``sigma_u_mps, sigma_w_mps, length_u_m, length_w_m`` are given. ``airspeed_mps`` (V, the speed at which the
+    frozen field passes) defaults to W20.
+    """
+
+    model: str = "none"
+    altitude_m: float = 10.0
+    w20_mps: float = 0.0
+    airspeed_mps: float | None = None
+    sigma_u_mps: float | None = None
+    sigma_w_mps: float | None = None
+    length_u_m: float | None = None
+    length_w_m: float | None = None
+    paper_zeta: float = 0.7071067811865476  # damping of the paper's second-order form
+    air_density_kgpm3: float = 1.225
+    cda_x_m2: float = 0.05
+    cda_z_m2: float = 0.1
+    mean_wind_mps: float = 0.0  # along +p_n; 0 in the paper's scenario, which applies only the gusts
+    cop_offset_m: float = 0.0  # centre of pressure above the centre of mass along body z: adds a pitching moment
+
+    def __post_init__(self):
+        _require(self.model in WIND_MODELS, "model", self.model, f"must be one of {', '.join(WIND_MODELS)}")
+        _positive(self, "air_density_kgpm3")
+        _non_negative(self, "cda_x_m2", "cda_z_m2")
+        _require(math.isfinite(self.mean_wind_mps), "mean_wind_mps", self.mean_wind_mps, "must be finite")
+        _require(math.isfinite(self.cop_offset_m), "cop_offset_m", self.cop_offset_m, "must be finite")
+        given = [getattr(self, k) is not None for k in _DIRECT_TURBULENCE]
+        _require(all(given) or not any(given), "sigma_u_mps", self.sigma_u_mps,
+                 f"give all of {', '.join(_DIRECT_TURBULENCE)} or none of them")
+        if self.model != "none":
+            try:
+                self.turbulence()
+            except ValueError as err:
+                # quadsim.wind names the offending parameter, which has the same name here.
+                named = [(str(err).find(k), k) for k in dataclasses.asdict(self) if k in str(err)]
+                key = min(named)[1] if named else "model"
+                raise ConfigError(key, getattr(self, key), str(err)) from None
+
+    def turbulence_params(self):
+        from quadsim import wind
+
+        if self.sigma_u_mps is None:
+            return wind.low_altitude_params(self.altitude_m, self.w20_mps, airspeed_mps=self.airspeed_mps)
+        airspeed = self.w20_mps if self.airspeed_mps is None else self.airspeed_mps
+        return wind.TurbulenceParams(self.sigma_u_mps, self.sigma_w_mps, self.length_u_m, self.length_w_m, airspeed)
+
+    def turbulence(self):
+        """The configured :class:`quadsim.wind.Turbulence`."""
+        from quadsim import wind
+
+        if self.model == "none":
+            return wind.Turbulence("none")
+        return wind.Turbulence(self.model, self.turbulence_params(), paper_zeta=self.paper_zeta)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Position measurements at the control rate (SPEC section 4)."""
+
+    position_std_m: float = 0.1
+
+    def __post_init__(self):
+        _positive(self, "position_std_m")
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """One scenario: vehicle, timing and initial state (wind, sensors and filters extend it)."""
+    """One scenario: vehicle, timing, initial state, wind and sensors."""
 
     name: str = "scenario"
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     timing: TimingConfig = field(default_factory=TimingConfig)
     initial_state: InitialState = field(default_factory=InitialState)
+    wind: WindConfig = field(default_factory=WindConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
     source: str = field(default="<defaults>", compare=False)
 
 

@@ -90,6 +90,36 @@ def write_truth(rec: Recording, time_s: np.ndarray, state: np.ndarray) -> None:
     rec.vehicle("/world/truth", time_s, state, TRUTH_COLOR)
 
 
+WIND_COLOR = (80, 200, 255)
+FORCE_COLOR = (255, 170, 40)
+WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
+FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
+
+
+def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.ndarray, state: np.ndarray) -> None:
+    """``/wind/{u_g,w_g}`` (m/s, w_g positive down), ``/wind/force/{x,z}`` (N, world) and arrows at the vehicle.
+
+    ``gust`` (n + 1, 2) at ``time_s``; ``force`` (n, 2) is the mean drag over each control step, logged at the step's
+    start; ``state`` (n + 1, 6) places the arrows.
+    """
+    rec.style("/wind/u_g", WIND_COLOR, "u_g (along +p_n)")
+    rec.style("/wind/w_g", (40, 120, 255), "w_g (positive down)")
+    rec.style("/wind/force/x", FORCE_COLOR, "drag x")
+    rec.style("/wind/force/z", (255, 110, 40), "drag z (up)")
+    rec.scalars("/wind/u_g", time_s, gust[:, 0])
+    rec.scalars("/wind/w_g", time_s, gust[:, 1])
+    rec.scalars("/wind/force/x", time_s[:-1], force[:, 0])
+    rec.scalars("/wind/force/z", time_s[:-1], force[:, 1])
+    at = np.stack([state[:, 0], np.zeros(len(state)), state[:, 1]], axis=1)
+    wind_vec = np.stack([gust[:, 0], np.zeros(len(gust)), -gust[:, 1]], axis=1) * WIND_ARROW_M_PER_MPS
+    force_vec = np.stack([force[:, 0], np.zeros(len(force)), force[:, 1]], axis=1) * FORCE_ARROW_M_PER_N
+    for entity, origins, vectors, color, t in (("/world/wind/gust", at, wind_vec, WIND_COLOR, time_s),
+                                              ("/world/wind/drag", at[:-1], force_vec, FORCE_COLOR, time_s[:-1])):
+        rr.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
+                        columns=rr.Arrows3D.columns(vectors=vectors, origins=origins), recording=rec.stream)
+        rec.stream.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
+
+
 def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Blueprint:
     """The layout a recording opens with: the 3-D view beside position plots, then the other states."""
     position = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}", f"/measurement/{name}"]
@@ -102,10 +132,11 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Bluepri
                                            eye_up=[0.0, 0.0, 1.0], tracking_entity="/world/truth/body")
     left = [rrb.Spatial3DView(name="vehicle (side view, north to the right)", origin="/world", eye_controls=camera)]
     if wind:
-        left.append(rrb.TimeSeriesView(name="wind", origin="/wind"))
+        left.append(rrb.TimeSeriesView(name="gust velocity (m/s)", origin="/", contents=["/wind/u_g", "/wind/w_g"]))
+        left.append(rrb.TimeSeriesView(name="drag force (N, world)", origin="/wind/force"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(*left),
+            rrb.Vertical(*left, row_shares=[2, 1, 1][: len(left)]),
             rrb.Vertical(*position, rrb.Grid(*others)),
             column_shares=[2, 3],
         ),

@@ -19,7 +19,7 @@ from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.trial import ExitStatus, simulate_truth
 
 PROG = "python -m quadsim.run"
-DEFAULT_CONFIG = CONFIG_DIR / "paper_hover.yaml"
+DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
 FILTERS = ("none",)
 
 
@@ -53,12 +53,15 @@ def main(argv: list[str] | None = None) -> int:
     duration_s = args.duration if args.duration is not None else config.timing.duration_s
     n_steps = config.timing.n_control_steps(duration_s)
     with progress_bar(n_steps, "truth", enabled=not args.no_progress and n_steps > 2000) as bar:
-        truth = simulate_truth(config, duration_s=duration_s, progress=lambda k, n: bar.update(k - bar.n))
+        truth = simulate_truth(config, seed=args.seed, duration_s=duration_s, progress=lambda k, n: bar.update(k - bar.n))
 
     rec = record.Recording(args.out, recording_id=f"{config.name}-seed{args.seed}")
     try:
         record.write_truth(rec, truth.time_s, truth.state)
-        out = rec.close(record.blueprint())
+        has_wind = config.wind.model != "none"
+        if has_wind:
+            record.write_wind(rec, truth.time_s, truth.gust, truth.wind_force, truth.state)
+        out = rec.close(record.blueprint(wind=has_wind))
     except BaseException:
         rec.abandon()
         raise

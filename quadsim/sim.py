@@ -125,3 +125,39 @@ class TruthWorld:
             mj_step(model, data)
         self.physics_step = k + 1
 
+
+
+class WindForce:
+    """Physics hook: drag of the air-relative velocity, written into ``xfrc_applied`` each physics step (SPEC §3).
+
+    ``wind_xz`` (n_physics, 2) is the world-frame wind velocity at each physics step (x north, z up). The applied
+    force of every step is kept in ``force_xz`` (n_physics, 2), N, for the recording. With a centre-of-pressure
+    offset ``cop_offset_m`` along the body z axis the drag also pitches the vehicle.
+    """
+
+    def __init__(self, world: TruthWorld, wind_xz: np.ndarray, *, air_density_kgpm3: float, cda_x_m2: float,
+                 cda_z_m2: float, cop_offset_m: float = 0.0):
+        from quadsim.wind import drag_xz
+
+        self._drag = drag_xz
+        self._wind_x = wind_xz[:, 0].tolist()  # plain floats: this runs once per millisecond of simulated time
+        self._wind_z = wind_xz[:, 1].tolist()
+        self._rho, self._cda_x, self._cda_z = air_density_kgpm3, cda_x_m2, cda_z_m2
+        self._cop = cop_offset_m
+        self._body = world.body_id
+        self._vx, self._vz = world._qvel[0], world._qvel[1]
+        self._pitch = world._qpos[2]
+        self.force_xz = np.zeros((len(wind_xz), 2))
+
+    def __call__(self, data: mujoco.MjData, step: int) -> None:
+        qvel = data.qvel
+        fx, fz = self._drag(qvel[self._vx], qvel[self._vz], self._wind_x[step], self._wind_z[step], self._rho,
+                            self._cda_x, self._cda_z)
+        wrench = data.xfrc_applied[self._body]
+        wrench[0], wrench[2] = fx, fz
+        if self._cop:
+            # Force at r = d (-sin theta, 0, cos theta) from the centre of mass: world moment (r x F)_y, which is
+            # nose-down for a push along +x above the centre of mass (theta turns about -y).
+            theta = data.qpos[self._pitch]
+            wrench[4] = self._cop * (math.cos(theta) * fx + math.sin(theta) * fz)
+        self.force_xz[step] = fx, fz
