@@ -21,6 +21,7 @@ Every function takes an optional leading batch axis: ``x`` of shape ``(..., 6)``
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,81 +94,176 @@ def jacobian(x: np.ndarray, params: QuadrotorParams) -> np.ndarray:
     return A
 
 
-def _rk4_step(pn, hh, vu, vw, th, q, thrust, torque, h, params, sin, cos):
-    """One classical RK4 step of ``f`` written out per state row (scalars or equal-shape arrays).
+# RK4 of ``f``, written out for speed (``propagate`` is the particle filter's inner loop).
+#
+# The arithmetic is classical RK4 on ``f`` (stages k_1..k_4, weights 1 2 2 1), arranged so that:
+# * the pitch pair (theta' = q, q' = tau/J_y) is linear with a constant input, so its stage values have closed
+#   forms: q_2 = q_3 = q + h a/2 and q_4 = q + h a (a = tau/J_y); theta_2 = theta + h q/2, theta_3 = theta + e,
+#   theta_4 = theta + 2 e with e = h q_2/2;
+# * the four stage angles then need the sine and cosine of two angles only: theta and e give theta_3 and
+#   theta_4 by angle addition, and theta_2 = theta_3 - h^2 a/4 (one angle per input);
+# * sin and cos come from one tangent of the half angle, t = tan(x/2): sin x = 2t/(1+t^2),
+#   cos x = (1-t^2)/(1+t^2) (numpy's tan is vectorised, its sin and cos are not: 5x cheaper here);
+# * the u-derivative is carried negated, nk_u = q w + g sin(theta) = -u' (negation is exact).
+# Results equal textbook RK4 of ``f`` to rounding (a few 1e-16 relative). ``_rk4_step`` (one state, Python
+# floats) and ``_rk4_step_rows`` (arrays, ``out=`` everywhere) perform the same floating-point operations in
+# the same order with the same numpy transcendental functions, so batched and single results are
+# bit-identical.
 
-    The same arithmetic as RK4 on ``f`` (stage k_i, weights 1 2 2 1), arranged for speed:
 
-    * the pitch pair (theta' = q, q' = tau/J_y) is linear with constant input, so its stage values are exact
-      closed forms: q_2 = q_3 = q + h a/2, q_4 = q + h a (a = tau/J_y), theta_2 = theta + h q/2,
-      theta_3 = theta + e, theta_4 = theta + 2 e with e = h q_2 / 2;
-    * the four stage angles need only two sin/cos pairs: sin/cos(theta) and sin/cos(e) give theta_3 and
-      theta_4 by the angle-addition formulas, and theta_2 = theta_3 - h^2 a / 4 (a per-input constant).
+def _sincos(x):
+    """(sin x, cos x) from t = tan(x/2), the same operations as the ``sincos`` inside ``_rk4_step_rows``."""
+    t = float(np.tan(0.5 * x))
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return (t + t) * inv, (1.0 - t2) * inv
 
-    Results equal the textbook RK4 of ``f`` to rounding (~1e-16 relative); trigonometric calls dominate
-    the cost for particle clouds, so this halves them.
-    """
+
+def _rk4_step(pn, hh, vu, vw, th, q, thrust, torque, h, params):
+    """One RK4 step for one state given as Python floats; returns the new state as a tuple."""
     g = params.gravity_mps2
     a = torque / params.pitch_inertia_kgm2
     fm = thrust / params.mass_kg
     h2 = 0.5 * h
     q2 = q + h2 * a  # = q_3
     q4 = q + h * a
-    e = h2 * q2
+    e = q2 * h2
     c = 0.25 * h * h * a  # theta_3 - theta_2
-    s1, c1 = sin(th), cos(th)
-    se, ce = sin(e), cos(e)
+    s1, c1 = _sincos(th)
+    se, ce = _sincos(e)
     s3 = s1 * ce + c1 * se
     c3 = c1 * ce - s1 * se
     s4 = s3 * ce + c3 * se
     c4 = c3 * ce - s3 * se
-    sc, cc = sin(c), cos(c)
+    sc, cc = float(np.sin(c)), float(np.cos(c))
     s2 = s3 * cc - c3 * sc
     c2 = c3 * cc + s3 * sc
-    # stage 1
-    ku1 = -(q * vw) - g * s1
-    kw1 = q * vu + g * c1 - fm
-    kp = vu * c1 + vw * s1
-    kh = vu * s1 - vw * c1
-    # stage 2
-    u_s = vu + h2 * ku1
-    w_s = vw + h2 * kw1
-    ku2 = -(q2 * w_s) - g * s2
-    kw2 = q2 * u_s + g * c2 - fm
-    kp2 = u_s * c2 + w_s * s2
-    kh2 = u_s * s2 - w_s * c2
-    # stage 3
-    u_s = vu + h2 * ku2
-    w_s = vw + h2 * kw2
-    ku3 = -(q2 * w_s) - g * s3
-    kw3 = q2 * u_s + g * c3 - fm
-    kp2 = kp2 + (u_s * c3 + w_s * s3)
-    kh2 = kh2 + (u_s * s3 - w_s * c3)
-    # stage 4
-    u_s = vu + h * ku3
-    w_s = vw + h * kw3
-    ku4 = -(q4 * w_s) - g * s4
-    kw4 = q4 * u_s + g * c4 - fm
-    kp = kp + (u_s * c4 + w_s * s4)
-    kh = kh + (u_s * s4 - w_s * c4)
+    k = []  # per stage: (k_pn, k_h, -k_u, k_w)
+    u_s, w_s = vu, vw
+    for q_s, s_s, c_s, step in ((q, s1, c1, h2), (q2, s2, c2, h2), (q2, s3, c3, h), (q4, s4, c4, 0.0)):
+        nk_u = q_s * w_s + s_s * g
+        k_w = (q_s * u_s + c_s * g) - fm
+        k.append((u_s * c_s + w_s * s_s, u_s * s_s - w_s * c_s, nk_u, k_w))
+        u_s = vu - nk_u * step
+        w_s = vw + k_w * step
     h6 = h / 6.0
-    return (
-        pn + h6 * (kp + 2.0 * kp2),
-        hh + h6 * (kh + 2.0 * kh2),
-        vu + h6 * (ku1 + 2.0 * (ku2 + ku3) + ku4),
-        vw + h6 * (kw1 + 2.0 * (kw2 + kw3) + kw4),
-        th + h6 * (q + 4.0 * q2 + q4),
-        q + h * a,
-    )
+    pn_, hh_, nu_, vw_ = (((k1 + 2.0 * (k2 + k3)) + k4) * h6 for k1, k2, k3, k4 in zip(*k))
+    return (pn + pn_, hh + hh_, vu - nu_, vw + vw_, th + ((q + 4.0 * q2) + q4) * h6, q + h * a)
+
+
+_N_WORK = 27
+_SMALL_BATCH = 16  # below this many states, one Python-float step per state is faster
+_workspace = threading.local()
+
+
+def _work(shape: tuple) -> np.ndarray:
+    """Per-thread scratch ``(_N_WORK,) + shape``, kept between calls: fresh 40 kB temporaries on every step
+    cost page faults that made the batched step several times slower than its arithmetic."""
+    cache = getattr(_workspace, "arrays", None)
+    if cache is None:
+        cache = _workspace.arrays = {}
+    w = cache.pop(shape, None)
+    if w is None:
+        w = np.empty((_N_WORK,) + shape)
+        if len(cache) >= 4:  # a few batch shapes (filters, GA populations) reuse theirs every step
+            cache.pop(next(iter(cache)))
+    cache[shape] = w  # most recently used last
+    return w
+
+
+def _rk4_step_rows(X, thrust, torque, h, params, out):
+    """``_rk4_step`` on state rows ``X`` (6, ...) into ``out`` (6, ...); ``thrust``, ``torque`` scalars or
+    arrays broadcasting against a row. Same operations in the same order as ``_rk4_step``."""
+    pn, hh, vu, vw, th, q = X
+    g = params.gravity_mps2
+    a = torque / params.pitch_inertia_kgm2
+    fm = thrust / params.mass_kg
+    h2 = 0.5 * h
+    w = _work(out.shape[1:])
+    q2, q4, e, s1, c1, se, ce, s2, c2, s3, c3, s4, c4, t, t2, u_s, w_s = w[:17]
+    k1 = w[17:21]  # stage-1 derivatives (k_pn, k_h, -k_u, k_w)
+    k23 = w[21:25]  # stage 2, then stage 2 + stage 3
+    np.add(q, h2 * a, out=q2)
+    np.add(q, h * a, out=q4)
+    np.multiply(q2, h2, out=e)
+    c = 0.25 * h * h * a
+
+    def sincos(x, s_out, c_out):  # _sincos; t2 ends up holding 1/(1 + t^2)
+        np.multiply(x, 0.5, out=t)
+        np.tan(t, out=t)
+        np.multiply(t, t, out=c_out)
+        np.add(c_out, 1.0, out=t2)
+        np.divide(1.0, t2, out=t2)
+        np.add(t, t, out=s_out)
+        s_out *= t2
+        np.subtract(1.0, c_out, out=c_out)
+        c_out *= t2
+
+    def lin(res, x1, y1, x2, y2, sign):
+        """res = x1*y1 + x2*y2 (sign > 0) or x1*y1 - x2*y2."""
+        np.multiply(x1, y1, out=res)
+        np.multiply(x2, y2, out=t)
+        if sign > 0:
+            res += t
+        else:
+            res -= t
+
+    sincos(th, s1, c1)
+    sincos(e, se, ce)
+    lin(s3, s1, ce, c1, se, +1)
+    lin(c3, c1, ce, s1, se, -1)
+    lin(s4, s3, ce, c3, se, +1)
+    lin(c4, c3, ce, s3, se, -1)
+    sc, cc = np.sin(c), np.cos(c)
+    lin(s2, s3, cc, c3, sc, -1)
+    lin(c2, c3, cc, s3, sc, +1)
+    uu, ww = vu, vw
+    k_last = (w[25], w[26], out[2], out[3])  # stages 3 and 4 (out[2:4] is free until the end)
+    stages = ((q, s1, c1, h2), (q2, s2, c2, h2), (q2, s3, c3, h), (q4, s4, c4, 0.0))
+    for i, (q_s, s_s, c_s, step) in enumerate(stages):
+        kp, kh, nku, kw = k1 if i == 0 else k23 if i == 1 else k_last
+        lin(nku, q_s, ww, s_s, g, +1)
+        lin(kw, q_s, uu, c_s, g, +1)
+        kw -= fm
+        lin(kp, uu, c_s, ww, s_s, +1)
+        lin(kh, uu, s_s, ww, c_s, -1)
+        if i == 2:
+            for j in range(4):
+                k23[j] += k_last[j]
+        if i < 3:
+            np.multiply(nku, step, out=u_s)
+            np.subtract(vu, u_s, out=u_s)
+            np.multiply(kw, step, out=w_s)
+            w_s += vw
+            uu, ww = u_s, w_s
+    h6 = h / 6.0
+    for j in range(4):
+        acc = k23[j]
+        acc *= 2.0
+        acc += k1[j]
+        acc += k_last[j]
+        acc *= h6
+        if j == 2:
+            np.subtract(vu, acc, out=out[2])
+        else:
+            np.add(X[j], acc, out=out[j])
+    np.multiply(q2, 4.0, out=t)
+    t += q
+    t += q4
+    t *= h6
+    np.add(th, t, out=out[4])
+    np.add(q, h * a, out=out[5])
+    return out
 
 
 def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams, *, substeps: int = 1) -> np.ndarray:
     """State after ``dt_s`` seconds with ``u`` held constant: classical RK4 in ``substeps`` equal steps.
 
     ``x`` is ``(..., 6)``, ``u`` is ``(2,)`` or ``(..., 2)``; the result has the broadcast shape ``(..., 6)``.
-    A batch is computed on contiguous state rows (``(6, ...)`` layout inside), so a batched result is a
-    view with the state axis last but not necessarily C-contiguous; a ``(6,)`` state with a ``(2,)`` input
-    takes a scalar path (Python floats, same arithmetic, bit-identical to the batched path).
+    A large batch is computed on contiguous state rows (a ``(6, ...)`` array inside), and the result is a view
+    of that array with the state axis last: correct values, but not C-contiguous (copy it if you need that).
+    Passing ``x`` as such a view (e.g. ``X.T`` of a C-contiguous ``(6, N)`` array) avoids a transpose copy.
+    Every path performs the same floating-point operations: batched and one-at-a-time results are identical.
     """
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
@@ -175,23 +271,25 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
     if x.shape == (N_X,) and u.shape == (2,):
-        rows = x.tolist()
+        state = x.tolist()
         thrust, torque = u.tolist()
         for _ in range(substeps):
-            rows = _rk4_step(*rows, thrust, torque, h, params, math.sin, math.cos)
-        return np.array(rows)
+            state = _rk4_step(*state, thrust, torque, h, params)
+        return np.array(state)
     shape = np.broadcast_shapes(x.shape, u.shape[:-1] + (N_X,))
-    # state rows, contiguous when x is (6, N)-ordered in memory (the particle filter's layout)
-    rows = np.moveaxis(x, -1, 0)
+    if math.prod(shape[:-1]) <= _SMALL_BATCH:
+        # a few states (the UKF's 13 sigma points): per-call overhead of ~130 array operations dominates
+        xs = np.broadcast_to(x, shape).reshape(-1, N_X)
+        us = np.broadcast_to(u, shape[:-1] + (2,)).reshape(-1, 2)
+        return np.array([propagate(xi, ui, dt_s, params, substeps=substeps) for xi, ui in zip(xs, us)]
+                        ).reshape(shape)
+    rows = np.moveaxis(np.broadcast_to(x, shape), -1, 0)
     if not rows[0].flags.c_contiguous:
         rows = np.ascontiguousarray(rows)
     thrust, torque = np.moveaxis(u, -1, 0)
     for _ in range(substeps):
-        rows = _rk4_step(*rows, thrust, torque, h, params, np.sin, np.cos)
-    out = np.empty((N_X,) + shape[:-1])
-    for i, r in enumerate(rows):
-        out[i] = r
-    return np.moveaxis(out, 0, -1)
+        rows = _rk4_step_rows(rows, thrust, torque, h, params, np.empty((N_X,) + shape[:-1]))
+    return np.moveaxis(rows, 0, -1)
 
 
 def transition_matrix(x: np.ndarray, dt_s: float, params: QuadrotorParams) -> np.ndarray:

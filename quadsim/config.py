@@ -274,3 +274,75 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
     except ConfigError as err:
         raise err.within(source=str(path)) from None
     return dataclasses.replace(config, source=str(path))
+
+
+# --- filter parameter files (configs/filters/*.yaml) ----------------------------------------------------------
+
+FILTER_NAMES = ("ekf", "ukf", "pf")
+
+
+@dataclass(frozen=True)
+class FilterParamsFile:
+    """A ``--params`` file: diagonals of Q (6) and R (2) per filter step, and the filter-specific options.
+
+    Keys left out take the run's defaults (``quadsim.trial.default_filter_params``). ``filter`` names the filter
+    the values were tuned for; the run warns when it differs.
+    """
+
+    filter: str | None = None
+    q: tuple[float, ...] | None = None
+    r: tuple[float, ...] | None = None
+    x0: tuple[float, ...] | None = None
+    p0: tuple[float, ...] | None = None  # diagonal of P0
+    alpha: float | None = None
+    beta: float | None = None
+    kappa: float | None = None
+    n_particles: int | None = None
+    resampling: str | None = None
+    resample_threshold: float | None = None
+    source: str = field(default="<defaults>", compare=False)
+
+    def __post_init__(self):
+        _require(self.filter is None or self.filter in FILTER_NAMES, "filter", self.filter,
+                 f"must be one of {', '.join(FILTER_NAMES)}")
+        for key, n in (("q", 6), ("r", 2), ("x0", 6), ("p0", 6)):
+            value = getattr(self, key)
+            _require(value is None or len(value) == n, key, value, f"must list {n} numbers")
+
+    def apply(self, defaults):
+        """``defaults`` (an ``estimators.FilterParams``) with this file's values in place; errors name the key."""
+        import numpy as np
+
+        changes = {k: getattr(self, k) for k in ("x0", "alpha", "beta", "kappa", "n_particles", "resampling",
+                                                  "resample_threshold") if getattr(self, k) is not None}
+        try:
+            if self.q is not None:
+                changes["Q"] = np.diag(_positive_list(self.q, "q"))
+            if self.r is not None:
+                changes["R"] = np.diag(_positive_list(self.r, "r"))
+            if self.p0 is not None:
+                changes["P0"] = np.diag(_positive_list(self.p0, "p0"))
+            return defaults.replace(**changes)
+        except ConfigError as err:
+            raise err.within(source=self.source) from None
+        except ValueError as err:
+            # estimators.FilterParams names the field first (Q, R, P0, x0, alpha ...); the file's key is lower case.
+            field_name = str(err).split()[0].lower()
+            key = field_name if field_name in FilterParamsFile.__dataclass_fields__ else "file"
+            raise ConfigError(key, getattr(self, key, None), str(err), self.source) from None
+
+
+def _positive_list(values: tuple[float, ...], key: str):
+    _require(all(v > 0 and math.isfinite(v) for v in values), key, list(values),
+             "must hold positive finite variances (Q and R must be positive definite)")
+    return list(values)
+
+
+def load_filter_params(path: str | Path) -> FilterParamsFile:
+    """Read a ``--params`` YAML file (see ``configs/filters/``)."""
+    data = load_yaml(path)
+    try:
+        params = build(FilterParamsFile, data)
+    except ConfigError as err:
+        raise err.within(source=str(path)) from None
+    return dataclasses.replace(params, source=str(path))

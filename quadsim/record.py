@@ -120,14 +120,69 @@ def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.n
         rec.stream.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
 
 
+FILTER_COLORS = {"ekf": (255, 90, 90), "ukf": (90, 200, 110), "pf": (190, 120, 255)}
+BAND_SIGMAS = 2.0
+
+
+def filter_color(name: str) -> tuple[int, int, int]:
+    return FILTER_COLORS.get(name, (240, 200, 60))
+
+
+def write_measurements(rec: Recording, time_s: np.ndarray, measurement: np.ndarray) -> None:
+    """``/measurement/{p_n,h}`` as points (they are noisy samples, not a curve)."""
+    for i, name in enumerate(("p_n", "h")):
+        rec.points_style(f"/measurement/{name}", MEASUREMENT_COLOR, "measurement")
+        rec.scalars(f"/measurement/{name}", time_s, measurement[:, i])
+
+
+def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray, P: np.ndarray,
+                   truth: np.ndarray, nees: np.ndarray, nis: np.ndarray) -> None:
+    """One filter: ``/estimate/<name>/*`` with ``std/*`` (1 sigma) and a 2-sigma ``band/*``, ``/error/<name>/*``,
+    ``/consistency/<name>/{nees,nis}`` and its vehicle in the 3-D view. Arrays are at ``time_s`` (n,)."""
+    color = filter_color(name)
+    std = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
+    faint = tuple(int(0.55 * c) for c in color)
+    for i, state in enumerate(STATE_NAMES):
+        rec.style(f"/estimate/{name}/{state}", color, name)
+        rec.scalars(f"/estimate/{name}/{state}", time_s, x[:, i])
+        rec.scalars(f"/estimate/{name}/std/{state}", time_s, std[:, i])
+        for side, sign in (("upper", 1.0), ("lower", -1.0)):
+            entity = f"/estimate/{name}/band/{state}/{side}"
+            rec.style(entity, faint, f"{name} ±{BAND_SIGMAS:g}σ", width=0.8)
+            rec.scalars(entity, time_s, x[:, i] + sign * BAND_SIGMAS * std[:, i])
+    for i, state in enumerate(("p_n", "h")):
+        rec.style(f"/error/{name}/{state}", color, f"{name} error")
+        rec.scalars(f"/error/{name}/{state}", time_s, x[:, i] - truth[:, i])
+    rec.style(f"/consistency/{name}/nees", color, f"{name} NEES")
+    rec.style(f"/consistency/{name}/nis", faint, f"{name} NIS")
+    rec.scalars(f"/consistency/{name}/nees", time_s, nees)
+    rec.scalars(f"/consistency/{name}/nis", time_s, nis)
+    rec.vehicle(f"/world/estimate/{name}", time_s, x, color)
+
+
 def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Blueprint:
-    """The layout a recording opens with: the 3-D view beside position plots, then the other states."""
-    position = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}", f"/measurement/{name}"]
-                                   + [f"/estimate/{f}/{name}" for f in filters])
-                for name in ("p_n", "h")]
-    others = [rrb.TimeSeriesView(name=name, origin="/", contents=[f"/truth/{name}"]
-                                 + [f"/estimate/{f}/{name}" for f in filters])
-              for name in STATE_NAMES[2:]]
+    """The layout a recording opens with: the 3-D view beside position plots (truth, measurements and every
+    filter with its 2-sigma band, the paper's Figs. 3 to 6), then the other states, errors and consistency."""
+    filters = list(filters)
+
+    def state_view(name: str, title: str, *, measured: bool, **options) -> rrb.TimeSeriesView:
+        contents = [f"/truth/{name}"] + ([f"/measurement/{name}"] if measured else [])
+        for f in filters:
+            contents += [f"/estimate/{f}/{name}", f"/estimate/{f}/band/{name}/**"]
+        return rrb.TimeSeriesView(name=title, origin="/", contents=contents, **options)
+
+    no_legend = {"plot_legend": rrb.PlotLegend(visible=False)}
+    # The positions wander tens of metres while the filters differ by centimetres: these two views follow the
+    # time cursor through a 4 s window (the paper's zoomed insets); the 3-D view shows the whole path.
+    window = {"time_ranges": rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-3.0),
+                                                  end=rrb.TimeRangeBoundary.cursor_relative(seconds=1.0))}
+    position = [state_view(name, f"{name} (m), 4 s around the cursor" if filters else f"{name} (m)",
+                           measured=True, **(window if filters else {})) for name in ("p_n", "h")]
+    units = {"u": "m/s", "w": "m/s, down", "theta": "rad", "q": "rad/s"}
+    others = [state_view(name, f"{name} ({units[name]})", measured=False, **no_legend) for name in STATE_NAMES[2:]]
+    if filters:
+        others.append(rrb.TimeSeriesView(name="position error (m)", origin="/error", **no_legend))
+        others.append(rrb.TimeSeriesView(name="NEES / NIS", origin="/consistency", **no_legend))
     camera = rrb.archetypes.EyeControls3D(position=[0.0, -4.0, 10.6], look_target=[0.0, 0.0, 10.0],
                                            eye_up=[0.0, 0.0, 1.0], tracking_entity="/world/truth/body")
     left = [rrb.Spatial3DView(name="vehicle (side view, north to the right)", origin="/world", eye_controls=camera)]
@@ -137,7 +192,7 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Bluepri
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(*left, row_shares=[2, 1, 1][: len(left)]),
-            rrb.Vertical(*position, rrb.Grid(*others)),
+            rrb.Vertical(*position, rrb.Grid(*others), row_shares=[2, 2, 3]),
             column_shares=[2, 3],
         ),
         collapse_panels=True,

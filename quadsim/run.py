@@ -1,12 +1,17 @@
-"""``python -m quadsim.run``: one trial of the truth world, written to a Rerun recording.
+"""``python -m quadsim.run``: one trial (MuJoCo truth, measurements, filters), a table and a Rerun recording.
 
 Examples::
 
+    python -m quadsim.run --filter ukf
+    python -m quadsim.run --filter all --duration 60 --metrics runs/metrics.json
+    python -m quadsim.run --filter ekf --params configs/filters/paper_ekf_j1.yaml
     python -m quadsim.run --filter none --config configs/paper_hover.yaml --duration 5000 --out runs/hover.rrd
 """
 
 from __future__ import annotations
 
+import json
+import os
 import sys
 from pathlib import Path
 
@@ -15,62 +20,153 @@ import numpy as np
 from estimators.model import STATE_NAMES
 from quadsim import record
 from quadsim.cli import ArgumentParser, fail, progress_bar, reported_errors
-from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.trial import ExitStatus, simulate_truth
+from quadsim.config import CONFIG_DIR, FILTER_NAMES, load_filter_params, load_scenario
+from quadsim.metrics import normalised_squared
+from quadsim.trial import ExitStatus, TrialResult, default_filter_params, run_trial
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
-FILTERS = ("none",)
+FILTER_CHOICES = FILTER_NAMES + ("all", "none")
 
 
 def parse_args(argv: list[str] | None):
-    p = ArgumentParser(prog=PROG, description="Simulate the MuJoCo quadrotor, run estimators on it and write a "
-                       "Rerun recording (open it with `rerun FILE.rrd`).")
-    p.add_argument("--filter", default="none", choices=FILTERS,
-                   help="estimator to run on the measurements: 'none' simulates truth only")
+    p = ArgumentParser(prog=PROG, description="Simulate the MuJoCo quadrotor in turbulence, estimate its position "
+                       "with the paper's filters, print a table and write a Rerun recording (open it with "
+                       "`rerun FILE.rrd`).")
+    p.add_argument("--filter", default="ukf", choices=FILTER_CHOICES,
+                   help="estimator: ekf, ukf, pf, all (the three on the same truth and measurements) or none "
+                        "(truth only); default: ukf")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
-                   help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)})")
+                   help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
     p.add_argument("--params", type=Path, default=None,
-                   help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml); default: built-in defaults")
+                   help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml); default: R = the true "
+                        "measurement covariance, Q sized to the scenario's wind")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="simulated time (default: the config's timing.duration_s)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default: 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
-    p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json", help="also write the metrics as JSON")
+    p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
+                   help="also write the metrics as JSON (SPEC section 8)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.duration is not None and not args.duration > 0:
         p.error(f"--duration must be positive, got {args.duration}")
     if args.out.suffix != ".rrd":
         p.error(f"--out must end in .rrd, got {args.out}")
+    if args.params is not None and args.filter == "none":
+        p.error("--params needs a filter (--filter ekf, ukf, pf or all)")
     return args
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
-    with reported_errors(PROG):
-        config = load_scenario(args.config)
-    duration_s = args.duration if args.duration is not None else config.timing.duration_s
-    n_steps = config.timing.n_control_steps(duration_s)
-    with progress_bar(n_steps, "truth", enabled=not args.no_progress and n_steps > 2000) as bar:
-        truth = simulate_truth(config, seed=args.seed, duration_s=duration_s, progress=lambda k, n: bar.update(k - bar.n))
+def filter_names(choice: str) -> tuple[str, ...]:
+    return FILTER_NAMES if choice == "all" else () if choice == "none" else (choice,)
 
-    rec = record.Recording(args.out, recording_id=f"{config.name}-seed{args.seed}")
+
+def write_recording(path: Path, result: TrialResult) -> Path:
+    truth, t = result.truth, result.truth.time_s
+    rec = record.Recording(path, recording_id=f"{result.config.name}-seed{result.seed}")
     try:
-        record.write_truth(rec, truth.time_s, truth.state)
-        has_wind = config.wind.model != "none"
+        record.write_truth(rec, t, truth.state)
+        has_wind = result.config.wind.model != "none"
         if has_wind:
-            record.write_wind(rec, truth.time_s, truth.gust, truth.wind_force, truth.state)
-        out = rec.close(record.blueprint(wind=has_wind))
+            record.write_wind(rec, t, truth.gust, truth.wind_force, truth.state)
+        if result.filters:
+            record.write_measurements(rec, t[1:], result.measurement)
+        for name, f in result.filters.items():
+            nees = normalised_squared(f.x - truth.state[1:], f.P)
+            nis = normalised_squared(f.y, f.S)
+            record.write_estimate(rec, name, t[1:], f.x, f.P, truth.state[1:], nees, nis)
+        return rec.close(record.blueprint(filters=result.filters, wind=has_wind))
     except BaseException:
         rec.abandon()
         raise
 
-    drift = np.abs(truth.state - truth.state[0]).max(axis=0)
-    print(f"{config.name}: {truth.time_s[-1]:g} s simulated, {truth.n_steps} control steps, {truth.status.value}")
-    print("largest change from the initial state: "
-          + ", ".join(f"{name} {d:.3g}" for name, d in zip(STATE_NAMES, drift)))
+
+def metrics_dict(result: TrialResult, duration_s: float) -> dict:
+    """The metrics file, SPEC section 8."""
+    m_rmse = result.measurement_rmse
+    out = {"config": result.config.source, "scenario": result.config.name, "seed": result.seed,
+           "duration_s": duration_s, "status": result.truth.status.value,
+           "measurement_rmse": {"p_n": float(m_rmse[0]), "h": float(m_rmse[1])}, "filters": {}}
+    for name, s in result.scores.items():
+        out["filters"][name] = {
+            "rmse": {state: float(v) for state, v in zip(STATE_NAMES, s.rmse)},
+            "rmse_position": s.rmse_position,
+            "nees_mean": s.nees_mean, "nees_bounds_95": list(s.nees_bounds),
+            "nis_mean": s.nis_mean, "nis_bounds_95": list(s.nis_bounds),
+            "cost_j1": s.cost_j1, "cost_j2": s.cost_j2,
+            "step_time_us": {"median": s.step_time_us_median, "p95": s.step_time_us_p95},
+            "degenerate_updates": result.filters[name].n_degenerate_updates,
+            "underflow_updates": result.filters[name].n_underflow_updates,
+        }
+    return out
+
+
+def write_json_atomically(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(json.dumps(data, indent=2) + "\n")
+    os.replace(partial, path)
+
+
+def table(result: TrialResult) -> str:
+    m = result.measurement_rmse
+    rows = [f"{'filter':6s} {'RMSE p_n':>9s} {'RMSE h':>8s} {'NEES':>9s} {'95% band':>13s} {'NIS':>7s} "
+            f"{'95% band':>11s} {'J1':>10s} {'J2':>9s} {'us/step':>8s}",
+            f"{'meas.':6s} {m[0]:9.4f} {m[1]:8.4f}"]
+    for name, s in result.scores.items():
+        rows.append(f"{name:6s} {s.rmse[0]:9.4f} {s.rmse[1]:8.4f} {s.nees_mean:9.3g} "
+                    f"{s.nees_bounds[0]:6.2f}-{s.nees_bounds[1]:<6.2f} {s.nis_mean:7.3g} "
+                    f"{s.nis_bounds[0]:5.2f}-{s.nis_bounds[1]:<5.2f} {s.cost_j1:10.4g} {s.cost_j2:9.4g} "
+                    f"{s.step_time_us_median:8.1f}")
+        record = result.filters[name]
+        if record.n_degenerate_updates or record.n_underflow_updates:
+            rows.append(f"       {name}: {record.n_degenerate_updates} updates in which no particle explained the "
+                        f"measurement (prior kept), {record.n_underflow_updates} with every particle beyond 37 "
+                        "sigma (lost track)")
+    return "\n".join(rows)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    names = filter_names(args.filter)
+    with reported_errors(PROG):
+        config = load_scenario(args.config)
+        defaults = default_filter_params(config)
+        preset = load_filter_params(args.params) if args.params else None
+        params = {name: preset.apply(defaults) if preset else defaults for name in names}
+    if preset is not None and preset.filter is not None and any(n != preset.filter for n in names):
+        print(f"{PROG}: note: {args.params} was tuned for {preset.filter}; using it for {', '.join(names)}",
+              file=sys.stderr)
+    duration_s = args.duration if args.duration is not None else config.timing.duration_s
+    n_steps = config.timing.n_control_steps(duration_s)
+    work = n_steps * (1 + len(names))
+    show = not args.no_progress and work > 6000
+    with progress_bar(work, f"{config.name}", enabled=show) as bar:
+        done = {}
+
+        def progress(stage, k, n):
+            done[stage] = k
+            bar.set_description(f"{config.name}: {stage}")
+            bar.update(sum(done.values()) - bar.n)
+
+        result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
+    out = write_recording(args.out, result)
+    if args.metrics:
+        write_json_atomically(args.metrics, metrics_dict(result, duration_s))
+
+    truth = result.truth
+    print(f"{config.name}: {truth.time_s[-1]:g} s simulated, {truth.n_steps} steps of "
+          f"{config.timing.control_step_s * 1e3:g} ms, seed {args.seed}, {truth.status.value}")
+    if names:
+        print(table(result))
+    else:
+        drift = np.abs(truth.state - truth.state[0]).max(axis=0)
+        print("largest change from the initial state: "
+              + ", ".join(f"{name} {d:.3g}" for name, d in zip(STATE_NAMES, drift)))
     print(f"recording: {out}  (open with: rerun {out})")
+    if args.metrics:
+        print(f"metrics: {args.metrics}")
     return 0 if truth.status is ExitStatus.COMPLETE else 1
 
 

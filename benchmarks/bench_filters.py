@@ -1,0 +1,133 @@
+"""Time per filter step (predict + update) on the quadrotor model around hover.
+
+    python benchmarks/bench_filters.py [--steps 2000] [--repeat 3] [--seed 0]
+
+Synthetic data: the analytic model at hover with small thrust and torque variations, process noise from the
+default Q, measurements with the true R (std 0.1 m). Each filter runs the same data; the table gives the
+median and 95th percentile of the wall time of one ``predict(u)`` + ``update(z)``, in microseconds (of the
+repeat with the lowest median, to keep other processes out of the figures), beside a
+plain use of filterpy for the Kalman filters (EKF: filterpy's update after a hand-written nonlinear
+prediction; UKF: filterpy's UnscentedKalmanFilter calling fx once per sigma point).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from estimators import default_params, make_filter
+from estimators.model import QuadrotorModel
+
+MODEL = QuadrotorModel(dt_s=0.01)
+
+
+def synthetic_data(n_steps, rng):
+    params = default_params(MODEL.dt_s)
+    t = np.arange(n_steps) * MODEL.dt_s
+    f0 = MODEL.params.hover_input()[0]
+    us = np.column_stack([f0 * (1 + 0.02 * np.sin(3 * t)), 0.003 * np.sin(5 * t)])
+    x = params.x0.copy()
+    zs = []
+    for u in us:
+        x = MODEL.propagate(x, u) + rng.normal(size=6) * np.sqrt(np.diag(params.Q))
+        zs.append(x[:2] + rng.normal(size=2) * 0.1)
+    return us, np.array(zs)
+
+
+class PlainEKF:
+    """filterpy's EKF used directly: the nonlinear prediction written out, filterpy's update."""
+
+    name = "ekf (plain filterpy)"
+
+    def __init__(self, params):
+        kf = ExtendedKalmanFilter(6, 2)
+        kf.x, kf.P, kf.Q, kf.R = params.x0.copy(), params.P0.copy(), params.Q.copy(), params.R.copy()
+        self.kf = kf
+
+    def predict(self, u):
+        kf = self.kf
+        F = MODEL.transition_matrix(kf.x, u)
+        kf.x = MODEL.propagate(kf.x, u)
+        kf.P = F @ kf.P @ F.T + kf.Q
+
+    def update(self, z):
+        self.kf.update(z, HJacobian=lambda x: MODEL.H, Hx=lambda x: MODEL.H @ x)
+
+
+class PlainUKF:
+    """filterpy's UKF as documented: fx(x, dt, **fx_args) called per sigma point."""
+
+    name = "ukf (plain filterpy)"
+
+    def __init__(self, params):
+        points = MerweScaledSigmaPoints(6, params.alpha, params.beta, params.kappa)
+        kf = UnscentedKalmanFilter(6, 2, MODEL.dt_s, hx=lambda x: x[:2], fx=lambda x, dt, u: MODEL.propagate(x, u),
+                                   points=points)
+        kf.x, kf.P, kf.Q, kf.R = params.x0.copy(), params.P0.copy(), params.Q.copy(), params.R.copy()
+        self.kf = kf
+
+    def predict(self, u):
+        self.kf.predict(u=u)
+
+    def update(self, z):
+        self.kf.update(z)
+
+
+def time_steps(f, us, zs):
+    ts = np.empty(len(us))
+    clock = time.perf_counter_ns
+    for k, (u, z) in enumerate(zip(us, zs)):
+        t0 = clock()
+        f.predict(u)
+        f.update(z)
+        ts[k] = clock() - t0
+    return ts / 1e3
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000, help="filter steps per case (default 2000)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per case; the fastest is shown (default 3)")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    us, zs = synthetic_data(args.steps, rng)
+    params = default_params(MODEL.dt_s)
+
+    cases = [
+        ("ekf", lambda: make_filter("ekf", params, MODEL)),
+        ("ekf (plain filterpy)", lambda: PlainEKF(params)),
+        ("ukf (batched sigma points)", lambda: make_filter("ukf", params, MODEL)),
+        ("ukf (plain filterpy)", lambda: PlainUKF(params)),
+    ]
+    for n in (1000, 5000, 20000):
+        for threshold in (1.0, 0.5):
+            p = params.replace(n_particles=n, resample_threshold=threshold)
+            cases.append((f"pf N={n} resample {'every step' if threshold == 1.0 else 'ESS<N/2'}",
+                          lambda p=p: make_filter("pf", p, MODEL, rng=np.random.default_rng(args.seed))))
+
+    print(f"{args.steps} steps per case, best of {args.repeat}, dt = {MODEL.dt_s} s; "
+          "wall time of predict + update in microseconds")
+    print(f"{'filter':<36}{'median':>10}{'p95':>10}{'mean':>10}")
+    for label, build in cases:
+        time_steps(build(), us[:200], zs[:200])  # warm-up (allocations, caches)
+        ts = min((time_steps(build(), us, zs) for _ in range(args.repeat)), key=np.median)
+        print(f"{label:<36}{np.median(ts):>10.1f}{np.percentile(ts, 95):>10.1f}{ts.mean():>10.1f}")
+
+    print("\nmodel.propagate alone (the particle filter's (6, N) layout):")
+    for n in (1000, 5000, 20000):
+        X = np.ascontiguousarray(np.tile(params.x0, (n, 1)).T) + 0.01 * rng.standard_normal((6, n))
+        u = MODEL.params.hover_input()
+        ts = []
+        for _ in range(200):
+            t0 = time.perf_counter_ns()
+            MODEL.propagate(X.T, u)
+            ts.append(time.perf_counter_ns() - t0)
+        print(f"  N={n:<6} median {np.median(ts) / 1e3:8.1f} us")
+
+
+if __name__ == "__main__":
+    main()

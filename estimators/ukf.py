@@ -1,0 +1,75 @@
+"""Unscented Kalman filter on filterpy's ``UnscentedKalmanFilter`` (SPEC section 5).
+
+Sigma points: ``MerweScaledSigmaPoints(n, alpha, beta, kappa)`` (van der Merwe's scaled set, 2n + 1 points).
+The process function is the model's ``propagate`` with the commanded input passed through filterpy's
+``fx_args`` (``fx(x, dt, u=u)``); measurement ``z = H x``.
+
+Speed: filterpy propagates the 2n + 1 sigma points one at a time in Python and forms the cross covariance in
+a Python loop. ``propagate`` is batched, so here all sigma points go through one call and the cross
+covariance is one matrix product: the same arithmetic (checked against filterpy's own loops in the tests).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+
+from .base import FilterParams, ProcessModel
+
+
+class BatchedUKF(UnscentedKalmanFilter):
+    """filterpy's UKF with ``fx`` applied to all sigma points at once.
+
+    ``fx(sigmas, dt, **fx_args)`` must accept a ``(2n + 1, n)`` batch. Valid with the default residual and
+    mean functions (plain subtraction and weighted sums), which is what this package uses.
+    """
+
+    def compute_process_sigmas(self, dt, fx=None, **fx_args):
+        if fx is None:
+            fx = self.fx
+        sigmas = self.points_fn.sigma_points(self.x, self.P)
+        self.sigmas_f[:] = fx(sigmas, dt, **fx_args)
+
+    def cross_variance(self, x, z, sigmas_f, sigmas_h):
+        # sum_i Wc_i (X_i - x)(Z_i - z)^T as one product
+        return ((sigmas_f - x).T * self.Wc) @ (sigmas_h - z)
+
+
+class UKF:
+    """Unscented Kalman filter (see the module docstring); ``kf`` is the underlying filterpy object."""
+
+    name = "ukf"
+
+    def __init__(self, params: FilterParams, model: ProcessModel):
+        H = np.asarray(model.H, dtype=float)
+        n, m = params.n_x, params.n_z
+        if H.shape != (m, n):
+            raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({m}, {n})")
+        points = MerweScaledSigmaPoints(n, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
+        kf = BatchedUKF(dim_x=n, dim_z=m, dt=model.dt_s, hx=lambda x: H @ x,
+                        fx=lambda x, dt, u: model.propagate(x, u), points=points)
+        kf.x = params.x0.copy()
+        kf.P = params.P0.copy()
+        kf.Q = params.Q.copy()
+        kf.R = params.R.copy()
+        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
+        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
+        kf.y = np.zeros(m)
+        kf.S = H @ kf.P @ H.T + kf.R
+        self.kf = kf
+        self.model = model
+        self.params = params
+
+    def predict(self, u: np.ndarray) -> None:
+        self.kf.predict(u=np.asarray(u, dtype=float))
+
+    def update(self, z: np.ndarray) -> None:
+        self.kf.update(np.asarray(z, dtype=float))
+
+    x = property(lambda self: self.kf.x, doc="State estimate (n,).")
+    P = property(lambda self: self.kf.P, doc="State covariance (n, n).")
+    x_prior = property(lambda self: self.kf.x_prior, doc="Predicted state (n,) of the last step.")
+    P_prior = property(lambda self: self.kf.P_prior, doc="Predicted covariance (n, n) of the last step.")
+    y = property(lambda self: self.kf.y, doc="Innovation z - H x_prior (m,).")
+    S = property(lambda self: self.kf.S, doc="Innovation covariance (m, m) of the last update.")
+    K = property(lambda self: self.kf.K, doc="Kalman gain (n, m) of the last update.")

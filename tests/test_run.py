@@ -1,0 +1,140 @@
+"""The main job, ``python -m quadsim.run``: filters against MuJoCo truth, the table, the metrics file, the recording."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.record import read_scalars
+from quadsim.trial import default_filter_params, run_trial
+
+STATES = ("p_n", "h", "u", "w", "theta", "q")
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "quadsim.run", *args, "--no-progress"], capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def all_filters_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    result = run_cli("--filter", "all", "--duration", "5", "--seed", "3", "--out", str(out / "all.rrd"),
+                     "--metrics", str(out / "metrics.json"))
+    assert result.returncode == 0, result.stderr
+    return out, result
+
+
+def test_paper_scenario_defaults_beat_the_raw_measurements():
+    # 60 s of the paper's Category 5 case, seed 0: the filters must do better than the sensor they filter.
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = default_filter_params(config)
+    result = run_trial(config, seed=0, duration_s=60.0, filters={"ekf": params, "ukf": params})
+    raw = result.measurement_rmse
+    for name in ("ekf", "ukf"):
+        rmse = result.scores[name].rmse
+        assert rmse[0] < raw[0] and rmse[1] < raw[1], (name, rmse[:2], raw)
+
+
+def test_same_seed_same_result_other_seed_differs():
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = default_filter_params(config).replace(n_particles=500)
+    filters = {"ekf": params, "pf": params}
+    a = run_trial(config, seed=11, duration_s=2.0, filters=filters)
+    b = run_trial(config, seed=11, duration_s=2.0, filters=filters)
+    c = run_trial(config, seed=12, duration_s=2.0, filters=filters)
+    for name in filters:
+        np.testing.assert_array_equal(a.filters[name].x, b.filters[name].x)
+        np.testing.assert_array_equal(a.filters[name].P, b.filters[name].P)
+        assert a.scores[name].cost_j1 == b.scores[name].cost_j1
+        assert not np.array_equal(a.filters[name].x, c.filters[name].x)
+    np.testing.assert_array_equal(a.measurement, b.measurement)
+
+
+def test_recording_is_deterministic(tmp_path):
+    paths = []
+    for i in range(2):
+        path = tmp_path / f"r{i}.rrd"
+        assert run_cli("--filter", "ekf", "--duration", "1", "--seed", "5", "--out", str(path)).returncode == 0
+        paths.append(path)
+    a, b = (read_scalars(p) for p in paths)
+    assert a.keys() == b.keys()
+    for entity in a:
+        np.testing.assert_array_equal(a[entity][1], b[entity][1])
+
+
+def test_recording_holds_every_spec_entity(all_filters_run):
+    out, _ = all_filters_run
+    series = read_scalars(out / "all.rrd")
+    expected = [f"/truth/{s}" for s in STATES] + ["/measurement/p_n", "/measurement/h"]
+    expected += ["/wind/u_g", "/wind/w_g", "/wind/force/x", "/wind/force/z"]
+    for f in ("ekf", "ukf", "pf"):
+        expected += [f"/estimate/{f}/{s}" for s in STATES] + [f"/estimate/{f}/std/{s}" for s in STATES]
+        expected += [f"/error/{f}/p_n", f"/error/{f}/h", f"/consistency/{f}/nees", f"/consistency/{f}/nis"]
+    missing = [e for e in expected if e not in series]
+    assert not missing
+    assert len(series["/estimate/ukf/h"][0]) == 500
+    assert np.all(series["/estimate/ekf/std/p_n"][1] > 0)
+    # the error series is estimate minus truth, sample by sample
+    np.testing.assert_allclose(series["/error/ukf/h"][1],
+                               series["/estimate/ukf/h"][1] - series["/truth/h"][1][1:], atol=1e-12)
+    import rerun as rr
+
+    entities = {chunk.entity_path for chunk in rr.chunk.RrdReader(str(out / "all.rrd")).stream()}
+    assert {"/world/truth/body", "/world/estimate/ukf/body", "/world/wind/gust"} <= entities
+
+
+def test_metrics_file_follows_spec(all_filters_run):
+    out, result = all_filters_run
+    data = json.loads((out / "metrics.json").read_text())
+    assert data["seed"] == 3 and data["duration_s"] == 5.0 and "hurricane_cat5" in data["config"]
+    assert set(data["measurement_rmse"]) == {"p_n", "h"}
+    assert set(data["filters"]) == {"ekf", "ukf", "pf"}
+    for f in data["filters"].values():
+        assert set(f["rmse"]) == set(STATES)
+        for key in ("rmse_position", "nees_mean", "nis_mean", "cost_j1", "cost_j2"):
+            assert np.isfinite(f[key])
+        assert f["step_time_us"]["median"] > 0 and f["step_time_us"]["p95"] >= f["step_time_us"]["median"]
+    for name in ("ekf", "ukf", "pf", "meas."):
+        assert name in result.stdout  # the table
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--filter", "kalman"], "--filter"),
+    (["--params", "configs/filters/missing.yaml"], "missing.yaml"),
+])
+def test_bad_filter_input_exits_2(args, fragment):
+    result = run_cli(*args)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and fragment in result.stderr
+
+
+@pytest.mark.parametrize("text, key", [
+    ("q: [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\nr: [0.01, 0.01]\n", "q"),
+    ("q: [1.0, 1.0, 1.0]\n", "q"),
+    ("r: [0.01, 0.0]\n", "r"),
+    ("q: [1e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]\n", "q[0]"),
+    ("alpha: -0.4\n", "alpha"),
+    ("resampling: roulette\n", "resampling"),
+    ("q: [1.0, 1.0\n", "line"),
+    ("gain: 3.0\n", "gain"),
+])
+def test_bad_params_file_exits_2_naming_key_and_file(tmp_path, text, key):
+    path = tmp_path / "params.yaml"
+    path.write_text(text)
+    result = run_cli("--filter", "pf", "--params", str(path), "--duration", "0.1", "--out", str(tmp_path / "x.rrd"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    line = result.stderr.strip()
+    assert len(line.splitlines()) == 1 and key in line and str(path) in line
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_paper_presets_load_and_run(tmp_path):
+    for preset in sorted((CONFIG_DIR / "filters").glob("paper_*.yaml")):
+        name = preset.stem.split("_")[1]
+        result = run_cli("--filter", name, "--params", str(preset), "--duration", "0.5",
+                         "--out", str(tmp_path / f"{preset.stem}.rrd"))
+        assert result.returncode == 0, (preset, result.stderr)
