@@ -201,3 +201,40 @@ def _diagonal(name: str, values) -> np.ndarray:
     if not np.all(np.isfinite(v) & (v > 0)):
         raise ValueError(f"{name} must hold positive finite variances (a covariance diagonal), got {v.tolist()}")
     return v
+
+
+def measurement_matrix(model: ProcessModel, params: FilterParams) -> np.ndarray:
+    """``model.H`` as a float array, checked against the sizes of Q and R."""
+    H = np.asarray(model.H, dtype=float)
+    if H.shape != (params.n_z, params.n_x):
+        raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({params.n_z}, {params.n_x})")
+    return H
+
+
+class FilterpyFilter:
+    """What the EKF and UKF share: a filterpy filter in ``kf`` behind the ``Filter`` interface."""
+
+    name = "filterpy"
+
+    def _start(self, kf, params: FilterParams, model: ProcessModel, H: np.ndarray) -> None:
+        """Load x0, P0, Q, R into ``kf``; before the first update y = 0 and S = H P0 H^T + R."""
+        kf.x = params.x0.copy()
+        kf.P = params.P0.copy()
+        kf.Q = params.Q.copy()
+        kf.R = params.R.copy()
+        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
+        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
+        kf.y = np.zeros(params.n_z)
+        kf.S = H @ kf.P @ H.T + kf.R
+        self.kf, self.model, self.params = kf, model, params
+
+    def predict(self, u: np.ndarray) -> None:
+        self.kf.predict(u=np.asarray(u, dtype=float))
+
+    x = property(lambda self: self.kf.x, doc="State estimate (n,).")
+    P = property(lambda self: self.kf.P, doc="State covariance (n, n).")
+    x_prior = property(lambda self: self.kf.x_prior, doc="Predicted state (n,) of the last step.")
+    P_prior = property(lambda self: self.kf.P_prior, doc="Predicted covariance (n, n) of the last step.")
+    y = property(lambda self: self.kf.y, doc="Innovation z - H x_prior (m,).")
+    S = property(lambda self: self.kf.S, doc="Innovation covariance H P_prior H^T + R (m, m).")
+    K = property(lambda self: self.kf.K, doc="Kalman gain (n, m) of the last update.")

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from .base import FilterParams, ProcessModel
+from .base import FilterParams, FilterpyFilter, ProcessModel, measurement_matrix
 
 
 class _NonlinearPredictEKF(ExtendedKalmanFilter):
@@ -35,42 +35,16 @@ class _NonlinearPredictEKF(ExtendedKalmanFilter):
         raise NotImplementedError("use predict(u) and update(z)")
 
 
-class EKF:
+class EKF(FilterpyFilter):
     """Extended Kalman filter (see the module docstring); ``kf`` is the underlying filterpy object."""
 
     name = "ekf"
 
     def __init__(self, params: FilterParams, model: ProcessModel):
-        H = np.asarray(model.H, dtype=float)
-        n, m = params.n_x, params.n_z
-        if H.shape != (m, n):
-            raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({m}, {n})")
-        kf = _NonlinearPredictEKF(model, n, m)
-        kf.x = params.x0.copy()
-        kf.P = params.P0.copy()
-        kf.Q = params.Q.copy()
-        kf.R = params.R.copy()
-        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
-        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
-        kf.y = np.zeros(m)
-        kf.S = H @ kf.P @ H.T + kf.R
-        self.kf = kf
-        self.model = model
-        self.params = params
-        self._H = H
+        H = measurement_matrix(model, params)
+        self._start(_NonlinearPredictEKF(model, params.n_x, params.n_z), params, model, H)
         self._hjacobian = lambda x: H
         self._hx = lambda x: H @ x
 
-    def predict(self, u: np.ndarray) -> None:
-        self.kf.predict(u=np.asarray(u, dtype=float))
-
     def update(self, z: np.ndarray) -> None:
         self.kf.update(np.asarray(z, dtype=float), HJacobian=self._hjacobian, Hx=self._hx)
-
-    x = property(lambda self: self.kf.x, doc="State estimate (n,).")
-    P = property(lambda self: self.kf.P, doc="State covariance (n, n).")
-    x_prior = property(lambda self: self.kf.x_prior, doc="Predicted state (n,) of the last step.")
-    P_prior = property(lambda self: self.kf.P_prior, doc="Predicted covariance (n, n) of the last step.")
-    y = property(lambda self: self.kf.y, doc="Innovation z - H x_prior (m,).")
-    S = property(lambda self: self.kf.S, doc="Innovation covariance H P_prior H^T + R (m, m).")
-    K = property(lambda self: self.kf.K, doc="Kalman gain (n, m) of the last update.")

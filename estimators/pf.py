@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import FilterParams, ProcessModel
+from .base import FilterParams, ProcessModel, measurement_matrix
 from .resampling import RESAMPLERS
 
 #: log of the smallest normal double: a likelihood below exp(_LOG_TINY) underflows in linear arithmetic
@@ -75,10 +75,8 @@ class ParticleFilter:
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator):
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        H = np.asarray(model.H, dtype=float)
+        H = measurement_matrix(model, params)
         n, m, N = params.n_x, params.n_z, params.n_particles
-        if H.shape != (m, n):
-            raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({m}, {n})")
         self.model = model
         self.params = params
         self.rng = rng

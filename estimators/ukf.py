@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from .base import FilterParams, ProcessModel
+from .base import FilterParams, FilterpyFilter, ProcessModel, measurement_matrix
 
 
 class BatchedUKF(UnscentedKalmanFilter):
@@ -35,41 +35,17 @@ class BatchedUKF(UnscentedKalmanFilter):
         return ((sigmas_f - x).T * self.Wc) @ (sigmas_h - z)
 
 
-class UKF:
+class UKF(FilterpyFilter):
     """Unscented Kalman filter (see the module docstring); ``kf`` is the underlying filterpy object."""
 
     name = "ukf"
 
     def __init__(self, params: FilterParams, model: ProcessModel):
-        H = np.asarray(model.H, dtype=float)
-        n, m = params.n_x, params.n_z
-        if H.shape != (m, n):
-            raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({m}, {n})")
-        points = MerweScaledSigmaPoints(n, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
-        kf = BatchedUKF(dim_x=n, dim_z=m, dt=model.dt_s, hx=lambda x: H @ x,
+        H = measurement_matrix(model, params)
+        points = MerweScaledSigmaPoints(params.n_x, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
+        kf = BatchedUKF(dim_x=params.n_x, dim_z=params.n_z, dt=model.dt_s, hx=lambda x: H @ x,
                         fx=lambda x, dt, u: model.propagate(x, u), points=points)
-        kf.x = params.x0.copy()
-        kf.P = params.P0.copy()
-        kf.Q = params.Q.copy()
-        kf.R = params.R.copy()
-        kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
-        kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
-        kf.y = np.zeros(m)
-        kf.S = H @ kf.P @ H.T + kf.R
-        self.kf = kf
-        self.model = model
-        self.params = params
-
-    def predict(self, u: np.ndarray) -> None:
-        self.kf.predict(u=np.asarray(u, dtype=float))
+        self._start(kf, params, model, H)
 
     def update(self, z: np.ndarray) -> None:
         self.kf.update(np.asarray(z, dtype=float))
-
-    x = property(lambda self: self.kf.x, doc="State estimate (n,).")
-    P = property(lambda self: self.kf.P, doc="State covariance (n, n).")
-    x_prior = property(lambda self: self.kf.x_prior, doc="Predicted state (n,) of the last step.")
-    P_prior = property(lambda self: self.kf.P_prior, doc="Predicted covariance (n, n) of the last step.")
-    y = property(lambda self: self.kf.y, doc="Innovation z - H x_prior (m,).")
-    S = property(lambda self: self.kf.S, doc="Innovation covariance (m, m) of the last update.")
-    K = property(lambda self: self.kf.K, doc="Kalman gain (n, m) of the last update.")

@@ -35,7 +35,7 @@ class ConfigError(ValueError):
         return ConfigError(key, self.value, self.reason, source or self.source)
 
 
-def _require(ok: bool, key: str, value: Any, reason: str) -> None:
+def require(ok: bool, key: str, value: Any, reason: str) -> None:
     if not ok:
         raise ConfigError(key, value, reason)
 
@@ -43,13 +43,13 @@ def _require(ok: bool, key: str, value: Any, reason: str) -> None:
 def _positive(obj: Any, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        _require(value > 0 and math.isfinite(value), name, value, "must be a positive finite number")
+        require(value > 0 and math.isfinite(value), name, value, "must be a positive finite number")
 
 
 def _non_negative(obj: Any, *names: str) -> None:
     for name in names:
         value = getattr(obj, name)
-        _require(value >= 0 and math.isfinite(value), name, value, "must be a non-negative finite number")
+        require(value >= 0 and math.isfinite(value), name, value, "must be a non-negative finite number")
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ class TimingConfig:
     def __post_init__(self):
         _positive(self, "physics_step_s", "control_step_s", "duration_s")
         ratio = self.control_step_s / self.physics_step_s
-        _require(abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s", self.control_step_s,
+        require(abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s", self.control_step_s,
                  f"must be an integer multiple of physics_step_s = {self.physics_step_s}")
 
     @property
@@ -137,13 +137,13 @@ class WindConfig:
     cop_offset_m: float = 0.0  # centre of pressure above the centre of mass along body z: adds a pitching moment
 
     def __post_init__(self):
-        _require(self.model in WIND_MODELS, "model", self.model, f"must be one of {', '.join(WIND_MODELS)}")
+        require(self.model in WIND_MODELS, "model", self.model, f"must be one of {', '.join(WIND_MODELS)}")
         _positive(self, "air_density_kgpm3")
         _non_negative(self, "cda_x_m2", "cda_z_m2")
-        _require(math.isfinite(self.mean_wind_mps), "mean_wind_mps", self.mean_wind_mps, "must be finite")
-        _require(math.isfinite(self.cop_offset_m), "cop_offset_m", self.cop_offset_m, "must be finite")
+        require(math.isfinite(self.mean_wind_mps), "mean_wind_mps", self.mean_wind_mps, "must be finite")
+        require(math.isfinite(self.cop_offset_m), "cop_offset_m", self.cop_offset_m, "must be finite")
         given = [getattr(self, k) is not None for k in _DIRECT_TURBULENCE]
-        _require(all(given) or not any(given), "sigma_u_mps", self.sigma_u_mps,
+        require(all(given) or not any(given), "sigma_u_mps", self.sigma_u_mps,
                  f"give all of {', '.join(_DIRECT_TURBULENCE)} or none of them")
         if self.model != "none":
             try:
@@ -214,20 +214,20 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         return build(tp, value, prefix=key)
     if origin is tuple:
         (item_tp, _) = typing.get_args(tp)
-        _require(isinstance(value, list), key, value, "must be a list")
+        require(isinstance(value, list), key, value, "must be a list")
         return tuple(_convert(v, item_tp, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is float:
-        _require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value,
+        require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value,
                  "must be a number (write 1.0e-6, not 1e-6: YAML reads the latter as text)")
         return float(value)
     if tp is int:
-        _require(isinstance(value, int) and not isinstance(value, bool), key, value, "must be an integer")
+        require(isinstance(value, int) and not isinstance(value, bool), key, value, "must be an integer")
         return value
     if tp is bool:
-        _require(isinstance(value, bool), key, value, "must be true or false")
+        require(isinstance(value, bool), key, value, "must be true or false")
         return value
     if tp is str:
-        _require(isinstance(value, str), key, value, "must be a string")
+        require(isinstance(value, str), key, value, "must be a string")
         return value
     raise TypeError(f"unsupported config annotation {tp!r} for {key}")
 
@@ -236,7 +236,7 @@ def build(cls: type, data: Any, *, prefix: str = "") -> Any:
     """Make dataclass ``cls`` from a mapping, rejecting unknown keys; errors carry the dotted key."""
     if data is None:
         data = {}
-    _require(isinstance(data, dict), prefix or "<top level>", data, "must be a mapping")
+    require(isinstance(data, dict), prefix or "<top level>", data, "must be a mapping")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for key in data:
@@ -266,14 +266,20 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(where, "", f"is not valid YAML ({getattr(err, 'problem', err)})", str(path)) from None
 
 
-def load_scenario(path: str | Path) -> ScenarioConfig:
-    """Read a scenario YAML file (see ``configs/``)."""
-    data = load_yaml(path)
+def load(cls: type, path: str | Path) -> Any:
+    """Read dataclass ``cls`` from a YAML file; every error names the file. Sets ``source`` when ``cls`` has it."""
     try:
-        config = build(ScenarioConfig, data)
+        value = build(cls, load_yaml(path))
     except ConfigError as err:
         raise err.within(source=str(path)) from None
-    return dataclasses.replace(config, source=str(path))
+    if "source" in {f.name for f in dataclasses.fields(cls)}:
+        value = dataclasses.replace(value, source=str(path))
+    return value
+
+
+def load_scenario(path: str | Path) -> ScenarioConfig:
+    """Read a scenario YAML file (see ``configs/``)."""
+    return load(ScenarioConfig, path)
 
 
 # --- filter parameter files (configs/filters/*.yaml) ----------------------------------------------------------
@@ -303,11 +309,11 @@ class FilterParamsFile:
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):
-        _require(self.filter is None or self.filter in FILTER_NAMES, "filter", self.filter,
+        require(self.filter is None or self.filter in FILTER_NAMES, "filter", self.filter,
                  f"must be one of {', '.join(FILTER_NAMES)}")
         for key, n in (("q", 6), ("r", 2), ("x0", 6), ("p0", 6)):
             value = getattr(self, key)
-            _require(value is None or len(value) == n, key, value, f"must list {n} numbers")
+            require(value is None or len(value) == n, key, value, f"must list {n} numbers")
 
     def apply(self, defaults):
         """``defaults`` (an ``estimators.FilterParams``) with this file's values in place; errors name the key."""
@@ -333,16 +339,11 @@ class FilterParamsFile:
 
 
 def _positive_list(values: tuple[float, ...], key: str):
-    _require(all(v > 0 and math.isfinite(v) for v in values), key, list(values),
+    require(all(v > 0 and math.isfinite(v) for v in values), key, list(values),
              "must hold positive finite variances (Q and R must be positive definite)")
     return list(values)
 
 
 def load_filter_params(path: str | Path) -> FilterParamsFile:
     """Read a ``--params`` YAML file (see ``configs/filters/``)."""
-    data = load_yaml(path)
-    try:
-        params = build(FilterParamsFile, data)
-    except ConfigError as err:
-        raise err.within(source=str(path)) from None
-    return dataclasses.replace(params, source=str(path))
+    return load(FilterParamsFile, path)
