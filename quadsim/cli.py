@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 from contextlib import contextmanager
+from pathlib import Path
 
 from tqdm import tqdm
 
@@ -23,6 +24,17 @@ class ArgumentParser(argparse.ArgumentParser):
 def fail(prog: str, message: str) -> "NoReturn":  # noqa: F821
     print(f"{prog}: error: {message}", file=sys.stderr)
     raise SystemExit(EXIT_USAGE)
+
+
+def check_writable(prog: str, path: Path) -> None:
+    """Fail now, before any work, if ``path`` could not be written later (a missing or read-only folder)."""
+    probe = path.with_name(f".{path.name}.probe")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        fail(prog, f"cannot write {path}: {err.strerror or err}")
 
 
 @contextmanager

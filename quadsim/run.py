@@ -19,7 +19,7 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim import record
-from quadsim.cli import ArgumentParser, fail, progress_bar, reported_errors
+from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors
 from quadsim.config import CONFIG_DIR, FILTER_NAMES, load_filter_params, load_scenario
 from quadsim.metrics import normalised_squared
 from quadsim.trial import ExitStatus, TrialResult, default_filter_params, run_trial
@@ -53,6 +53,8 @@ def parse_args(argv: list[str] | None):
         p.error(f"--duration must be positive, got {args.duration}")
     if args.out.suffix != ".rrd":
         p.error(f"--out must end in .rrd, got {args.out}")
+    if args.seed < 0:
+        p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.params is not None and args.filter == "none":
         p.error("--params needs a filter (--filter ekf, ukf, pf or all)")
     return args
@@ -140,6 +142,11 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
     duration_s = args.duration if args.duration is not None else config.timing.duration_s
     n_steps = config.timing.n_control_steps(duration_s)
+    if n_steps < 1:
+        fail(PROG, f"--duration {duration_s:g} s is shorter than one control step ({config.timing.control_step_s:g} s)")
+    for path in (args.out, args.metrics):
+        if path is not None:
+            check_writable(PROG, path)
     work = n_steps * (1 + len(names))
     show = not args.no_progress and work > 6000
     with progress_bar(work, f"{config.name}", enabled=show) as bar:

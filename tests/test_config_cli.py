@@ -49,6 +49,9 @@ def test_shipped_configs_load():
     (["--duration", "-5"], "--duration"),
     (["--bogus"], "--bogus"),
     (["--config", "does/not/exist.yaml"], "does/not/exist.yaml"),
+    (["--seed", "-1"], "--seed"),
+    (["--duration", "0.001"], "--duration"),
+    (["--out", "/proc/no/such/dir/run.rrd"], "/proc/no/such/dir/run.rrd"),
 ])
 def test_cli_bad_input_exits_2_in_one_line(args, fragment):
     result = run_cli(*args, "--no-progress")
