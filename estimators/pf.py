@@ -11,7 +11,11 @@ Particles ``X^i`` (N of them) with normalised weights ``w^i``; per step:
 
 The innovation ``y = z - H x_prior`` and ``S = H P_prior H^T + R`` come from the predicted cloud, so NIS is
 defined as for the Kalman filters. All randomness comes from the ``numpy.random.Generator`` given at
-construction: the initial cloud ``N(x0, P0)``, the process noise and the resampling draws.
+construction: the initial cloud ``N(x0, P0)`` and the process noise are drawn from it, the resampling draws
+from ``resample_rng``, a second stream derived from its state at construction (``resampling_stream``). Two
+streams, so that the process noise does not depend on when the filter resampled: filters built from equally
+seeded generators see the same noise at every step whatever their tuning (common random numbers, what
+``estimators.batched`` uses to score a GA population).
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
 square overflows), the update keeps the prior weights instead of producing NaN and counts the event in
@@ -62,12 +66,28 @@ def _apply(M: np.ndarray, X: np.ndarray) -> np.ndarray:
     return out
 
 
+def resampling_stream(rng: np.random.Generator) -> np.random.Generator:
+    """The resampling stream of a filter built from ``rng``: ``rng``'s bit generator jumped far ahead
+    (numpy's ``jumped()``: ~2.1e38 draws for PCG64, so the streams do not overlap); ``rng`` is not advanced.
+    Bit generators without ``jumped`` (SFC64) spawn a child instead."""
+    jumped = getattr(rng.bit_generator, "jumped", None)
+    return np.random.Generator(jumped()) if jumped is not None else rng.spawn(1)[0]
+
+
+def selected_rows(H: np.ndarray) -> np.ndarray | None:
+    """Indices of the states that ``H`` picks when every row is a unit vector (the quadrotor's [p_n, h]), so
+    that ``H @ X`` is ``X[rows]``; None for any other H."""
+    picks = (H == 1.0).sum(axis=1) == 1
+    return np.argmax(H, axis=1) if np.all(picks) and np.count_nonzero(H) == H.shape[0] else None
+
+
 class ParticleFilter:
     """Bootstrap particle filter (see the module docstring).
 
     Attributes besides the ``Filter`` interface: ``weights`` (N,), ``particles`` (N, n) view, ``ess`` of the
     last update (before resampling), ``resampled`` (whether the last update resampled), counters
-    ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and ``n_underflow_updates``.
+    ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and ``n_underflow_updates``; ``rng`` (initial
+    cloud, process noise) and ``resample_rng`` (resampling draws).
     """
 
     name = "pf"
@@ -80,10 +100,9 @@ class ParticleFilter:
         self.model = model
         self.params = params
         self.rng = rng
+        self.resample_rng = resampling_stream(rng)
         self._H = H
-        # H that picks states (the quadrotor's [p_n, h]): index rows instead of multiplying
-        picks = (H == 1.0).sum(axis=1) == 1
-        self._h_rows = (np.argmax(H, axis=1) if np.all(picks) and np.count_nonzero(H) == H.shape[0] else None)
+        self._h_rows = selected_rows(H)  # H that picks states: index rows instead of multiplying
         self._resample = RESAMPLERS[params.resampling]
         self._threshold_ess = params.resample_threshold * N
         Q = params.Q
@@ -182,7 +201,7 @@ class ParticleFilter:
         self.x, self.P = self._moments(X, w)
         self.resampled = self.ess < self._threshold_ess
         if self.resampled:
-            idx = self._resample(w, self.rng)
+            idx = self._resample(w, self.resample_rng)
             self._X = np.take(X, idx, axis=1)
             self.weights = np.full(w.size, 1.0 / w.size)
             self._uniform = True

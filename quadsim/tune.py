@@ -1,0 +1,354 @@
+"""``python -m quadsim.tune``: genetic-algorithm tuning of a filter's Q, R (and the UKF's alpha, beta, kappa).
+
+The paper tuned its EKF and UKF with MATLAB's ``ga`` and could not tune its particle filter. Here the optimiser is
+pymoo's GA (maintained, single-objective, elitist, and it hands over a whole population at a time, which is what
+the batched filters in ``estimators.batched`` evaluate in one vectorised pass). The search runs over log10 of
+q1..q6, r1, r2 (the paper's values span 1e-19 to 1) and, for the UKF, alpha, beta, kappa.
+
+Every candidate is scored on the same fixed data: the truth, commands and measurements of the K trajectories that
+``python -m quadsim.run --seed S`` ... ``--seed S+K-1`` make with the same config and duration. The first population
+holds the defaults (and the paper's preset where one exists), and the GA keeps its best (elitism), so the result is
+never worse than them on the tuning data. The tuned parameters are then scored on held-out seeds.
+
+Examples::
+
+    python -m quadsim.tune --filter ekf --cost j1 --duration 30 --seeds 2 --out runs/ekf_j1.yaml
+    python -m quadsim.tune --filter pf --cost j1 --duration 30 --generations 100 --out runs/pf_j1.yaml
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import yaml
+
+from estimators import FilterParams
+from estimators.batched import run_population
+from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors
+from quadsim.config import (CONFIG_DIR, FILTER_NAMES, ScenarioConfig, load, load_filter_params, load_scenario,
+                            require)
+from quadsim.metrics import cost_j1, cost_j2
+from quadsim.seeding import stream
+from quadsim.trial import TrialResult, default_filter_params, filter_model, run_trial
+
+PROG = "python -m quadsim.tune"
+PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",
+           ("pf", "j1"): "paper_pf.yaml", ("pf", "j2"): "paper_pf.yaml"}
+COSTS = ("j1", "j2")
+
+
+@dataclass(frozen=True)
+class TuningConfig:
+    """GA settings (the paper's, Sec. III-C) and search bounds. A ``--tuning`` YAML file may set any of them."""
+
+    population: int = 50
+    generations: int = 600
+    mutation_rate: float = 0.167  # probability that a variable of an offspring mutates
+    crossover_probability: float = 0.8
+    tolerance: float = 1e-6  # stop when the best cost changes by less than this, relative, over the stall window
+    stall_generations: int = 50
+    log10_q: tuple[float, ...] = (-20.0, 1.0)
+    log10_r: tuple[float, ...] = (-4.0, 1.0)
+    alpha: tuple[float, ...] = (0.01, 1.0)
+    beta: tuple[float, ...] = (0.0, 4.0)
+    kappa: tuple[float, ...] = (-3.0, 3.0)
+    holdout_seeds: int = 3  # seeds after the tuning seeds on which the result is reported
+
+    def __post_init__(self):
+        for name in ("population", "generations", "stall_generations"):
+            require(getattr(self, name) >= 1, name, getattr(self, name), "must be at least 1")
+        require(self.holdout_seeds >= 0, "holdout_seeds", self.holdout_seeds, "must be >= 0")
+        for name in ("mutation_rate", "crossover_probability"):
+            require(0.0 <= getattr(self, name) <= 1.0, name, getattr(self, name), "must be in [0, 1]")
+        require(self.tolerance >= 0.0, "tolerance", self.tolerance, "must be >= 0")
+        for name in ("log10_q", "log10_r", "alpha", "beta", "kappa"):
+            bounds = getattr(self, name)
+            require(len(bounds) == 2 and bounds[0] < bounds[1], name, list(bounds),
+                     "must be [low, high] with low < high")
+        require(self.alpha[0] > 0, "alpha", list(self.alpha), "must be positive")
+        require(self.kappa[0] > -6, "kappa", list(self.kappa), "must stay above -n = -6")
+
+
+class SearchSpace:
+    """Decision vector <-> FilterParams: ``[log10 q1..q6, log10 r1, r2 (, alpha, beta, kappa for the UKF)]``."""
+
+    def __init__(self, filter_name: str, tuning: TuningConfig, base: FilterParams):
+        self.filter_name, self.base = filter_name, base
+        bounds = [tuning.log10_q] * 6 + [tuning.log10_r] * 2
+        self.names = [f"log10_q{i}" for i in range(1, 7)] + ["log10_r1", "log10_r2"]
+        if filter_name == "ukf":
+            bounds += [tuning.alpha, tuning.beta, tuning.kappa]
+            self.names += ["alpha", "beta", "kappa"]
+        self.lower, self.upper = np.array(bounds, dtype=float).T
+
+    @property
+    def n_var(self) -> int:
+        return len(self.names)
+
+    def encode(self, params: FilterParams) -> np.ndarray:
+        v = list(np.log10(np.diag(params.Q))) + list(np.log10(np.diag(params.R)))
+        if self.filter_name == "ukf":
+            v += [params.alpha, params.beta, params.kappa]
+        return np.clip(np.array(v), self.lower, self.upper)
+
+    def decode(self, v: np.ndarray) -> FilterParams:
+        changes = {"Q": np.diag(10.0 ** v[:6]), "R": np.diag(10.0 ** v[6:8])}
+        if self.filter_name == "ukf":
+            changes.update(alpha=float(v[8]), beta=float(v[9]), kappa=float(v[10]))
+        return self.base.replace(**changes)
+
+
+@dataclass(frozen=True)
+class TuningData:
+    """The fixed trajectories every candidate is scored on."""
+
+    config: ScenarioConfig
+    trials: tuple[TrialResult, ...]
+
+    @classmethod
+    def make(cls, config: ScenarioConfig, seeds: Sequence[int], duration_s: float) -> "TuningData":
+        return cls(config, tuple(run_trial(config, seed=s, duration_s=duration_s) for s in seeds))
+
+
+def population_costs(filter_name: str, candidates: Sequence[FilterParams], data: TuningData, cost: str) -> np.ndarray:
+    """Cost (J1 or J2) of every candidate averaged over the trajectories, ``(P,)``; one batched pass per trajectory.
+    The particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s`` (common random
+    numbers), so a candidate's cost is deterministic."""
+    model = filter_model(data.config)
+    total = np.zeros(len(candidates))
+    for trial in data.trials:
+        est = run_population(filter_name, candidates, model, trial.truth.command, trial.measurement,
+                             seed=stream(trial.seed, filter_name))[..., :2]
+        if cost == "j1":
+            total += cost_j1(est, trial.truth.state[1:, :2])
+        else:
+            total += cost_j2(est, trial.measurement)
+    costs = total / len(data.trials)
+    return np.where(np.isfinite(costs), costs, np.inf)
+
+
+@dataclass(frozen=True)
+class TuningResult:
+    best: FilterParams
+    best_cost: float
+    trace: list[dict]  # per generation: generation, evaluations, best, mean
+    seeds_cost: dict[str, float]  # named starting candidates and their cost on the tuning data
+    stopped: str
+
+
+def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *, seed: int,
+         starts: dict[str, FilterParams], progress=None) -> TuningResult:
+    """Run pymoo's GA (ask and tell) from a first population that holds ``starts``."""
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.core.population import Population
+    from pymoo.core.problem import Problem
+    from pymoo.operators.crossover.sbx import SBX
+    from pymoo.operators.mutation.pm import PM
+
+    base = next(iter(starts.values()))
+    space = SearchSpace(filter_name, tuning, base)
+    rng = stream(seed, "optimiser")
+    first = rng.uniform(space.lower, space.upper, size=(tuning.population, space.n_var))
+    for i, params in enumerate(list(starts.values())[: tuning.population]):
+        first[i] = space.encode(params)
+
+    problem = Problem(n_var=space.n_var, n_obj=1, xl=space.lower, xu=space.upper)
+    algorithm = GA(pop_size=tuning.population, sampling=Population.new(X=first),
+                   crossover=SBX(prob=tuning.crossover_probability), eliminate_duplicates=True,
+                   mutation=PM(prob=1.0, prob_var=tuning.mutation_rate))
+    algorithm.setup(problem, termination=("n_gen", tuning.generations), seed=int(rng.integers(2**31)))
+
+    def evaluate(X: np.ndarray) -> np.ndarray:
+        return population_costs(filter_name, [space.decode(x) for x in X], data, cost)
+
+    start_costs = evaluate(np.array([space.encode(p) for p in starts.values()]))
+    trace, history, evaluations = [], [], 0
+    stopped = f"{tuning.generations} generations"
+    t0 = time.perf_counter()
+    while algorithm.has_next():
+        pop = algorithm.ask()
+        F = evaluate(pop.get("X"))
+        pop.set("F", F[:, None])
+        algorithm.tell(infills=pop)
+        evaluations += len(pop)
+        best = float(algorithm.opt.get("F")[0, 0])
+        finite = F[np.isfinite(F)]
+        trace.append({"generation": len(trace) + 1, "evaluations": evaluations, "best": best,
+                      "mean": float(finite.mean()) if finite.size else float("inf")})
+        history.append(best)
+        if progress is not None:
+            progress(trace[-1], evaluations / (time.perf_counter() - t0))
+        window = tuning.stall_generations
+        if len(history) > window:
+            old = history[-window - 1]
+            if abs(old - best) <= tuning.tolerance * max(abs(old), 1e-300):
+                stopped = f"best cost changed by less than {tuning.tolerance:g} over {window} generations"
+                break
+    best_x = algorithm.opt.get("X")[0]
+    return TuningResult(best=space.decode(best_x), best_cost=float(algorithm.opt.get("F")[0, 0]), trace=trace,
+                        seeds_cost=dict(zip(starts, map(float, start_costs))), stopped=stopped)
+
+
+# --- output ------------------------------------------------------------------------------------------------------
+
+
+def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
+    data = {"filter": filter_name, "q": [float(v) for v in np.diag(params.Q)],
+            "r": [float(v) for v in np.diag(params.R)]}
+    if filter_name == "ukf":
+        data.update(alpha=params.alpha, beta=params.beta, kappa=params.kappa)
+    if filter_name == "pf":
+        data.update(n_particles=params.n_particles, resampling=params.resampling,
+                    resample_threshold=params.resample_threshold)
+    # repr of a float always has a '.' or an exponent with a '.', which YAML reads back as a number
+    body = yaml.safe_dump(data, sort_keys=False, default_flow_style=None)
+    return "".join(f"# {line}\n" for line in comment.splitlines()) + body
+
+
+def write_atomically(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    os.replace(partial, path)
+
+
+def trace_csv(trace: list[dict]) -> str:
+    import io
+
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=["generation", "evaluations", "best", "mean"])
+    writer.writeheader()
+    writer.writerows(trace)
+    return out.getvalue()
+
+
+def plot_trace(path: Path, trace: list[dict], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    gen = [t["generation"] for t in trace]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.semilogy(gen, [t["best"] for t in trace], label="best")
+    ax.semilogy(gen, [t["mean"] for t in trace], label="population mean", alpha=0.6)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("cost")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    partial = path.with_name(f".{path.stem}.partial.png")
+    fig.savefig(partial, dpi=110)
+    plt.close(fig)
+    os.replace(partial, path)
+
+
+# --- command -----------------------------------------------------------------------------------------------------
+
+
+def parse_args(argv):
+    p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa) with a "
+                       "genetic algorithm on fixed trajectories, and write a --params file for quadsim.run.")
+    p.add_argument("--filter", required=True, choices=FILTER_NAMES, help="filter to tune")
+    p.add_argument("--cost", default="j1", help="j1 (squared position error, needs truth) or j2 (the paper's "
+                   "smoothness cost, no truth); default j1")
+    p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml", help="scenario YAML")
+    p.add_argument("--tuning", type=Path, default=None, help="YAML with GA settings and bounds (TuningConfig keys)")
+    p.add_argument("--generations", type=int, default=None, help="at most this many generations (paper: 600)")
+    p.add_argument("--population", type=int, default=None, help="population size (paper: 50)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per trajectory (default 30)")
+    p.add_argument("--seeds", type=int, default=1, metavar="K", help="trajectories to tune on (default 1)")
+    p.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default 0)")
+    p.add_argument("--particles", type=int, default=None, help="PF particle count, fixed during tuning "
+                   "(default: the preset's or 5000)")
+    p.add_argument("--out", type=Path, default=None, metavar="PATH.yaml",
+                   help="params file to write (default runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    if args.cost not in COSTS:
+        p.error(f"--cost must be j1 or j2, got {args.cost!r}")
+    for name in ("generations", "population", "seeds", "particles"):
+        value = getattr(args, name)
+        if value is not None and value < 1:
+            p.error(f"--{name} must be at least 1, got {value}")
+    if not args.duration > 0:
+        p.error(f"--duration must be positive, got {args.duration}")
+    if args.seed < 0:
+        p.error(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.out is not None and args.out.suffix not in (".yaml", ".yml"):
+        p.error(f"--out must end in .yaml, got {args.out}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    with reported_errors(PROG):
+        config = load_scenario(args.config)
+        tuning = load(TuningConfig, args.tuning) if args.tuning else TuningConfig()
+        overrides = {k: v for k, v in (("generations", args.generations), ("population", args.population))
+                     if v is not None}
+        tuning = dataclasses.replace(tuning, **overrides)
+        defaults = default_filter_params(config)
+        starts = {"default": defaults}
+        preset_name = PRESETS.get((args.filter, args.cost))
+        if preset_name:
+            starts["paper preset"] = load_filter_params(CONFIG_DIR / "filters" / preset_name).apply(defaults)
+        if args.filter == "pf":
+            n = args.particles or starts.get("paper preset", defaults).n_particles
+            starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
+    out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
+    check_writable(PROG, out)
+    if config.timing.n_control_steps(args.duration) < 1:
+        fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
+
+    seeds = list(range(args.seed, args.seed + args.seeds))
+    holdout = list(range(args.seed + args.seeds, args.seed + args.seeds + tuning.holdout_seeds))
+    print(f"{PROG}: {args.filter} on {config.name}, cost {args.cost.upper()}, seeds {seeds[0]}..{seeds[-1]}, "
+          f"{args.duration:g} s each; population {tuning.population}, at most {tuning.generations} generations",
+          file=sys.stderr)
+    data = TuningData.make(config, seeds, args.duration)
+    with progress_bar(tuning.generations, "GA", enabled=not args.no_progress, unit="gen") as bar:
+        def report(row, evals_per_s):
+            bar.update(1)
+            bar.set_postfix_str(f"best {row['best']:.6g}, {evals_per_s:.0f} evals/s")
+
+        result = tune(args.filter, args.cost, data, tuning, seed=args.seed, starts=starts, progress=report)
+
+    comment = (f"{args.filter.upper()} tuned by quadsim.tune: cost {args.cost.upper()} = {result.best_cost:.6g} on "
+               f"{config.name}, seeds {seeds[0]}..{seeds[-1]}, {args.duration:g} s each\n"
+               f"({len(result.trace)} generations of {tuning.population}; stopped: {result.stopped})")
+    write_atomically(out, params_yaml(args.filter, result.best, comment=comment))
+    write_atomically(out.with_suffix(".trace.csv"), trace_csv(result.trace))
+    plot_trace(out.with_suffix(".trace.png"), result.trace,
+               f"{args.filter.upper()} {args.cost.upper()} on {config.name}")
+
+    print(f"stopped after {len(result.trace)} generations: {result.stopped}")
+    print(f"{'candidate':14s} {'tuning cost':>12s}" + (f" {'held-out cost':>14s}" if holdout else ""))
+    held = TuningData.make(config, holdout, args.duration) if holdout else None
+    candidates = {**starts, "tuned": result.best}
+    tuning_costs = {**result.seeds_cost, "tuned": result.best_cost}
+    held_costs = population_costs(args.filter, list(candidates.values()), held, args.cost) if held else None
+    for i, name in enumerate(candidates):
+        row = f"{name:14s} {tuning_costs[name]:12.6g}"
+        if held_costs is not None:
+            row += f" {held_costs[i]:14.6g}"
+        print(row)
+    if holdout:
+        print(f"(held-out: seeds {holdout[0]}..{holdout[-1]}, not used for tuning)")
+    print(f"params: {out}  (use: python -m quadsim.run --filter {args.filter} --params {out})")
+    print(f"trace: {out.with_suffix('.trace.csv')}, {out.with_suffix('.trace.png')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

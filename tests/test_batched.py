@@ -1,0 +1,205 @@
+"""Batched population filters (GA tuning) against the single filters run one candidate at a time.
+
+Data: the analytic model around hover, pushed by a random (Ornstein-Uhlenbeck) acceleration like a gust,
+with a small pitching torque, measured with the true 0.1 m noise. Fixed seeds throughout.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from estimators import EKF, UKF, ParticleFilter, default_params
+from estimators.batched import run_population
+from estimators.model import QuadrotorModel
+
+MODEL = QuadrotorModel(dt_s=0.01)
+
+
+def hover_data(n_steps, seed=0):
+    """(commands (n, 2), measurements (n, 2)): hover thrust, torque 1.1e-3 cos(2t) N m, gusts of 2 m/s^2 (1 s)."""
+    rng = np.random.default_rng(seed)
+    dt = MODEL.dt_s
+    t = np.arange(n_steps) * dt
+    commands = np.column_stack([np.full(n_steps, MODEL.params.hover_input()[0]), 1.14e-3 * np.cos(2 * t)])
+    x, a = np.array([0.0, 10.0, 0.0, 0.0, 0.0, 0.0]), np.zeros(2)
+    decay = np.exp(-dt / 1.0)
+    z = np.empty((n_steps, 2))
+    for k in range(n_steps):
+        a = decay * a + 2.0 * np.sqrt(1 - decay**2) * rng.standard_normal(2)
+        x = MODEL.propagate(x, commands[k])
+        x[2:4] += a * dt
+        z[k] = x[:2] + 0.1 * rng.standard_normal(2)
+    return commands, z
+
+
+def population(n, *, ukf=False, seed=5, **options):
+    """The default tuning and n - 1 others with Q and R scaled by up to 10x (UKF: alpha, beta, kappa too)."""
+    base = default_params(MODEL.dt_s, **options)
+    rng = np.random.default_rng(seed)
+    out = [base]
+    for i in range(n - 1):
+        q = np.diag(base.Q) * 10.0 ** rng.uniform(-1, 1, 6)
+        r = np.diag(base.R) * 10.0 ** rng.uniform(-0.5, 0.5, 2)
+        extra = {}
+        if ukf:  # alpha = 0.4 (the paper's) and 1 (the default) among them
+            extra = {"alpha": (0.4, 1.0)[i] if i < 2 else rng.uniform(0.3, 1.0), "beta": rng.uniform(0, 3),
+                     "kappa": rng.uniform(-1, 2)}
+        out.append(base.replace(Q=np.diag(q), R=np.diag(r), **extra))
+    return out
+
+
+def run_single(f, commands, measurements):
+    xs = np.empty((len(commands), 6))
+    for k, (u, z) in enumerate(zip(commands, measurements)):
+        f.predict(u)
+        f.update(z)
+        xs[k] = f.x
+    return xs
+
+
+@pytest.fixture(scope="module")
+def data():
+    return hover_data(1000)
+
+
+@pytest.mark.parametrize("name, cls", [("ekf", EKF), ("ukf", UKF)])
+def test_kalman_batched_equals_single(data, name, cls):
+    commands, z = data
+    pop = population(5, ukf=name == "ukf")
+    batched = run_population(name, pop, MODEL, commands, z)
+    assert batched.shape == (5, len(commands), 6)
+    for i, params in enumerate(pop):
+        single = run_single(cls(params, MODEL), commands, z)
+        # relative 1e-9 of each state's range over the run, at every step (velocities and pitch cross zero)
+        scale = np.abs(single).max(axis=0)
+        np.testing.assert_allclose(batched[i], single, rtol=1e-9, atol=1e-9 * scale.max(), err_msg=f"candidate {i}")
+        assert np.all(np.abs(batched[i] - single) <= 1e-9 * scale), f"candidate {i}"
+
+
+def test_failing_ukf_candidate_gets_nan_and_leaves_the_others_alone(data):
+    """Q = 1e8 I blows the sigma points up until P is no longer positive definite: filterpy raises there."""
+    commands, z = data[0][:100], data[1][:100]
+    good = population(2, ukf=True)
+    bad = good[0].replace(Q=np.eye(6) * 1e8)
+    batched = run_population("ukf", [good[0], bad, good[1]], MODEL, commands, z)
+    f = UKF(bad, MODEL)
+    with pytest.raises(np.linalg.LinAlgError):
+        for k, (u, zk) in enumerate(zip(commands, z)):
+            f.predict(u)
+            f.update(zk)
+    assert np.all(np.isnan(batched[1, k:])) and np.all(np.isfinite(batched[1, :k]))
+    for i, params in ((0, good[0]), (2, good[1])):
+        np.testing.assert_allclose(batched[i], run_single(UKF(params, MODEL), commands, z), rtol=1e-9, atol=1e-9)
+
+
+def pf_population(scheme, threshold, n_particles=1000):
+    pop = population(4, n_particles=n_particles, resampling=scheme, resample_threshold=threshold)
+    pop[3] = pop[3].replace(x0=pop[3].x0 + 0.05)  # x0 may differ too
+    return pop
+
+
+@pytest.mark.parametrize("scheme", ["systematic", "stratified", "residual", "multinomial"])
+@pytest.mark.parametrize("threshold", [0.5, 1.0])
+def test_pf_batched_equals_single_bit_for_bit(data, scheme, threshold):
+    commands, z = data[0][:300], data[1][:300]
+    pop = pf_population(scheme, threshold)
+    batched = run_population("pf", pop, MODEL, commands, z, seed=11)
+    resample_steps = []
+    for i, params in enumerate(pop):
+        f = ParticleFilter(params, MODEL, np.random.default_rng(11))
+        xs, steps = np.empty((len(commands), 6)), []
+        for k, (u, zk) in enumerate(zip(commands, z)):
+            f.predict(u)
+            f.update(zk)
+            xs[k] = f.x
+            if f.resampled:
+                steps.append(k)
+        np.testing.assert_array_equal(batched[i], xs, err_msg=f"candidate {i}")
+        resample_steps.append(steps)
+    if threshold == 1.0:
+        assert all(len(s) == len(commands) for s in resample_steps)
+    else:  # the case that matters: candidates resample at different steps
+        assert len({tuple(s) for s in resample_steps}) == len(pop)
+        assert all(0 < len(s) < len(commands) for s in resample_steps)
+
+
+class TiltedMeasurementModel:
+    """The quadrotor model with an H that is not a row selector (the general measurement path)."""
+
+    dt_s = MODEL.dt_s
+    H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0.0]])
+    propagate = staticmethod(MODEL.propagate)
+    transition_matrix = staticmethod(MODEL.transition_matrix)
+
+
+@pytest.mark.parametrize("case", ["chunked reductions", "full Q and R, tilted H", "degenerate updates"])
+def test_pf_bit_for_bit_on_the_other_paths(data, case):
+    commands, z = data[0][:60].copy(), data[1][:60].copy()
+    model = MODEL
+    if case == "chunked reductions":  # more particles than one BLAS chunk (4096)
+        pop = pf_population("systematic", 0.5, n_particles=4500)
+    else:
+        pop = pf_population("systematic", 0.5, n_particles=300)
+    if case == "full Q and R, tilted H":
+        Q, R = pop[1].Q.copy(), pop[1].R.copy()
+        Q[2, 3] = Q[3, 2] = 0.5 * np.sqrt(Q[2, 2] * Q[3, 3])
+        R[0, 1] = R[1, 0] = 0.3 * np.sqrt(R[0, 0] * R[1, 1])
+        pop[1] = pop[1].replace(Q=Q, R=R)  # mixed with diagonal candidates
+        model = TiltedMeasurementModel()
+    if case == "degenerate updates":
+        z[20] = [np.nan, 10.0]  # no particle explains it: every candidate keeps its prior
+        z[40] = [1000.0, 1010.0]  # every likelihood underflows
+    batched = run_population("pf", pop, model, commands, z, seed=4)
+    for i, params in enumerate(pop):
+        f = ParticleFilter(params, model, np.random.default_rng(4))
+        np.testing.assert_array_equal(batched[i], run_single(f, commands, z), err_msg=f"candidate {i}")
+        if case == "degenerate updates":
+            assert f.n_degenerate_updates == 1 and f.n_underflow_updates == 1
+
+
+def test_pf_seed_may_be_a_generator_which_is_not_advanced(data):
+    commands, z = data[0][:50], data[1][:50]
+    pop = pf_population("systematic", 0.5, n_particles=200)
+    rng = np.random.default_rng(np.random.SeedSequence(3, spawn_key=(7,)))
+    state = copy.deepcopy(rng.bit_generator.state)
+    batched = run_population("pf", pop, MODEL, commands, z, seed=rng)
+    assert rng.bit_generator.state == state
+    f = ParticleFilter(pop[2], MODEL, np.random.default_rng(np.random.SeedSequence(3, spawn_key=(7,))))
+    np.testing.assert_array_equal(batched[2], run_single(f, commands, z))
+    again = run_population("pf", pop, MODEL, commands, z, seed=rng)
+    np.testing.assert_array_equal(again, batched)
+    other = run_population("pf", pop, MODEL, commands, z, seed=4)
+    assert not np.array_equal(other, batched)
+
+
+def test_pf_process_noise_does_not_depend_on_resampling(data):
+    """Common random numbers: the process-noise stream advances the same whether a filter resamples or not,
+    so two tunings of one seed see the same noise at every step."""
+    commands, z = data[0][:30], data[1][:30]
+    base = default_params(MODEL.dt_s, n_particles=200)
+    always = ParticleFilter(base.replace(resample_threshold=1.0), MODEL, np.random.default_rng(1))
+    never = ParticleFilter(base.replace(resample_threshold=0.0), MODEL, np.random.default_rng(1))
+    run_single(always, commands, z)
+    run_single(never, commands, z)
+    assert always.n_resamples == 30 and never.n_resamples == 0
+    assert always.rng.bit_generator.state == never.rng.bit_generator.state
+
+
+def test_errors(data):
+    commands, z = data[0][:5], data[1][:5]
+    base = default_params(MODEL.dt_s, n_particles=100)
+    with pytest.raises(ValueError, match="n_particles"):
+        run_population("pf", [base, base.replace(n_particles=200)], MODEL, commands, z, seed=0)
+    with pytest.raises(ValueError, match="resampling"):
+        run_population("pf", [base, base.replace(resampling="residual")], MODEL, commands, z, seed=0)
+    with pytest.raises(ValueError, match="seed"):
+        run_population("pf", [base], MODEL, commands, z)
+    with pytest.raises(ValueError, match="unknown filter"):
+        run_population("kf", [base], MODEL, commands, z)
+    with pytest.raises(ValueError, match="empty"):
+        run_population("ekf", [], MODEL, commands, z)
+    with pytest.raises(ValueError, match="one length"):
+        run_population("ekf", [base], MODEL, commands, z[:4])
