@@ -22,9 +22,20 @@ def rmse(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 def normalised_squared(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:
     """``e^T C^-1 e`` per step: error ``(..., n)``, covariance ``(..., n, n)`` -> ``(...)`` (NEES or NIS)."""
-    error = np.asarray(error)
-    solved = np.linalg.solve(covariance, error[..., None])[..., 0]
-    return np.einsum("...i,...i->...", error, solved)
+    error, covariance = np.asarray(error), np.asarray(covariance)
+    try:
+        solved = np.linalg.solve(covariance, error[..., None])[..., 0]
+        return np.einsum("...i,...i->...", error, solved)
+    except np.linalg.LinAlgError:
+        # A collapsed particle cloud has a singular covariance: it claims no uncertainty, so its NEES is infinite.
+        flat_e, flat_c = error.reshape(-1, error.shape[-1]), covariance.reshape(-1, *covariance.shape[-2:])
+        out = np.empty(len(flat_e))
+        for i, (e, c) in enumerate(zip(flat_e, flat_c)):
+            try:
+                out[i] = e @ np.linalg.solve(c, e)
+            except np.linalg.LinAlgError:
+                out[i] = np.inf
+        return out.reshape(error.shape[:-1])
 
 
 def chi2_mean_bounds(dof: int, n_samples: int, *, confidence: float = 0.95) -> tuple[float, float]:

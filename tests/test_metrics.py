@@ -42,3 +42,9 @@ def test_chi2_mean_bounds_shrink_to_dof():
     assert lo == pytest.approx(1.2373, abs=1e-3) and hi == pytest.approx(14.449, abs=1e-2)
     lo, hi = chi2_mean_bounds(6, 10_000)
     assert 5.9 < lo < 6 < hi < 6.1
+
+
+def test_singular_covariance_gives_infinite_nees_not_an_error():
+    cov = np.stack([np.eye(2), np.zeros((2, 2))])
+    nees = normalised_squared(np.array([[1.0, 0.0], [0.1, 0.0]]), cov)
+    assert nees[0] == pytest.approx(1.0) and nees[1] == np.inf
