@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators import FilterParams
-from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors
+from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors, written_atomically
 from quadsim.config import (CONFIG_DIR, FILTER_NAMES, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.trial import default_filter_params, run_trial
@@ -220,12 +220,10 @@ class TrialStore:
         """Write one trial durably: temporary file, fsync, atomic rename."""
         self.trials_dir.mkdir(parents=True, exist_ok=True)
         path = self.path(row["trial_id"])
-        partial = path.with_name(f".{path.name}.partial")
-        with open(partial, "w") as f:
+        with written_atomically(path) as partial, open(partial, "w") as f:
             f.write(json.dumps(row, indent=1) + "\n")
             f.flush()
             os.fsync(f.fileno())
-        os.replace(partial, path)
         return path
 
     def load(self, trial_id: str) -> dict:
@@ -247,9 +245,8 @@ class TrialStore:
         frame = self.table(specs)
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / "trials.parquet"
-        partial = path.with_name(f".{path.name}.partial")
-        frame.to_parquet(partial, index=False)
-        os.replace(partial, path)
+        with written_atomically(path) as partial:
+            frame.to_parquet(partial, index=False)
         return path
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -24,6 +25,26 @@ class ArgumentParser(argparse.ArgumentParser):
 def fail(prog: str, message: str) -> "NoReturn":  # noqa: F821
     print(f"{prog}: error: {message}", file=sys.stderr)
     raise SystemExit(EXIT_USAGE)
+
+
+@contextmanager
+def written_atomically(path: Path, *, suffix: str = ""):
+    """Yield a hidden partial file beside ``path`` to write; on success it replaces ``path`` in one step, on
+    failure it is removed, so a reader never sees half a file and an earlier ``path`` survives a failed write.
+    ``suffix`` keeps an extension that a writer needs to see (``.png`` for matplotlib)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.partial{suffix}")
+    try:
+        yield partial
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    os.replace(partial, path)
+
+
+def write_text_atomically(path: Path, text: str) -> None:
+    with written_atomically(path) as partial:
+        partial.write_text(text)
 
 
 def check_writable(prog: str, path: Path) -> None:

@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from quadsim.cli import write_text_atomically
+
 FILTER_ORDER = ("ekf", "ukf", "pf")
 FILTER_COLOURS = {"ekf": "#1f77b4", "ukf": "#2ca02c", "pf": "#d62728"}
 CONFIDENCE = 0.95
@@ -460,9 +462,7 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign") -
               "so even a consistent filter falls outside it more often than 5% of the time. A mean NEES far above "
               "the band is an overconfident filter (covariance too small), far below an underconfident one.", ""]
     path = out_dir / "report.md"
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text("\n".join(lines))
-    partial.replace(path)
+    write_text_atomically(path, "\n".join(lines))
     return path
 
 

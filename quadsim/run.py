@@ -11,7 +11,6 @@ Examples::
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim import record
-from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors
+from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors, write_text_atomically
 from quadsim.config import CONFIG_DIR, FILTER_NAMES, load_filter_params, load_scenario
 from quadsim.metrics import normalised_squared
 from quadsim.trial import ExitStatus, TrialResult, default_filter_params, run_trial
@@ -104,13 +103,6 @@ def metrics_dict(result: TrialResult, duration_s: float) -> dict:
     return out
 
 
-def write_json_atomically(path: Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(partial, path)
-
-
 def table(result: TrialResult) -> str:
     m = result.measurement_rmse
     rows = [f"{'filter':6s} {'RMSE p_n':>9s} {'RMSE h':>8s} {'NEES':>9s} {'95% band':>13s} {'NIS':>7s} "
@@ -160,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
     out = write_recording(args.out, result)
     if args.metrics:
-        write_json_atomically(args.metrics, metrics_dict(result, duration_s))
+        write_text_atomically(args.metrics, json.dumps(metrics_dict(result, duration_s), indent=2) + "\n")
 
     truth = result.truth
     print(f"{config.name}: {truth.time_s[-1]:g} s simulated, {truth.n_steps} steps of "

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -32,7 +31,8 @@ import yaml
 
 from estimators import FilterParams
 from estimators.batched import run_population
-from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors
+from quadsim.cli import (ArgumentParser, check_writable, fail, progress_bar, reported_errors, write_text_atomically,
+                         written_atomically)
 from quadsim.config import (CONFIG_DIR, FILTER_NAMES, ScenarioConfig, load, load_filter_params, load_scenario,
                             require)
 from quadsim.metrics import cost_j1, cost_j2
@@ -213,13 +213,6 @@ def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
     return "".join(f"# {line}\n" for line in comment.splitlines()) + body
 
 
-def write_atomically(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.partial")
-    partial.write_text(text)
-    os.replace(partial, path)
-
-
 def trace_csv(trace: list[dict]) -> str:
     import io
 
@@ -248,10 +241,9 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    partial = path.with_name(f".{path.stem}.partial.png")
-    fig.savefig(partial, dpi=110)
+    with written_atomically(path, suffix=".png") as partial:
+        fig.savefig(partial, dpi=110)
     plt.close(fig)
-    os.replace(partial, path)
 
 
 # --- command -----------------------------------------------------------------------------------------------------
@@ -329,8 +321,8 @@ def main(argv=None) -> int:
     comment = (f"{args.filter.upper()} tuned by quadsim.tune: cost {args.cost.upper()} = {result.best_cost:.6g} on "
                f"{config.name}, seeds {seeds[0]}..{seeds[-1]}, {args.duration:g} s each\n"
                f"({len(result.trace)} generations of {tuning.population}; stopped: {result.stopped})")
-    write_atomically(out, params_yaml(args.filter, result.best, comment=comment))
-    write_atomically(out.with_suffix(".trace.csv"), trace_csv(result.trace))
+    write_text_atomically(out, params_yaml(args.filter, result.best, comment=comment))
+    write_text_atomically(out.with_suffix(".trace.csv"), trace_csv(result.trace))
     plot_trace(out.with_suffix(".trace.png"), result.trace,
                f"{args.filter.upper()} {args.cost.upper()} on {config.name}")
 
