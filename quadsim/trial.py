@@ -72,10 +72,9 @@ def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float |
     world = TruthWorld(config.vehicle, timing)
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
-    gust = config.wind.turbulence().generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
-    hook = None
-    if config.wind.model != "none" or config.wind.mean_wind_mps != 0.0:
-        w = config.wind
+    hook, w = None, config.wind
+    if w.model != "none" or w.mean_wind_mps != 0.0:  # calm air: no hook, MuJoCo steps a control step at a time
+        gust = w.turbulence().generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
         hook = WindForce(world, gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps),
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
@@ -94,10 +93,13 @@ def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float |
             states, commands, n = states[: k + 2], commands[: k + 1], k + 1
             break
     time_s = np.arange(n + 1) * timing.control_step_s
-    force = (hook.force_xz[: n * world.substeps].reshape(n, world.substeps, 2).mean(axis=1) if hook is not None
-             else np.zeros((n, 2)))
-    return TruthRecord(time_s=time_s, state=states, command=commands, status=status,
-                       gust=gust[:: world.substeps][: n + 1], wind_force=force)
+    if hook is not None:
+        force = hook.force_xz[: n * world.substeps].reshape(n, world.substeps, 2).mean(axis=1)
+        gust_at_steps = gust[:: world.substeps][: n + 1]
+    else:
+        force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
+    return TruthRecord(time_s=time_s, state=states, command=commands, status=status, gust=gust_at_steps,
+                       wind_force=force)
 
 
 # --- estimation ------------------------------------------------------------------------------------------------
