@@ -308,10 +308,6 @@ def transition_matrix(x: np.ndarray, dt_s: float, params: QuadrotorParams) -> np
     return Phi
 
 
-def measure(x: np.ndarray) -> np.ndarray:
-    """Noise-free measurement ``h(x) = [p_n, h]``, shape ``(..., 2)``."""
-    return np.asarray(x)[..., :N_Z]
-
 
 @dataclass(frozen=True)
 class QuadrotorModel:

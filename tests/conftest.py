@@ -2,7 +2,7 @@ import dataclasses
 
 import pytest
 
-from quadsim.config import CONFIG_DIR, ScenarioConfig, TimingConfig, load_scenario
+from quadsim.config import CONFIG_DIR, ScenarioConfig, load_scenario
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from estimators import model
-from quadsim.config import InitialState, ScenarioConfig
+from quadsim.config import InitialState
 from quadsim.sim import TruthWorld, compute_substeps
 from quadsim.trial import model_params, simulate_truth
 from tests.conftest import with_timing

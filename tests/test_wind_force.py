@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from estimators import model
-from quadsim.config import CONFIG_DIR, InitialState, WindConfig, load_scenario
+from quadsim.config import CONFIG_DIR, InitialState, load_scenario
 from quadsim.sim import TruthWorld, WindForce
 from quadsim.trial import model_params, simulate_truth
 from quadsim.wind import drag_force, drag_xz, gust_to_world_wind
@@ -14,8 +14,7 @@ from quadsim.wind import drag_force, drag_xz, gust_to_world_wind
 
 def test_zero_air_relative_velocity_gives_zero_force():
     assert drag_xz(3.0, -2.0, 3.0, -2.0, 1.225, 0.05, 0.1) == (0.0, 0.0)
-    np.testing.assert_array_equal(drag_force(np.array([[1.0, 2.0]]), 1.225, [0.05, 0.1] ) * 0,
-                                  np.zeros((1, 2)))
+    np.testing.assert_array_equal(drag_force(np.zeros((3, 2)), 1.225, [0.05, 0.1]), np.zeros((3, 2)))
 
 
 def test_drag_opposes_air_relative_velocity_with_quadratic_magnitude():
