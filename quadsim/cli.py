@@ -1,9 +1,14 @@
-"""What the commands share: one-line errors with exit status 2, and a progress bar."""
+"""What the commands share: one-line errors (exit status 2), signals (130, 143), output checks, a progress bar.
+
+Exit statuses of every command: 0 done, 2 bad input (one line naming it, before any work), 3 the run itself failed
+(unstable or non-finite physics; the files are still written), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from contextlib import contextmanager
 from pathlib import Path
@@ -13,6 +18,11 @@ from tqdm import tqdm
 from quadsim.config import ConfigError
 
 EXIT_USAGE = 2
+EXIT_FAILED_RUN = 3
+EXIT_INTERRUPTED = 128 + signal.SIGINT  # 130
+EXIT_TERMINATED = 128 + signal.SIGTERM  # 143
+#: Where the shipped scenarios and presets live: no command ever writes there.
+PACKAGE_CONFIGS = (Path(__file__).resolve().parents[1] / "configs")
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -56,6 +66,59 @@ def check_writable(prog: str, path: Path) -> None:
         probe.unlink()
     except OSError as err:
         fail(prog, f"cannot write {path}: {err.strerror or err}")
+
+
+def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]]) -> None:
+    """Refuse, before any work, outputs that would destroy something: ``outputs[option] = (path, suffix)``.
+
+    Each path must end in its suffix (``""`` for a directory), must not be an existing directory (for a file) or
+    file (for a directory), must not lie inside the package's shipped ``configs/``, and no two options may name
+    the same path. Overwriting an earlier output of the same kind is allowed (it is replaced in one step).
+    """
+    seen: dict[Path, str] = {}
+    for option, (path, suffix) in outputs.items():
+        if path is None:
+            continue
+        if suffix and path.suffix != suffix:
+            fail(prog, f"{option} must end in {suffix}, got {path}")
+        if suffix and path.is_dir():
+            fail(prog, f"{option} {path} is a directory; give a file name ending in {suffix}")
+        if not suffix and path.exists() and not path.is_dir():
+            fail(prog, f"{option} {path} is a file; give a directory")
+        resolved = path.resolve()
+        if resolved == PACKAGE_CONFIGS or PACKAGE_CONFIGS in resolved.parents:
+            fail(prog, f"{option} {path} is inside the shipped configs/ folder; write outputs elsewhere "
+                       "(e.g. runs/)")
+        if resolved in seen:
+            fail(prog, f"{option} and {seen[resolved]} both name {path}; give each output its own file")
+        seen[resolved] = option
+        check_writable(prog, path / ".probe-dir" if not suffix else path)
+
+
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread like KeyboardInterrupt, so that every ``finally`` and every
+    ``written_atomically`` cleans up before the process exits."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+@contextmanager
+def handled_signals(prog: str):
+    """Ctrl-C and SIGTERM as one line and exit status 130 / 143 (no traceback); partial files are removed by
+    the writers' own cleanup on the way out, earlier outputs are left as they were."""
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    except KeyboardInterrupt:
+        print(f"\n{prog}: interrupted; nothing half-written was kept", file=sys.stderr)
+        raise SystemExit(EXIT_INTERRUPTED) from None
+    except Terminated:
+        print(f"\n{prog}: terminated; nothing half-written was kept", file=sys.stderr)
+        raise SystemExit(EXIT_TERMINATED) from None
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 @contextmanager
