@@ -6,6 +6,8 @@ whole GA population.
 
 from __future__ import annotations
 
+import enum
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,9 +67,91 @@ def cost_j2(est_pos: np.ndarray, meas_pos: np.ndarray, *, b1: float = J2_WEIGHTS
             + a1 * roughness[..., 0] + a2 * roughness[..., 1])
 
 
+class FilterStatus(enum.Enum):
+    """How a filter did against the truth: ``ok``; ``lost`` (its position error stayed above
+    ``LOST_ERROR_SIGMAS`` position-measurement standard deviations for ``LOST_AFTER_S`` in a row, or its
+    covariance stopped being finite and positive definite, or it raised); ``collapsed`` (a particle cloud whose
+    covariance lost rank: it claims a certainty it cannot have)."""
+
+    OK = "ok"
+    LOST = "lost"
+    COLLAPSED = "collapsed"
+
+
+#: A filter whose position error stays this many measurement standard deviations away (1 m for the paper's
+#: 0.1 m sensor) for ``LOST_AFTER_S`` in a row does far worse than the raw sensor: it has lost the vehicle.
+LOST_ERROR_SIGMAS = 10.0
+LOST_AFTER_S = 1.0
+#: A correlation matrix (the covariance in units of its own standard deviations, so that metres and radians
+#: compare) whose smallest eigenvalue is below this has lost rank: rounding of a 6 x 6 matrix is ~1e-15.
+RANK_RTOL = 1e-12
+
+
+def filter_status(error: np.ndarray, covariance: np.ndarray, *, position_std_m: float, dt_s: float,
+                  ess: np.ndarray | None = None) -> tuple[FilterStatus, str, float | None]:
+    """(status, one-line detail, time of the event in s or None) of one filter's run.
+
+    error : (n, k) estimate minus truth, position first; covariance : (n, k, k); steps ``dt_s`` apart, the
+    first at ``dt_s``. ``ess`` (n,) is a particle filter's effective sample size per update (None for other
+    filters): a weighted cloud of fewer than k + 1 effective particles spans fewer than k dimensions, so its
+    covariance has lost rank even when rounding hides it.
+    """
+    n, k = covariance.shape[0], covariance.shape[-1]
+    at = lambda i: (int(i) + 1) * dt_s  # noqa: E731  (time of step i)
+    finite = np.isfinite(covariance).all(axis=(1, 2)) & np.isfinite(error).all(axis=1)
+    eig = np.full((n, k), np.nan)
+    corr_eig = np.full((n, k), np.nan)
+    eig[finite] = np.linalg.eigvalsh(covariance[finite])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        std = np.sqrt(np.diagonal(covariance, axis1=1, axis2=2))
+        ok = finite & (std > 0).all(axis=1)
+        corr_eig[ok] = np.linalg.eigvalsh(covariance[ok] / (std[ok, :, None] * std[ok, None, :]))
+    not_pd = ~finite | ((ess is None) & ~(eig[:, 0] > 0.0))
+    if not_pd.any():
+        i = np.argmax(not_pd)
+        what = "not finite" if not finite[i] else "not positive definite"
+        return FilterStatus.LOST, f"its covariance is {what} from t = {at(i):.2f} s", at(i)
+    far = np.hypot(error[:, 0], error[:, 1]) > LOST_ERROR_SIGMAS * position_std_m
+    run = _longest_run_start(far, max(1, math.ceil(LOST_AFTER_S / dt_s - 1e-9)))
+    if run is not None:
+        return (FilterStatus.LOST, f"its position error stayed above {LOST_ERROR_SIGMAS * position_std_m:g} m "
+                f"({LOST_ERROR_SIGMAS:g} sensor sigma) for {LOST_AFTER_S:g} s from t = {at(run):.2f} s", at(run))
+    if ess is not None:
+        lost_rank = ~(corr_eig[:, 0] > RANK_RTOL) | (ess < k + 1)
+        if lost_rank.any():
+            i = np.argmax(lost_rank)
+            return (FilterStatus.COLLAPSED, f"its particle cloud lost rank (fewer than {k + 1} effective particles "
+                    f"or a singular covariance) at {int(lost_rank.sum())} of {n} steps, first at t = {at(i):.2f} s",
+                    at(i))
+    return FilterStatus.OK, "", None
+
+
+def _longest_run_start(flags: np.ndarray, length: int) -> int | None:
+    """Index where the first run of ``length`` consecutive True values starts, or None."""
+    if len(flags) < length:
+        return None
+    counts = np.convolve(flags.astype(np.int64), np.ones(length, dtype=np.int64), mode="valid")
+    hits = np.flatnonzero(counts == length)
+    return int(hits[0]) if hits.size else None
+
+
+def finite_or_none(value):
+    """``value`` with every non-finite float replaced by None, recursively: strict JSON has no NaN or Infinity
+    (the statuses say why a number is missing)."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite_or_none(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
 @dataclass(frozen=True)
 class FilterScore:
-    """Everything the run table and the metrics file (SPEC §8) report for one filter."""
+    """Everything the run table and the metrics file report for one filter."""
 
     rmse: np.ndarray  # (6,)
     rmse_position: float  # sqrt(mean over steps of |p - p_true|^2), m
@@ -98,6 +182,42 @@ def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, 
         nis_bounds=chi2_mean_bounds(measurement.shape[1], n),
         cost_j1=float(cost_j1(estimate[:, :2], truth[:, :2])),
         cost_j2=float(cost_j2(estimate[:, :2], measurement)),
-        step_time_us_median=float(np.median(step_time_s) * 1e6),
-        step_time_us_p95=float(np.percentile(step_time_s, 95) * 1e6),
+        step_time_us_median=_timed(np.median, step_time_s),
+        step_time_us_p95=_timed(lambda t: np.percentile(t, 95), step_time_s),
     )
+
+
+def _timed(statistic, step_time_s: np.ndarray) -> float:
+    """``statistic`` of the finite step times in microseconds (NaN when a filter broke down at its first step)."""
+    t = step_time_s[np.isfinite(step_time_s)]
+    return float(statistic(t) * 1e6) if t.size else math.nan
+
+
+def metrics_dict(result, duration_s: float) -> dict:
+    """The metrics file of one trial (``quadsim.trial.TrialResult``), with every non-finite number as None (strict
+    JSON). The one schema of a trial's results: ``python -m quadsim.run --metrics`` writes it and the campaign's
+    rows flatten it. Fields: see docs/reference.md."""
+    from estimators.model import STATE_NAMES
+
+    truth = result.truth
+    m_rmse = result.measurement_rmse
+    out = {"config": result.config.source, "scenario": result.config.name, "seed": result.seed,
+           "duration_s": duration_s, "status": truth.status.value, "status_detail": truth.status_detail,
+           "simulated_s": float(truth.time_s[-1]),
+           "crash_time_s": truth.event_time_s if truth.status.value == "crashed" else None,
+           "measurement_rmse": {"p_n": float(m_rmse[0]), "h": float(m_rmse[1])}, "filters": {}}
+    for name, s in result.scores.items():
+        record = result.filters[name]
+        status, detail, _ = result.statuses[name]
+        out["filters"][name] = {
+            "status": status.value, "status_detail": detail,
+            "rmse": {state: float(v) for state, v in zip(STATE_NAMES, s.rmse)},
+            "rmse_position": s.rmse_position,
+            "nees_mean": s.nees_mean, "nees_bounds_95": list(s.nees_bounds),
+            "nis_mean": s.nis_mean, "nis_bounds_95": list(s.nis_bounds),
+            "cost_j1": s.cost_j1, "cost_j2": s.cost_j2,
+            "step_time_us": {"median": s.step_time_us_median, "p95": s.step_time_us_p95},
+            "degenerate_updates": record.n_degenerate_updates,
+            "underflow_updates": record.n_underflow_updates,
+        }
+    return finite_or_none(out)

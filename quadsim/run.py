@@ -11,6 +11,7 @@ Examples::
 from __future__ import annotations
 
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -18,10 +19,11 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim import record
-from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors, write_text_atomically
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
+                         reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, FILTER_NAMES, load_filter_params, load_scenario
-from quadsim.metrics import normalised_squared
-from quadsim.trial import ExitStatus, TrialResult, default_filter_params, run_trial
+from quadsim.metrics import FilterStatus, metrics_dict, normalised_squared
+from quadsim.trial import TrialResult, check_memory, default_filter_params, run_trial
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -45,13 +47,11 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default: 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
-                   help="also write the metrics as JSON (SPEC section 8)")
+                   help="also write the metrics as strict JSON (fields: docs/reference.md)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    if args.duration is not None and not args.duration > 0:
-        p.error(f"--duration must be positive, got {args.duration}")
-    if args.out.suffix != ".rrd":
-        p.error(f"--out must end in .rrd, got {args.out}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
     if args.seed < 0:
         p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.params is not None and args.filter == "none":
@@ -83,36 +83,17 @@ def write_recording(path: Path, result: TrialResult) -> Path:
         raise
 
 
-def metrics_dict(result: TrialResult, duration_s: float) -> dict:
-    """The metrics file, SPEC section 8."""
-    m_rmse = result.measurement_rmse
-    out = {"config": result.config.source, "scenario": result.config.name, "seed": result.seed,
-           "duration_s": duration_s, "status": result.truth.status.value,
-           "measurement_rmse": {"p_n": float(m_rmse[0]), "h": float(m_rmse[1])}, "filters": {}}
-    for name, s in result.scores.items():
-        out["filters"][name] = {
-            "rmse": {state: float(v) for state, v in zip(STATE_NAMES, s.rmse)},
-            "rmse_position": s.rmse_position,
-            "nees_mean": s.nees_mean, "nees_bounds_95": list(s.nees_bounds),
-            "nis_mean": s.nis_mean, "nis_bounds_95": list(s.nis_bounds),
-            "cost_j1": s.cost_j1, "cost_j2": s.cost_j2,
-            "step_time_us": {"median": s.step_time_us_median, "p95": s.step_time_us_p95},
-            "degenerate_updates": result.filters[name].n_degenerate_updates,
-            "underflow_updates": result.filters[name].n_underflow_updates,
-        }
-    return out
-
-
 def table(result: TrialResult) -> str:
     m = result.measurement_rmse
-    rows = [f"{'filter':6s} {'RMSE p_n':>9s} {'RMSE h':>8s} {'NEES':>9s} {'95% band':>13s} {'NIS':>7s} "
-            f"{'95% band':>11s} {'J1':>10s} {'J2':>9s} {'us/step':>8s}",
-            f"{'meas.':6s} {m[0]:9.4f} {m[1]:8.4f}"]
+    width = max([6, *map(len, result.scores)])
+    rows = [f"{'filter':{width}s} {'RMSE p_n':>9s} {'RMSE h':>8s} {'NEES':>9s} {'95% band':>13s} {'NIS':>7s} "
+            f"{'95% band':>11s} {'J1':>10s} {'J2':>9s} {'us/step':>8s} status",
+            f"{'meas.':{width}s} {m[0]:9.4f} {m[1]:8.4f}"]
     for name, s in result.scores.items():
-        rows.append(f"{name:6s} {s.rmse[0]:9.4f} {s.rmse[1]:8.4f} {s.nees_mean:9.3g} "
+        rows.append(f"{name:{width}s} {s.rmse[0]:9.4f} {s.rmse[1]:8.4f} {s.nees_mean:9.3g} "
                     f"{s.nees_bounds[0]:6.2f}-{s.nees_bounds[1]:<6.2f} {s.nis_mean:7.3g} "
                     f"{s.nis_bounds[0]:5.2f}-{s.nis_bounds[1]:<5.2f} {s.cost_j1:10.4g} {s.cost_j2:9.4g} "
-                    f"{s.step_time_us_median:8.1f}")
+                    f"{s.step_time_us_median:8.1f} {result.statuses[name][0].value}")
         record = result.filters[name]
         if record.n_degenerate_updates or record.n_underflow_updates:
             rows.append(f"       {name}: {record.n_degenerate_updates} updates in which no particle explained the "
@@ -123,6 +104,11 @@ def table(result: TrialResult) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    with handled_signals(PROG):
+        return _main(args)
+
+
+def _main(args) -> int:
     names = filter_names(args.filter)
     with reported_errors(PROG):
         config = load_scenario(args.config)
@@ -136,23 +122,26 @@ def main(argv: list[str] | None = None) -> int:
     n_steps = config.timing.n_control_steps(duration_s)
     if n_steps < 1:
         fail(PROG, f"--duration {duration_s:g} s is shorter than one control step ({config.timing.control_step_s:g} s)")
-    for path in (args.out, args.metrics):
-        if path is not None:
-            check_writable(PROG, path)
-    work = n_steps * (1 + len(names))
-    show = not args.no_progress and work > 6000
-    with progress_bar(work, f"{config.name}", enabled=show) as bar:
-        done = {}
+    check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")})
+    with reported_errors(PROG):
+        check_memory(config, n_steps, params, duration_option="--duration" if args.duration else "timing.duration_s",
+                     params_source=str(args.params) if args.params else None)
+    show = not args.no_progress and n_steps * (1 + len(names)) > 6000
+    with progress_bar(n_steps, f"{config.name}: truth", enabled=show) as bar:
+        current = ["truth"]
 
-        def progress(stage, k, n):
-            done[stage] = k
-            bar.set_description(f"{config.name}: {stage}")
-            bar.update(sum(done.values()) - bar.n)
+        def progress(stage, k, n):  # each stage (truth, then each filter) counts the run's n control steps
+            if stage != current[0]:
+                current[0] = stage
+                bar.reset(total=n)
+                bar.set_description(f"{config.name}: {stage}")
+            bar.update(k - bar.n)
 
         result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
     out = write_recording(args.out, result)
     if args.metrics:
-        write_text_atomically(args.metrics, json.dumps(metrics_dict(result, duration_s), indent=2) + "\n")
+        metrics = metrics_dict(result, duration_s)
+        write_text_atomically(args.metrics, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
 
     truth = result.truth
     print(f"{config.name}: {truth.time_s[-1]:g} s simulated, {truth.n_steps} steps of "
@@ -166,7 +155,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"recording: {out}  (open with: rerun {out})")
     if args.metrics:
         print(f"metrics: {args.metrics}")
-    return 0 if truth.status is ExitStatus.COMPLETE else 1
+    if truth.status.value != "complete":
+        print(f"{PROG}: {'error' if truth.status.failed else 'warning'}: truth {truth.status.value}: "
+              f"{truth.status_detail}", file=sys.stderr)
+    for name, (status, detail, _) in result.statuses.items():
+        if status is not FilterStatus.OK:
+            print(f"{PROG}: warning: {name} {status.value}: {detail}", file=sys.stderr)
+    return EXIT_FAILED_RUN if truth.status.failed else 0
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ physics step (that is how wind enters).
 
 from __future__ import annotations
 
+import collections
 import math
 from pathlib import Path
 from typing import Protocol
@@ -22,6 +23,11 @@ from quadsim.config import MODEL_PATH, TimingConfig, VehicleConfig
 
 BODY = "quadrotor"
 ROTORS = ("front_rotor", "rear_rotor")
+
+#: MuJoCo's own warning texts, newest last. MuJoCo would print them to the terminal; here they become the truth
+#: status of the run ("unstable", from the warning counters) and its detail, in one line.
+MUJOCO_MESSAGES: collections.deque[str] = collections.deque(maxlen=8)
+mujoco.set_mju_user_warning(MUJOCO_MESSAGES.append)
 
 
 class PhysicsHook(Protocol):
@@ -77,6 +83,13 @@ class TruthWorld:
     @property
     def time_s(self) -> float:
         return float(self.data.time)
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo's warning counters that are non-zero, e.g. ``{"BADQACC": 3}``. MuJoCo counts every physics
+        step's warning (a bad acceleration makes it reset the state and carry on), so a non-empty result after a
+        control step means some physics step of it went wrong, however many there were."""
+        counts = self.data.warning.number
+        return {mujoco.mjtWarning(i).name.removeprefix("mjWARN_"): int(c) for i, c in enumerate(counts) if c}
 
     def reset(self, state: np.ndarray) -> None:
         """Put the vehicle at ``state = [p_n, h, u, w, theta, q]`` at rest in time, with no applied wrench."""

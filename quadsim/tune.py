@@ -31,8 +31,8 @@ import yaml
 
 from estimators import FilterParams
 from estimators.batched import run_population
-from quadsim.cli import (ArgumentParser, check_writable, fail, progress_bar, reported_errors, write_text_atomically,
-                         written_atomically)
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
+                         reported_errors, write_text_atomically, written_atomically)
 from quadsim.config import (CONFIG_DIR, FILTER_NAMES, ScenarioConfig, load, load_filter_params, load_scenario,
                             require)
 from quadsim.metrics import cost_j1, cost_j2
@@ -275,8 +275,8 @@ def parse_args(argv):
         value = getattr(args, name)
         if value is not None and value < 1:
             p.error(f"--{name} must be at least 1, got {value}")
-    if not args.duration > 0:
-        p.error(f"--duration must be positive, got {args.duration}")
+    if not (args.duration > 0 and np.isfinite(args.duration)):
+        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
     if args.seed < 0:
         p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.out is not None and args.out.suffix not in (".yaml", ".yml"):
@@ -286,6 +286,11 @@ def parse_args(argv):
 
 def main(argv=None) -> int:
     args = parse_args(argv)
+    with handled_signals(PROG):
+        return _main(args)
+
+
+def _main(args) -> int:
     with reported_errors(PROG):
         config = load_scenario(args.config)
         tuning = load(TuningConfig, args.tuning) if args.tuning else TuningConfig()
@@ -301,7 +306,8 @@ def main(argv=None) -> int:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
     out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
-    check_writable(PROG, out)
+    check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (out.with_suffix(".trace.csv"), ".csv"),
+                         "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
     if config.timing.n_control_steps(args.duration) < 1:
         fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
 
@@ -311,6 +317,15 @@ def main(argv=None) -> int:
           f"{args.duration:g} s each; population {tuning.population}, at most {tuning.generations} generations",
           file=sys.stderr)
     data = TuningData.make(config, seeds, args.duration)
+    for trial in data.trials:
+        truth = trial.truth
+        if truth.status.failed:
+            print(f"{PROG}: error: the truth of seed {trial.seed} is {truth.status.value}: {truth.status_detail}",
+                  file=sys.stderr)
+            return EXIT_FAILED_RUN
+        if truth.status.value != "complete":
+            print(f"{PROG}: note: the truth of seed {trial.seed} {truth.status.value} ({truth.status_detail}); "
+                  f"its cost covers the {truth.time_s[-1]:g} s before", file=sys.stderr)
     with progress_bar(tuning.generations, "GA", enabled=not args.no_progress, unit="gen") as bar:
         def report(row, evals_per_s):
             bar.update(1)

@@ -1,0 +1,85 @@
+"""Outputs are safe: suffixes checked, no two outputs on one file, nothing written into the shipped configs/,
+sizes refused before any work, and Ctrl-C / SIGTERM leave one line, exit 130 / 143 and no partial file."""
+
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from quadsim.cli import PACKAGE_CONFIGS
+
+
+def run_cli(*args, module="quadsim.run"):
+    return subprocess.run([sys.executable, "-m", module, *args, "--no-progress"], capture_output=True, text=True,
+                          timeout=300)
+
+
+def one_line_error(result, *fragments):
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--out", "{tmp}/x.rrd", "--metrics", "{tmp}/x.rrd"], ["--metrics", ".json"]),
+    (["--out", "{tmp}/x.rrd", "--metrics", "{tmp}/x.txt"], ["--metrics", ".json"]),
+    (["--out", "{tmp}/x.json"], ["--out", ".rrd"]),
+    (["--out", "{tmp}/dir.rrd"], ["--out", "is a directory"]),
+    (["--out", "{tmp}/x.rrd", "--metrics", "{tmp}/dir.json"], ["--metrics", "is a directory"]),
+    (["--out", "{configs}/x.rrd"], ["--out", "configs"]),
+    (["--out", "{tmp}/x.rrd", "--metrics", "{configs}/filters/paper_pf.json"], ["--metrics", "configs"]),
+    (["--duration", "inf"], ["--duration", "inf"]),
+    (["--duration", "nan"], ["--duration", "nan"]),
+    (["--duration", "1e12", "--out", "{tmp}/x.rrd"], ["--duration", "memory"]),
+])
+def test_outputs_and_sizes_are_checked_before_any_work(tmp_path, args, fragments):
+    (tmp_path / "dir.rrd").mkdir()
+    (tmp_path / "dir.json").mkdir()
+    args = [a.format(tmp=tmp_path, configs=PACKAGE_CONFIGS) for a in args]
+    one_line_error(run_cli("--filter", "ekf", *args), *fragments)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dir.json", "dir.rrd"]  # nothing written, no .partial
+
+
+def test_two_outputs_on_one_file_are_refused(tmp_path):
+    from quadsim.cli import check_outputs
+
+    with pytest.raises(SystemExit) as exit_info:
+        check_outputs("prog", {"--a": (tmp_path / "x.json", ".json"), "--b": (tmp_path / "x.json", ".json")})
+    assert exit_info.value.code == 2
+
+
+def test_too_many_particles_names_the_key_and_the_file(tmp_path):
+    params = tmp_path / "big.yaml"
+    params.write_text("n_particles: 1000000000\n")
+    one_line_error(run_cli("--filter", "pf", "--params", str(params), "--out", str(tmp_path / "x.rrd")),
+                   "n_particles", str(params), "memory")
+
+
+def test_a_rerun_over_an_earlier_output_replaces_it(tmp_path):
+    out = tmp_path / "r.rrd"
+    for _ in range(2):
+        result = run_cli("--filter", "ekf", "--duration", "0.5", "--out", str(out))
+        assert result.returncode == 0, result.stderr
+    assert out.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["r.rrd"]
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_path, sig, code):
+    out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
+    out.write_bytes(b"earlier recording")
+    metrics.write_text("{}\n")
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--filter", "ukf", "--duration", "600",
+                             "--out", str(out), "--metrics", str(metrics), "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # past the imports and into the trial
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == code, stderr
+    assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1
+    assert out.read_bytes() == b"earlier recording" and metrics.read_text() == "{}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "r.rrd"]  # no hidden .partial left

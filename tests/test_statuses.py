@@ -1,0 +1,166 @@
+"""Every failure is a status: the truth's (complete, crashed, unstable, nonfinite) and each filter's (ok, lost,
+collapsed), in the table, the metrics file (strict JSON) and the exit status."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from quadsim import run as run_command
+from quadsim import trial
+from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
+from quadsim.trial import ExitStatus, simulate_truth
+
+
+def strict_json(text: str):
+    """json.loads that refuses NaN and Infinity, as strict parsers (JavaScript, Go, jq) do."""
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+    return json.loads(text, parse_constant=refuse)
+
+
+def run_cli(*args, timeout=300):
+    return subprocess.run([sys.executable, "-m", "quadsim.run", *args, "--no-progress"], capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def test_a_vehicle_that_cannot_hover_crashes_at_the_free_fall_time(tmp_path):
+    # Calm air, 2 N per rotor against m g = 14.7 N: h(t) = 10 - (g - 4/m) t^2 / 2, touchdown at sqrt(20 / a).
+    config = load_scenario(CONFIG_DIR / "paper_hover.yaml")
+    weak = dataclasses.replace(config, vehicle=dataclasses.replace(config.vehicle, max_rotor_thrust_n=2.0))
+    truth = simulate_truth(weak, seed=0, duration_s=10.0)
+    a = weak.vehicle.gravity_mps2 - 4.0 / weak.vehicle.mass_kg
+    assert truth.status is ExitStatus.CRASHED
+    assert truth.event_time_s == pytest.approx(np.sqrt(2 * 10.0 / a), abs=2e-4)  # linear interpolation in a 10 ms step
+    assert truth.state[-1, 1] <= 0.0 < truth.state[-2, 1]  # the run stops at the first step below ground
+    assert "ground" in truth.status_detail
+
+
+def test_the_paper_scenario_crashes_and_the_run_says_so(tmp_path):
+    # seed 0 of the quick-start run drifts down through h = 0 at about 34 s: a result, exit 0, one warning line
+    result = run_cli("--filter", "ekf", "--seed", "0", "--out", str(tmp_path / "r.rrd"),
+                     "--metrics", str(tmp_path / "m.json"))
+    assert result.returncode == 0, result.stderr
+    data = strict_json((tmp_path / "m.json").read_text())
+    assert data["status"] == "crashed" and 30.0 < data["crash_time_s"] < 40.0
+    assert data["simulated_s"] < 40.0
+    warnings = [line for line in result.stderr.splitlines() if "warning" in line]
+    assert len(warnings) == 1 and "crashed" in warnings[0]
+    assert result.stdout.splitlines()[0].endswith("crashed")
+
+
+class _HugeForce:
+    """A wind hook gone wrong: a force MuJoCo cannot integrate."""
+
+    def __init__(self, world, *args, **kwargs):
+        self.body = world.body_id
+        self.force_xz = np.zeros((len(args[0]) if args else 1, 2))
+
+    def __call__(self, data, step):
+        data.xfrc_applied[self.body, 0] = 1e300
+
+
+def test_unstable_physics_is_a_failed_run_with_files_written(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr(trial, "WindForce", _HugeForce)
+    out, metrics = tmp_path / "u.rrd", tmp_path / "u.json"
+    code = run_command.main(["--filter", "ekf", "--duration", "2", "--out", str(out), "--metrics", str(metrics),
+                             "--no-progress"])
+    assert code == 3
+    data = strict_json(metrics.read_text())
+    assert data["status"] == "unstable" and "BADQACC" in data["status_detail"]
+    assert data["simulated_s"] == pytest.approx(0.01)  # it stops at the first control step
+    assert out.exists()
+    err = capsys.readouterr().err
+    assert [line for line in err.splitlines() if "error" in line] == [
+        line for line in err.splitlines() if "unstable" in line]
+    assert "WARNING: Nan" not in err  # MuJoCo's own message is captured, not printed
+
+
+def test_a_non_finite_truth_state_is_its_own_status():
+    status, time_s, detail = trial._truth_check(
+        type("W", (), {"warnings": lambda self: {}})(), np.ones(6), np.array([0, 1, np.nan, 0, 0, 0]), 1.0, 0.01)
+    assert status is ExitStatus.NONFINITE and time_s == pytest.approx(1.01) and "not finite" in detail
+    assert status.failed and not ExitStatus.CRASHED.failed
+
+
+# --- filter statuses -------------------------------------------------------------------------------------------
+
+DT = 0.01
+
+
+def _run(n=1000, error_m=0.0, k_bad=None, bad_len=0):
+    error = np.zeros((n, 6))
+    if k_bad is not None:
+        error[k_bad:k_bad + bad_len, 0] = error_m
+    P = np.broadcast_to(np.diag([1e-2, 1e-2, 1e-2, 1e-2, 1e-4, 1e-4]), (n, 6, 6)).copy()
+    return error, P
+
+
+def test_a_position_error_beyond_the_threshold_for_long_enough_is_lost():
+    threshold = LOST_ERROR_SIGMAS * 0.1
+    n_long = int(round(LOST_AFTER_S / DT))
+    error, P = _run(error_m=1.01 * threshold, k_bad=300, bad_len=n_long)
+    status, detail, t = filter_status(error, P, position_std_m=0.1, dt_s=DT)
+    assert status is FilterStatus.LOST and t == pytest.approx(3.01) and "position error" in detail
+    error, P = _run(error_m=1.01 * threshold, k_bad=300, bad_len=n_long - 1)  # one step short: not lost
+    assert filter_status(error, P, position_std_m=0.1, dt_s=DT)[0] is FilterStatus.OK
+    error, P = _run(error_m=0.99 * threshold, k_bad=300, bad_len=500)  # below the threshold: not lost
+    assert filter_status(error, P, position_std_m=0.1, dt_s=DT)[0] is FilterStatus.OK
+
+
+@pytest.mark.parametrize("spoil", ["nan", "indefinite"])
+def test_a_covariance_that_is_not_finite_and_positive_definite_is_lost(spoil):
+    error, P = _run()
+    P[500] = np.nan if spoil == "nan" else np.diag([1e-2, 1e-2, -1e-3, 1e-2, 1e-4, 1e-4])
+    status, detail, t = filter_status(error, P, position_std_m=0.1, dt_s=DT)
+    assert status is FilterStatus.LOST and t == pytest.approx(5.01)
+    assert ("not finite" if spoil == "nan" else "not positive definite") in detail
+
+
+def test_a_particle_cloud_that_lost_rank_is_collapsed():
+    error, P = _run()
+    ess = np.full(len(P), 3000.0)
+    assert filter_status(error, P, position_std_m=0.1, dt_s=DT, ess=ess)[0] is FilterStatus.OK
+    ess[200] = 6.5  # fewer than n + 1 = 7 effective particles cannot span 6 dimensions
+    status, _, t = filter_status(error, P, position_std_m=0.1, dt_s=DT, ess=ess)
+    assert status is FilterStatus.COLLAPSED and t == pytest.approx(2.01)
+    ess[200] = 3000.0
+    P[700] = 0.0  # every particle identical
+    assert filter_status(error, P, position_std_m=0.1, dt_s=DT, ess=ess)[0] is FilterStatus.COLLAPSED
+    v = np.array([1.0, 2.0, 0.0, 0.0, 0.0, 0.0])
+    P[700] = np.outer(v, v) + np.diag([0, 0, 1e-2, 1e-2, 1e-4, 1e-4])  # p_n and h perfectly correlated: rank 5
+    assert filter_status(error, P, position_std_m=0.1, dt_s=DT, ess=ess)[0] is FilterStatus.COLLAPSED
+
+
+def test_a_one_particle_filter_collapses_and_the_metrics_file_stays_strict_json(tmp_path):
+    params = tmp_path / "one.yaml"
+    params.write_text("n_particles: 1\n")
+    result = run_cli("--filter", "pf", "--params", str(params), "--duration", "1", "--out", str(tmp_path / "r.rrd"),
+                     "--metrics", str(tmp_path / "m.json"))
+    assert result.returncode == 0, result.stderr
+    assert "RuntimeWarning" not in result.stderr
+    data = strict_json((tmp_path / "m.json").read_text())
+    pf = data["filters"]["pf"]
+    assert pf["status"] == "collapsed" and pf["nees_mean"] is None  # a zero covariance has no finite NEES
+    assert pf["rmse_position"] is not None and pf["rmse_position"] > 0
+    row = next(line for line in result.stdout.splitlines() if line.startswith("pf "))
+    assert row.split()[-1] == "collapsed"
+
+
+def test_the_paper_pf_preset_is_reported_lost(tmp_path):
+    result = run_cli("--filter", "pf", "--params", str(CONFIG_DIR / "filters" / "paper_pf.yaml"), "--duration", "20",
+                     "--seed", "5", "--out", str(tmp_path / "r.rrd"), "--metrics", str(tmp_path / "m.json"))
+    assert result.returncode == 0, result.stderr
+    data = strict_json((tmp_path / "m.json").read_text())
+    assert data["status"] == "complete" and data["filters"]["pf"]["status"] == "lost"
+    assert any("pf lost" in line for line in result.stderr.splitlines())
+
+
+def test_finite_or_none_replaces_every_non_finite_number():
+    value = {"a": [1.0, np.inf, {"b": np.float64(np.nan)}], "c": np.int64(3), "d": -np.inf, "e": "text"}
+    assert finite_or_none(value) == {"a": [1.0, None, {"b": None}], "c": 3, "d": None, "e": "text"}
+    json.dumps(finite_or_none(value), allow_nan=False)
