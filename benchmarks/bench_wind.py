@@ -38,29 +38,24 @@ def main() -> None:
     params = wind.low_altitude_params(10.0, 70.0)
     turb = wind.Turbulence("von_karman", params)
     n_steps = int(round(DURATION_S / DT_S))
-    turb.generate(10, DT_S, np.random.default_rng(0))  # warm-up: discretisation and Riccati solution are cached
-    turb.generate(10, DT_S, np.random.default_rng(0), form="state")
+    turb.generate(10, DT_S, np.random.default_rng(0))  # warm-up: the discretisation is cached
 
     print(f"quadsim.wind benchmark: Von Karman, h = 10 m, W20 = 70 m/s, dt = {DT_S * 1e3:g} ms, "
           f"{DURATION_S:g} s = {n_steps:,} steps per record")
-    print(f"{'case':<36} {'form':<12} {'time':>9} {'samples/s':>12} {'ns/sample':>10}")
+    print(f"{'case':<36} {'time':>9} {'samples/s':>12} {'ns/sample':>10}")
 
-    def report(case: str, form: str, seconds: float, n_samples: int) -> None:
+    def report(case: str, seconds: float, n_samples: int) -> None:
         rate_m = n_samples / seconds / 1e6
-        print(f"{case:<36} {form:<12} {seconds:8.3f}s {rate_m:10.2f} M {seconds / n_samples * 1e9:9.1f}")
+        print(f"{case:<36} {seconds:8.3f}s {rate_m:10.2f} M {seconds / n_samples * 1e9:9.1f}")
 
-    for form in wind.SAMPLER_FORMS:
-        seconds = best_time(lambda: turb.generate(n_steps, DT_S, np.random.default_rng(1), form=form), args.repeats)
-        report("1 record (one seed)", form, seconds, n_steps)
+    seconds = best_time(lambda: turb.generate(n_steps, DT_S, np.random.default_rng(1)), args.repeats)
+    report("1 record (one seed)", seconds, n_steps)
     r = args.records
-    for form in wind.SAMPLER_FORMS:
-        seconds = best_time(
-            lambda: turb.generate(n_steps, DT_S, np.random.default_rng(1), n_records=r, form=form),
-            max(1, args.repeats - 1),
-        )
-        report(f"{r} records at once (n_records={r})", form, seconds, r * n_steps)
+    seconds = best_time(lambda: turb.generate(n_steps, DT_S, np.random.default_rng(1), n_records=r),
+                        max(1, args.repeats - 1))
+    report(f"{r} records at once (n_records={r})", seconds, r * n_steps)
     seconds = best_time(lambda: np.ones((r, n_steps, 2)), 1)
-    report(f"  output alloc+touch ({r * n_steps * 16 / 1e6:.0f} MB)", "-", seconds, r * n_steps)
+    report(f"  output alloc+touch ({r * n_steps * 16 / 1e6:.0f} MB)", seconds, r * n_steps)
 
 
 if __name__ == "__main__":

@@ -50,6 +50,7 @@ from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, repo
 from quadsim.config import (CONFIG_DIR, FILTER_NAMES, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.trial import default_filter_params, run_trial
+from quadsim.wind import turbulence_params
 
 PROG = "python -m quadsim.campaign"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -104,7 +105,7 @@ class TrialSpec:
     def describe(self) -> dict:
         """The configuration columns of the trial's row."""
         wind = self.config.wind
-        turbulence = wind.turbulence_params() if wind.model != "none" else None
+        turbulence = turbulence_params(wind) if wind.model != "none" else None
         is_pf = self.filter == "pf"
         return {
             "trial_id": self.trial_id, "scenario": self.config.name, "config_path": self.config_path,

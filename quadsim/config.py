@@ -108,14 +108,29 @@ class InitialState:
         return np.array([self.p_n, self.h, self.u, self.w, self.theta, self.q])
 
 
-WIND_MODELS = ("von_karman", "dryden", "paper", "none")
+def _wind_models() -> tuple[str, ...]:
+    """The gust models registered in ``quadsim.registry.GUST_MODELS`` (importing quadsim.wind registers the
+    built-in ones)."""
+    import quadsim.wind  # noqa: F401
+    from quadsim.registry import GUST_MODELS
+
+    return GUST_MODELS.names()
+
+
+def __getattr__(name: str) -> Any:
+    if name == "WIND_MODELS":  # read from the registry when asked, so a model registered later is listed
+        return _wind_models()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 _DIRECT_TURBULENCE = ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m")
 
 
 @dataclass(frozen=True)
 class WindConfig:
-    """Turbulence (SPEC section 2) and how it pushes the vehicle (section 3).
+    """Turbulence and how it pushes the vehicle (drag, ``quadsim.world.aero``).
 
+    ``model`` names a gust model of ``quadsim.registry.GUST_MODELS``; ``quadsim.wind.gust_model`` builds it.
     Parameters come from ``altitude_m`` and ``w20_mps`` (MIL-F-8785C low altitude) unless all four of
     ``sigma_u_mps, sigma_w_mps, length_u_m, length_w_m`` are given. ``airspeed_mps`` (V, the speed at which the
     frozen field passes) defaults to W20.
@@ -137,7 +152,8 @@ class WindConfig:
     cop_offset_m: float = 0.0  # centre of pressure above the centre of mass along body z: adds a pitching moment
 
     def __post_init__(self):
-        require(self.model in WIND_MODELS, "model", self.model, f"must be one of {', '.join(WIND_MODELS)}")
+        models = _wind_models()
+        require(self.model in models, "model", self.model, f"must be one of {', '.join(models)}")
         _positive(self, "air_density_kgpm3")
         _non_negative(self, "cda_x_m2", "cda_z_m2")
         require(math.isfinite(self.mean_wind_mps), "mean_wind_mps", self.mean_wind_mps, "must be finite")
@@ -145,30 +161,12 @@ class WindConfig:
         given = [getattr(self, k) is not None for k in _DIRECT_TURBULENCE]
         require(all(given) or not any(given), "sigma_u_mps", self.sigma_u_mps,
                  f"give all of {', '.join(_DIRECT_TURBULENCE)} or none of them")
-        if self.model != "none":
-            try:
-                self.turbulence()
-            except ValueError as err:
-                # quadsim.wind names the offending parameter, which has the same name here.
-                named = [(str(err).find(k), k) for k in dataclasses.asdict(self) if k in str(err)]
-                key = min(named)[1] if named else "model"
-                raise ConfigError(key, getattr(self, key), str(err)) from None
-
-    def turbulence_params(self):
         from quadsim import wind
 
-        if self.sigma_u_mps is None:
-            return wind.low_altitude_params(self.altitude_m, self.w20_mps, airspeed_mps=self.airspeed_mps)
-        airspeed = self.w20_mps if self.airspeed_mps is None else self.airspeed_mps
-        return wind.TurbulenceParams(self.sigma_u_mps, self.sigma_w_mps, self.length_u_m, self.length_w_m, airspeed)
-
-    def turbulence(self):
-        """The configured :class:`quadsim.wind.Turbulence`."""
-        from quadsim import wind
-
-        if self.model == "none":
-            return wind.Turbulence("none")
-        return wind.Turbulence(self.model, self.turbulence_params(), paper_zeta=self.paper_zeta)
+        try:
+            wind.check_config(self)
+        except wind.WindParameterError as err:  # err.key is the key of this dataclass at fault
+            raise ConfigError(err.key, getattr(self, err.key, err.value), str(err)) from None
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ A plug-in module registers its entries where it is defined (as dm_control's suit
     from quadsim.registry import GUST_MODELS
 
     @GUST_MODELS.register("von_karman")
-    def von_karman(params, dt_s): ...
+    def von_karman(wind_config): ...
 
 and everything that lists or checks names (command-line choices, configuration checks, search spaces, colours)
 asks the registry. Adding a plug-in is one file plus its registration. ``resolve`` also accepts

@@ -20,8 +20,9 @@ from quadsim.config import ScenarioConfig
 from quadsim.metrics import FilterScore, rmse, score
 from quadsim.sensors import measure_positions
 from quadsim.seeding import stream
-from quadsim.sim import TruthWorld, WindForce
-from quadsim.wind import gust_to_world_wind
+from quadsim.sim import TruthWorld
+from quadsim.wind import gust_model, turbulence_params
+from quadsim.world.aero import WindForce, gust_to_world_wind
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
 CommandFn = Callable[[float, int], np.ndarray]
@@ -74,7 +75,7 @@ def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float |
     n_physics = n * world.substeps
     hook, w = None, config.wind
     if w.model != "none" or w.mean_wind_mps != 0.0:  # calm air: no hook, MuJoCo steps a control step at a time
-        gust = w.turbulence().generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
+        gust = gust_model(w).generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
         hook = WindForce(world, gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps),
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
@@ -144,8 +145,8 @@ def unmodelled_wind(config: ScenarioConfig) -> dict[str, float]:
     if w.model == "none":
         sigma, tau = np.zeros(2), (dt, dt)
     else:
-        p = w.turbulence_params()
-        sigma, tau = w.turbulence().stationary_std(), (p.length_u_m / p.airspeed_mps, p.length_w_m / p.airspeed_mps)
+        p = turbulence_params(w)
+        sigma, tau = gust_model(w).stationary_std(), (p.length_u_m / p.airspeed_mps, p.length_w_m / p.airspeed_mps)
     half_rho = 0.5 * w.air_density_kgpm3
     speed_x2 = sigma[0] ** 2 + w.mean_wind_mps**2
     return {"accel_x_mps2": max(half_rho * w.cda_x_m2 * speed_x2 / m, 0.01),

@@ -1,16 +1,19 @@
-"""Tests of quadsim.wind: MIL-F-8785C parameters, shaping filters, exact discretisation, generator statistics, drag.
+"""Tests of quadsim.wind: MIL-F-8785C parameters and spectra, shaping filters, exact discretisation, generator
+statistics, the gust models of the registry. (The drag the gusts cause: tests/test_wind_force.py.)
 
 Statistical tests use fixed seeds, so they are deterministic; each states the confidence it would have for a random
 seed, i.e. how often a correct generator would fail it.
 
-Spectral convention (module docstring of quadsim.wind): white noise of two-sided intensity S0 = pi through H(s) gives
+Spectral convention (module docstring of quadsim.wind.shaping): white noise of two-sided intensity S0 = pi through H(s) gives
 a one-sided spectrum ``S0/pi |H(j omega)|^2`` per rad/s, i.e. ``2 S0 |H(j 2 pi f)|^2 = 2 pi |H(j 2 pi f)|^2`` per Hz,
 which is what ``scipy.signal.welch`` (one-sided, density) estimates.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import types
 
 import numpy as np
 import pytest
@@ -20,6 +23,9 @@ import scipy.signal
 import scipy.stats
 
 from quadsim import wind
+from quadsim.config import CONFIG_DIR, WindConfig, load_scenario
+from quadsim import registry
+from quadsim.wind import shaping
 
 DT_S = 1e-3  # the physics step
 FS_HZ = 1.0 / DT_S
@@ -74,7 +80,7 @@ def var_of_sample_variance(r: np.ndarray) -> float:
 def test_paper_case_parameters():
     p = PAPER
     assert sig3(p.sigma_w_mps) == 7.00
-    assert round(p.sigma_u_mps, 2) == 13.22  # SPEC quotes 4 digits; 3 would be 13.2
+    assert round(p.sigma_u_mps, 2) == 13.22  # quoted to 4 digits; 3 would be 13.2
     assert sig3(p.length_w_m) == 10.0
     assert sig3(p.length_u_m) == 67.4
     assert p.airspeed_mps == 70.0  # V defaults to W20
@@ -199,6 +205,19 @@ def test_true_von_karman_spectrum_integrates_to_sigma_squared():
         assert integral == pytest.approx(sigma**2, rel=2e-3)  # 1.339 is rounded; exact constant gives 1.0000
 
 
+def test_dryden_spectrum_is_the_dryden_filters_and_integrates_to_sigma_squared():
+    # The Dryden spectra are rational: S0/pi |H|^2 of the Dryden filters equals them to rounding, and (unlike the
+    # rounded 1.339 of Von Karman) they integrate to sigma^2 exactly.
+    omega = np.logspace(-3, 3, 500)
+    true = wind.dryden_psd(omega, PAPER)
+    for comp, (h, sigma) in enumerate(zip(wind.dryden_filters(PAPER), (PAPER.sigma_u_mps, PAPER.sigma_w_mps))):
+        np.testing.assert_allclose(h.noise_intensity / math.pi * np.abs(h.transfer(omega)) ** 2, true[comp],
+                                   rtol=1e-12)
+        integral, _ = scipy.integrate.quad(lambda w: wind.dryden_psd(np.array([w]), PAPER)[comp, 0], 0.0, np.inf,
+                                           limit=500)
+        assert integral == pytest.approx(sigma**2, rel=1e-8)
+
+
 def test_von_karman_rational_filters_follow_true_spectrum():
     # Analytic, no randomness.  Requirement: within 1 dB for omega L / V <= 10.  Measured: 0.146 dB (u) and
     # 0.200 dB (w); we hold 0.25 dB so that a mistyped coefficient cannot hide inside the 1 dB allowance.
@@ -269,25 +288,16 @@ def test_discretise_rejects_bad_step():
 
 
 def sampler_autocov(smp: wind.GustSampler, lags: np.ndarray) -> np.ndarray:
-    """Autocovariance of y_k = C x_k + D xi_k, x_{k+1} = Phi x_k + G xi_k, x_0 = X0 z, at the given lags."""
+    """Autocovariance of y_k = C x_k, x_{k+1} = Phi x_k + G xi_k, x_0 = X0 z, at the given lags."""
     m = smp.x0_factor @ smp.x0_factor.T  # state covariance (stationary by construction; checked below)
-    cross = smp.phi @ m @ smp.c + smp.g @ smp.d  # Cov(x_{k+1}, y_k)
-    out = []
-    for lag in lags:
-        if lag == 0:
-            out.append(smp.c @ m @ smp.c + smp.d @ smp.d)
-        else:
-            out.append(smp.c @ np.linalg.matrix_power(smp.phi, lag - 1) @ cross)
-    return np.array(out)
+    return np.array([smp.c @ np.linalg.matrix_power(smp.phi, lag) @ m @ smp.c for lag in lags])
 
 
-@pytest.mark.parametrize("form", wind.SAMPLER_FORMS)
 @pytest.mark.parametrize("label, h", FILTERS, ids=FILTER_IDS)
-def test_samplers_reproduce_exact_autocovariance(label, h, form):
-    # Both forms must give the autocovariance C Phi^tau P C^T of the exactly discretised filter (so the same
-    # Gaussian process); their initial state distribution must be stationary.
-    smp = h.sampler(DT_S, form=form)
-    assert smp.form == form  # no fallback in the paper's case
+def test_sampler_reproduces_exact_autocovariance(label, h):
+    # The sampler must give the autocovariance C Phi^tau P C^T of the exactly discretised filter; its initial
+    # state distribution must be stationary.
+    smp = h.sampler(DT_S)
     m = smp.x0_factor @ smp.x0_factor.T
     m_next = smp.phi @ m @ smp.phi.T + smp.g @ smp.g.T
     np.testing.assert_allclose(m_next, m, rtol=0, atol=1e-10 * np.abs(m).max())
@@ -301,38 +311,36 @@ def plain_loop(smp: wind.GustSampler, x0: np.ndarray, xi: np.ndarray):
     x = x0.copy()
     y = np.empty(xi.shape[:2])
     for k in range(xi.shape[1]):
-        y[:, k] = x @ smp.c + xi[:, k] @ smp.d
+        y[:, k] = x @ smp.c
         x = x @ smp.phi.T + xi[:, k] @ smp.g.T
     return y, x
 
 
-@pytest.mark.parametrize("form", wind.SAMPLER_FORMS)
 @pytest.mark.parametrize("model", GUST_MODELS)
-def test_block_recursion_matches_plain_loop(model, form):
+def test_block_recursion_matches_plain_loop(model):
     rng = np.random.default_rng(11)
-    for smp in wind.Turbulence(model, PAPER).samplers(DT_S, form=form):
+    for smp in wind.Turbulence(model, PAPER).samplers(DT_S):
         for m in (1, 2, 3, 17, 100, 1001):  # squares, non-squares, m not a multiple of the block length
             x0 = rng.standard_normal((3, smp.phi.shape[0]))
             xi = rng.standard_normal((3, m, smp.g.shape[1]))
-            y, x_end = wind._propagate(smp.phi, smp.g, smp.c, smp.d, x0, xi)
+            y, x_end = shaping._propagate(smp.phi, smp.g, smp.c, x0, xi)
             y_ref, x_ref = plain_loop(smp, x0, xi)
             scale = np.abs(y_ref).max()
             np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-12 * scale)
             np.testing.assert_allclose(x_end, x_ref, rtol=0, atol=1e-12 * np.abs(x_ref).max())
 
 
-@pytest.mark.parametrize("form", wind.SAMPLER_FORMS)
-def test_generate_matches_plain_loop_across_chunks(form, monkeypatch):
+def test_generate_matches_plain_loop_across_chunks(monkeypatch):
     # Shrink the chunk so that the record spans several chunks, then rebuild it from the documented draw order
     # with the plain loop.
-    monkeypatch.setattr(wind, "_CHUNK_SAMPLES", 200)
+    monkeypatch.setattr(shaping, "_CHUNK_SAMPLES", 200)
     n_rec, n_steps = 2, 333
-    chunk = wind._chunk_len(n_rec)
+    chunk = shaping._chunk_len(n_rec)
     assert chunk < n_steps
     turb = wind.Turbulence("von_karman", PAPER)
-    got = turb.generate(n_steps, DT_S, np.random.default_rng(5), n_records=n_rec, form=form)
+    got = turb.generate(n_steps, DT_S, np.random.default_rng(5), n_records=n_rec)
     rng = np.random.default_rng(5)
-    samplers = turb.samplers(DT_S, form=form)
+    samplers = turb.samplers(DT_S)
     states = [rng.standard_normal((n_rec, s.phi.shape[0])) @ s.x0_factor.T for s in samplers]
     ref = np.empty((n_rec, n_steps, 2))
     for k0 in range(0, n_steps, chunk):
@@ -416,32 +424,18 @@ def test_welch_spectrum(ensemble, comp):
     assert abs(ratio.mean() - 1) < 3 * se_mean, (ratio.mean(), se_mean)
 
 
-@pytest.mark.parametrize("form", wind.SAMPLER_FORMS)
 @pytest.mark.parametrize("model", GUST_MODELS)
-def test_stationary_from_t0(model, form):
+def test_stationary_from_t0(model):
     """Variance across 4000 records at t = 0 and at t = 0.2 s equals the stationary variance (record starts in the
     stationary distribution, no transient).  SE of a variance from R independent normals is sqrt(2/R) var: 2.2 %;
     4 SE, confidence 99.99 % per check."""
     turb = wind.Turbulence(model, PAPER)
     n_rec = 4000
-    g = turb.generate(201, DT_S, np.random.default_rng(7), n_records=n_rec, form=form)
+    g = turb.generate(201, DT_S, np.random.default_rng(7), n_records=n_rec)
     target = turb.stationary_std() ** 2
     for k in (0, 200):
         v = np.mean(g[:, k, :] ** 2, axis=0)
         assert np.all(np.abs(v / target - 1) < 4 * math.sqrt(2 / n_rec)), (k, v / target)
-
-
-@pytest.mark.parametrize("model", GUST_MODELS)
-def test_state_form_variance(model):
-    """The literal SPEC recursion (form="state") has the stationary variance too: 32 records x 65 s, 3 exact SEs
-    (99.7 % per check)."""
-    turb = wind.Turbulence(model, PAPER)
-    n_rec, n_steps = 32, 1 << 16
-    g = turb.generate(n_steps, DT_S, np.random.default_rng(9), n_records=n_rec, form="state")
-    for comp, h in enumerate(turb.filters):
-        s2 = np.mean(g[:, :, comp] ** 2, axis=1)
-        se = math.sqrt(var_of_sample_variance(output_autocov(h, DT_S, n_steps)) / n_rec)
-        assert abs(s2.mean() - h.stationary_variance()) < 3 * se
 
 
 def test_components_are_independent():
@@ -491,8 +485,6 @@ def test_generate_rejects_bad_arguments():
         turb.generate(10, 0.0, rng)
     with pytest.raises(ValueError, match="n_records"):
         turb.generate(10, DT_S, rng, n_records=0)
-    with pytest.raises(ValueError, match="form"):
-        turb.generate(10, DT_S, rng, form="euler")
     with pytest.raises(ValueError, match="model"):
         wind.Turbulence("kolmogorov", PAPER)
     with pytest.raises(ValueError, match="params"):
@@ -500,51 +492,67 @@ def test_generate_rejects_bad_arguments():
 
 
 # ----------------------------------------------------------------------------------------------------------------------
-# Wind velocity and drag
+# The gust models of the registry
 # ----------------------------------------------------------------------------------------------------------------------
 
-RHO = 1.225
-CDA = np.array([0.05, 0.1])
+HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml").wind
 
 
-def test_gust_to_world_wind_signs():
-    gusts = np.array([[3.0, 2.0], [-1.0, -4.0]])  # [u_g along +p_n, w_g positive down]
-    np.testing.assert_array_equal(wind.gust_to_world_wind(gusts), [[3.0, -2.0], [-1.0, 4.0]])
-    np.testing.assert_array_equal(wind.gust_to_world_wind(gusts, mean_wind_x_mps=10.0), [[13.0, -2.0], [9.0, 4.0]])
+def test_built_in_gust_models_are_registered_in_order():
+    assert registry.GUST_MODELS.names()[:4] == ("von_karman", "dryden", "paper", "none")
+    from quadsim import config
+
+    assert config.WIND_MODELS == registry.GUST_MODELS.names()
 
 
-def test_zero_air_relative_velocity_gives_zero_force():
-    np.testing.assert_array_equal(wind.drag_force(np.zeros((4, 2)), RHO, CDA), np.zeros((4, 2)))
-    assert wind.drag_xz(3.0, -2.0, 3.0, -2.0, RHO, 0.05, 0.1) == (0.0, 0.0)
+@pytest.mark.parametrize("name", registry.GUST_MODELS.names())
+def test_every_registered_gust_model_builds_from_a_config(name):
+    model = registry.GUST_MODELS[name](WindConfig(model=name, altitude_m=10.0, w20_mps=70.0))
+    one = model.generate(500, DT_S, np.random.default_rng(0))
+    batch = model.generate(500, DT_S, np.random.default_rng(0), n_records=3)
+    assert one.shape == (500, 2) and batch.shape == (3, 500, 2)
+    assert np.isfinite(one).all() and np.isfinite(batch).all()
+    std = np.asarray(model.stationary_std())
+    assert std.shape == (2,) and np.isfinite(std).all()
+    if name == "none":
+        assert not one.any() and not std.any()
+    else:  # hurricane gusts: sigma_w = 7 m/s, so a 0.5 s record cannot be flat
+        assert np.all(std > 1.0) and np.all(one.std(axis=0) > 0.0)
 
 
-def test_drag_opposes_air_relative_velocity_with_quadratic_magnitude():
-    rng = np.random.default_rng(1)
-    v_air = rng.normal(0, 20, size=(1000, 2))
-    f = wind.drag_force(v_air, RHO, CDA)
-    assert np.all(np.sign(f) == -np.sign(v_air))
-    np.testing.assert_allclose(np.abs(f), 0.5 * RHO * CDA * v_air**2, rtol=1e-14)
-    # 70 m/s head wind on a vehicle at rest: 1/2 * 1.225 * 0.05 * 70^2 = 150.06 N towards +x (downwind).
-    fx, fz = wind.drag_xz(0.0, 0.0, 70.0, 0.0, RHO, 0.05, 0.1)
-    assert fx == pytest.approx(150.0625, rel=1e-12) and fz == 0.0
+@pytest.mark.parametrize("name", ["von_karman", "dryden", "paper"])
+def test_registered_gust_model_is_the_shaping_filters_used_directly(name):
+    # The registry adds no arithmetic: the configured model is Turbulence on the MIL-F-8785C parameters, bit for bit.
+    cfg = dataclasses.replace(HURRICANE, model=name, paper_zeta=0.6)
+    direct = wind.Turbulence(name, wind.low_altitude_params(10.0, 70.0), paper_zeta=0.6)
+    for seed in (0, 3):
+        assert np.array_equal(wind.gust_model(cfg).generate(5000, DT_S, np.random.default_rng(seed)),
+                              direct.generate(5000, DT_S, np.random.default_rng(seed)))
+    np.testing.assert_array_equal(wind.gust_model(cfg).stationary_std(), direct.stationary_std())
 
 
-def test_downdraft_pushes_vehicle_down():
-    # w_g > 0 is a downward gust; world z is up, so the drag on a vehicle at rest points to -z.
-    wind_x, wind_z = wind.gust_to_world_wind(np.array([0.0, 5.0]))
-    _, fz = wind.drag_xz(0.0, 0.0, wind_x, wind_z, RHO, 0.05, 0.1)
-    assert fz < 0.0
+def test_turbulence_params_from_direct_values():
+    cfg = WindConfig(model="dryden", w20_mps=12.0, sigma_u_mps=2.0, sigma_w_mps=1.0, length_u_m=50.0,
+                     length_w_m=20.0)
+    assert wind.turbulence_params(cfg) == wind.TurbulenceParams(2.0, 1.0, 50.0, 20.0, 12.0)  # V defaults to W20
+    assert wind.turbulence_params(HURRICANE) == PAPER
 
 
-def test_scalar_and_vector_drag_agree():
-    rng = np.random.default_rng(2)
-    v = rng.normal(0, 10, size=(200, 2))
-    w = rng.normal(0, 10, size=(200, 2))
-    f_vec = wind.drag_force(v - w, RHO, CDA)
-    f_sca = np.array([wind.drag_xz(*vi, *wi, RHO, *CDA) for vi, wi in zip(v.tolist(), w.tolist())])
-    np.testing.assert_array_equal(f_sca, f_vec)  # the same equation in the same float operations
+@pytest.mark.parametrize("changes, key", [
+    ({"airspeed_mps": 0.0}, "airspeed_mps"),
+    ({"w20_mps": -1.0}, "w20_mps"),
+    ({"altitude_m": 400.0}, "altitude_m"),
+    ({"sigma_u_mps": 1.0, "sigma_w_mps": 1.0, "length_u_m": 10.0, "length_w_m": -5.0}, "length_w_m"),
+    ({"model": "paper", "paper_zeta": 0.0}, "paper_zeta"),
+])
+def test_check_config_names_the_key_at_fault(changes, key):
+    # The check reads attributes only; a namespace skips WindConfig's own validation, which calls the same check.
+    cfg = types.SimpleNamespace(**{**dataclasses.asdict(HURRICANE), **changes})
+    with pytest.raises(wind.WindParameterError) as err:
+        wind.check_config(cfg)
+    assert err.value.key == key and err.value.value == changes[key]
+    assert key in str(err.value)
 
 
-def test_drag_xz_uses_plain_floats():
-    fx, fz = wind.drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1)
-    assert type(fx) is float and type(fz) is float
+def test_check_config_accepts_calm_air_with_no_turbulence_parameters():
+    wind.check_config(WindConfig(model="none", w20_mps=0.0))  # V would be 0: fine, nothing uses it

@@ -1,4 +1,5 @@
-"""Wind enters MuJoCo as drag where it is claimed to (SPEC section 3)."""
+"""Wind enters MuJoCo as drag where it is claimed to (quadsim.world.aero), and a gust model added through the
+registry drives the truth with nothing but its registration."""
 
 import dataclasses
 
@@ -7,25 +8,65 @@ import pytest
 
 from estimators import model
 from quadsim.config import CONFIG_DIR, InitialState, load_scenario
-from quadsim.sim import TruthWorld, WindForce
+from quadsim.registry import GUST_MODELS
+from quadsim.sim import TruthWorld
 from quadsim.trial import model_params, simulate_truth
-from quadsim.wind import drag_force, drag_xz, gust_to_world_wind
+from quadsim.wind import gust_model
+from quadsim.world.aero import WindForce, drag_force, drag_xz, gust_to_world_wind
+
+RHO = 1.225
+CDA = np.array([0.05, 0.1])
+
+
+def test_gust_to_world_wind_signs():
+    gusts = np.array([[3.0, 2.0], [-1.0, -4.0]])  # [u_g along +p_n, w_g positive down]
+    np.testing.assert_array_equal(gust_to_world_wind(gusts), [[3.0, -2.0], [-1.0, 4.0]])
+    np.testing.assert_array_equal(gust_to_world_wind(gusts, mean_wind_x_mps=10.0), [[13.0, -2.0], [9.0, 4.0]])
 
 
 def test_zero_air_relative_velocity_gives_zero_force():
-    assert drag_xz(3.0, -2.0, 3.0, -2.0, 1.225, 0.05, 0.1) == (0.0, 0.0)
-    np.testing.assert_array_equal(drag_force(np.zeros((3, 2)), 1.225, [0.05, 0.1]), np.zeros((3, 2)))
+    assert drag_xz(3.0, -2.0, 3.0, -2.0, RHO, 0.05, 0.1) == (0.0, 0.0)
+    np.testing.assert_array_equal(drag_force(np.zeros((3, 2)), RHO, CDA), np.zeros((3, 2)))
 
 
 def test_drag_opposes_air_relative_velocity_with_quadratic_magnitude():
+    rng = np.random.default_rng(1)
+    v_air = rng.normal(0, 20, size=(1000, 2))
+    f = drag_force(v_air, RHO, CDA)
+    assert np.all(np.sign(f) == -np.sign(v_air))
+    np.testing.assert_allclose(np.abs(f), 0.5 * RHO * CDA * v_air**2, rtol=1e-14)
     rng = np.random.default_rng(0)
     for _ in range(20):
         v, wind = rng.normal(scale=10, size=2), rng.normal(scale=10, size=2)
-        fx, fz = drag_xz(v[0], v[1], wind[0], wind[1], 1.225, 0.05, 0.1)
+        fx, fz = drag_xz(v[0], v[1], wind[0], wind[1], RHO, 0.05, 0.1)
         v_air = v - wind
         assert np.sign(fx) == -np.sign(v_air[0]) and np.sign(fz) == -np.sign(v_air[1])
-        assert abs(fx) == pytest.approx(0.5 * 1.225 * 0.05 * v_air[0] ** 2)
-        assert abs(fz) == pytest.approx(0.5 * 1.225 * 0.1 * v_air[1] ** 2)
+        assert abs(fx) == pytest.approx(0.5 * RHO * 0.05 * v_air[0] ** 2)
+        assert abs(fz) == pytest.approx(0.5 * RHO * 0.1 * v_air[1] ** 2)
+    # 70 m/s head wind on a vehicle at rest: 1/2 * 1.225 * 0.05 * 70^2 = 150.06 N towards +x (downwind).
+    fx, fz = drag_xz(0.0, 0.0, 70.0, 0.0, RHO, 0.05, 0.1)
+    assert fx == pytest.approx(150.0625, rel=1e-12) and fz == 0.0
+
+
+def test_downdraft_pushes_vehicle_down():
+    # w_g > 0 is a downward gust; world z is up, so the drag on a vehicle at rest points to -z.
+    wind_x, wind_z = gust_to_world_wind(np.array([0.0, 5.0]))
+    _, fz = drag_xz(0.0, 0.0, wind_x, wind_z, RHO, 0.05, 0.1)
+    assert fz < 0.0
+
+
+def test_scalar_and_vector_drag_agree():
+    rng = np.random.default_rng(2)
+    v = rng.normal(0, 10, size=(200, 2))
+    w = rng.normal(0, 10, size=(200, 2))
+    f_vec = drag_force(v - w, RHO, CDA)
+    f_sca = np.array([drag_xz(*vi, *wi, RHO, *CDA) for vi, wi in zip(v.tolist(), w.tolist())])
+    np.testing.assert_array_equal(f_sca, f_vec)  # the same equation in the same float operations
+
+
+def test_drag_xz_uses_plain_floats():
+    fx, fz = drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1)
+    assert type(fx) is float and type(fz) is float
 
 
 def test_wind_forced_mujoco_matches_analytic_model_plus_drag():
@@ -37,7 +78,7 @@ def test_wind_forced_mujoco_matches_analytic_model_plus_drag():
     world.reset(config.initial_state.as_array())
     n_control = 200  # 2 s
     rng = np.random.default_rng(5)
-    gust = config.wind.turbulence().generate(n_control * world.substeps, config.timing.physics_step_s, rng)
+    gust = gust_model(config.wind).generate(n_control * world.substeps, config.timing.physics_step_s, rng)
     wind_xz = gust_to_world_wind(gust)
     w = config.wind
     hook = WindForce(world, wind_xz, air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2,
@@ -96,6 +137,7 @@ def test_same_seed_same_wind_other_seed_differs():
     ({"model": "von_karman", "w20_mps": 70.0, "altitude_m": 500.0}, "wind.altitude_m"),
     ({"model": "dryden", "sigma_u_mps": -1.0, "sigma_w_mps": 1.0, "length_u_m": 10.0, "length_w_m": 5.0,
       "airspeed_mps": 10.0}, "wind.sigma_u_mps"),
+    ({"model": "paper", "w20_mps": 70.0, "paper_zeta": 0.0}, "wind.paper_zeta"),
     ({"model": "hurricane"}, "wind.model"),
 ])
 def test_bad_wind_parameters_name_their_key(tmp_path, wind, key):
@@ -124,3 +166,52 @@ def test_recording_holds_wind_series(tmp_path):
     for entity, n in (("/wind/u_g", 201), ("/wind/w_g", 201), ("/wind/force/x", 200), ("/wind/force/z", 200)):
         assert len(series[entity][0]) == n
     assert np.std(series["/wind/u_g"][1]) > 1.0  # hurricane gusts, m/s
+
+
+class SteadyGust:
+    """A test gust model: a constant head wind u_g along +p_n, no vertical gust."""
+
+    def __init__(self, u_g_mps: float):
+        self.u_g_mps = u_g_mps
+
+    def generate(self, n_steps, dt_s, rng, *, n_records=None):
+        shape = (n_steps, 2) if n_records is None else (n_records, n_steps, 2)
+        gusts = np.zeros(shape)
+        gusts[..., 0] = self.u_g_mps
+        return gusts
+
+    def stationary_std(self):
+        return np.zeros(2)
+
+
+@pytest.fixture
+def steady_gust_model():
+    """Registers "test_steady_gust" (u_g = W20 / 14) the way a plug-in module does, and removes it afterwards."""
+    name = "test_steady_gust"
+
+    @GUST_MODELS.register(name)
+    def steady(wind_config):
+        return SteadyGust(wind_config.w20_mps / 14.0)
+
+    try:
+        yield name
+    finally:
+        GUST_MODELS._entries.pop(name, None)
+    assert name not in GUST_MODELS
+
+
+def test_a_registered_gust_model_drives_the_truth(tmp_path, steady_gust_model):
+    """One registration makes a new model usable from a scenario file; a steady u_g of 5 m/s must push the vehicle
+    exactly as a 5 m/s mean wind in calm air does (the wind velocity is mean + u_g either way)."""
+    import yaml
+
+    path = tmp_path / "steady.yaml"
+    path.write_text(yaml.safe_dump({"wind": {"model": steady_gust_model, "altitude_m": 10.0, "w20_mps": 70.0}}))
+    config = load_scenario(path)
+    steady = simulate_truth(config, seed=0, duration_s=1.0)
+    calm = dataclasses.replace(config, wind=dataclasses.replace(config.wind, model="none", mean_wind_mps=5.0))
+    mean_wind = simulate_truth(calm, seed=0, duration_s=1.0)
+    np.testing.assert_array_equal(steady.gust, np.tile([5.0, 0.0], (101, 1)))
+    np.testing.assert_array_equal(steady.state, mean_wind.state)
+    np.testing.assert_array_equal(steady.wind_force, mean_wind.wind_force)
+    assert steady.state[-1, 0] - steady.state[0, 0] > 0.1  # 5 m/s along +p_n blows the vehicle that way, m in 1 s

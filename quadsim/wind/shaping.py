@@ -1,20 +1,15 @@
-"""Wind for the planar quadrotor: MIL-F-8785C gust fields and the drag they cause.
+"""Gust generation: shaping filters driven by white noise, discretised exactly, sampled from stationarity.
 
-Three parts (SPEC sections 2 and 3):
+Each gust component is the output of a continuous shaping filter ``H(s)`` (:class:`ShapingFilter`) driven by white
+noise: the rational Von Karman filters (:func:`von_karman_filters`), Dryden (:func:`dryden_filters`) or the
+paper's second-order form with a corrected gain (:func:`paper_filters`). :class:`Turbulence` pairs a longitudinal
+filter (u_g, along +p_n) with a vertical one (w_g, positive **down**, like the body velocity w), discretises them
+exactly at the simulation step (Van Loan), starts them from their stationary (Lyapunov) covariance and generates
+records, one or a batch at a time, with the recursion ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, ``y_k = C x_k``.
 
-1. Parameters.  :class:`TurbulenceParams` holds the turbulence intensities sigma, the scale lengths L and the speed V
-   at which the frozen turbulence field passes the vehicle.  :func:`low_altitude_params` evaluates the MIL-F-8785C
-   low-altitude formulas (h < 1000 ft) from the altitude and the wind speed W20 at 20 ft.
-
-2. Gust generation.  Each gust component is the output of a continuous shaping filter ``H(s)``
-   (:class:`ShapingFilter`) driven by white noise.  :class:`Turbulence` pairs a longitudinal filter (u_g, along
-   +p_n) with a vertical one (w_g, positive **down**, like the body velocity w), discretises them exactly at the
-   simulation step (Van Loan) and generates stationary records, one or a batch at a time.  By default each sample
-   path comes from the exact innovations form of the sampled process (one random number per sample); the literal
-   state recursion of the SPEC is ``form="state"`` (:meth:`ShapingFilter.sampler`).
-
-3. Force.  :func:`drag_force` / :func:`drag_xz` turn the air-relative velocity into a drag force in the world frame,
-   and :func:`gust_to_world_wind` turns a gust record into a world-frame wind velocity.
+The gust models of the registry :data:`quadsim.registry.GUST_MODELS` (``von_karman``, ``dryden``, ``paper``,
+``none``) are registered below, each a function from a scenario's wind configuration to a :class:`GustModel`;
+:func:`gust_model` builds the configured one.
 
 Noise and spectrum conventions (used everywhere in this module)
 -----------------------------------------------------------------
@@ -26,180 +21,60 @@ In state-space form ``dx = A x dt + B dW`` with ``E[dW^2] = S0 dt`` and ``y = C 
 * the output's one-sided spectrum is ``S0 / pi * |H(j omega)|^2`` per rad/s, i.e. ``2 S0 |H(j 2 pi f)|^2`` per Hz.
 
 With ``S0 = pi`` (the default, :data:`S0_PI`) ``|H(j omega)|^2`` *is* the one-sided spectrum per rad/s, which is how the
-MIL-F-8785C filters are written: ``|H_u|^2 ~ Phi_u(omega)`` with ``sigma^2 = integral_0^inf Phi d omega``.
+MIL-F-8785C filters are written: ``|H_u|^2 ~ Phi_u(omega)`` with ``sigma^2 = integral_0^inf Phi d omega``
+(:mod:`quadsim.wind.mil8785c`).
 
-Frames
-------
-World x = north = +p_n, world z = up (MuJoCo).  u_g is along world x; w_g is positive down, so the world-z wind
-velocity is ``-w_g``.  See :func:`gust_to_world_wind`.
-
-This module depends on numpy and scipy only (``quadsim.config`` wraps it).
+This module depends on numpy and scipy only.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import TYPE_CHECKING, NamedTuple, Protocol, Sequence
 
 import numpy as np
 import scipy.linalg
 
+from quadsim.registry import GUST_MODELS
+from quadsim.wind.mil8785c import TurbulenceParams, WindParameterError, turbulence_params
+
+if TYPE_CHECKING:
+    from quadsim.config import WindConfig
+
 __all__ = [
-    "FT_PER_M",
+    "GustModel",
     "GustSampler",
     "MODELS",
     "S0_PI",
-    "SAMPLER_FORMS",
     "ShapingFilter",
     "Turbulence",
-    "TurbulenceParams",
-    "drag_force",
-    "drag_xz",
+    "check_config",
     "dryden_filters",
-    "gust_to_world_wind",
-    "low_altitude_params",
+    "gust_model",
     "paper_default_wn_radps",
     "paper_filters",
     "von_karman_filters",
-    "von_karman_psd",
 ]
-
-#: Feet per metre (1 ft = 0.3048 m exactly).
-FT_PER_M = 1.0 / 0.3048
 
 #: Two-sided white-noise intensity that makes ``|H|^2`` the one-sided spectrum per rad/s (see module docstring).
 S0_PI = math.pi
 
-#: Turbulence model names accepted by :class:`Turbulence`.
+#: Filter pairs :class:`Turbulence` builds ("none": zero wind).
 MODELS = ("von_karman", "dryden", "paper", "none")
 
-# Upper end of the MIL-F-8785C low-altitude model, h < 1000 ft.
-_LOW_ALTITUDE_MAX_M = 1000.0 / FT_PER_M
 
+class GustModel(Protocol):
+    """What the simulation asks of a gust model (what a :data:`~quadsim.registry.GUST_MODELS` entry returns)."""
 
-# ----------------------------------------------------------------------------------------------------------------------
-# Parameters
-# ----------------------------------------------------------------------------------------------------------------------
+    def generate(self, n_steps: int, dt_s: float, rng: np.random.Generator, *,
+                 n_records: int | None = None) -> np.ndarray:
+        """Gusts ``[u_g, w_g]`` (m/s, u_g along +p_n, w_g positive down) at t = 0, dt, ...: ``(n_steps, 2)``, or
+        ``(n_records, n_steps, 2)`` when ``n_records`` is given; ``rng`` is the only source of randomness."""
+        ...
 
-
-@dataclass(frozen=True)
-class TurbulenceParams:
-    """Intensities, scale lengths and passing speed of a frozen turbulence field (SI units).
-
-    Attributes
-    ----------
-    sigma_u_mps, sigma_w_mps : float, m/s
-        Turbulence intensities (standard deviations) of the longitudinal and vertical gusts, >= 0.
-    length_u_m, length_w_m : float, m
-        Scale lengths L_u, L_w, > 0.
-    airspeed_mps : float, m/s
-        V, the speed at which the frozen field passes the vehicle (Taylor's hypothesis, omega = V Omega), > 0.
-        For a vehicle holding station it is the mean wind speed.
-    """
-
-    sigma_u_mps: float
-    sigma_w_mps: float
-    length_u_m: float
-    length_w_m: float
-    airspeed_mps: float
-
-    def __post_init__(self) -> None:
-        for name in ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m", "airspeed_mps"):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float, np.floating, np.integer)) or not math.isfinite(value):
-                raise ValueError(f"TurbulenceParams.{name} must be a finite number, got {value!r}")
-        for name in ("sigma_u_mps", "sigma_w_mps"):
-            if getattr(self, name) < 0.0:
-                raise ValueError(f"TurbulenceParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("length_u_m", "length_w_m"):
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"TurbulenceParams.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.airspeed_mps <= 0.0:
-            raise ValueError(
-                f"TurbulenceParams.airspeed_mps (V) must be > 0 for the frozen-field model, got {self.airspeed_mps!r}"
-            )
-
-
-def low_altitude_params(altitude_m: float, w20_mps: float, *, airspeed_mps: float | None = None) -> TurbulenceParams:
-    """MIL-F-8785C low-altitude turbulence parameters (h < 1000 ft), in SI units.
-
-    The standard writes, with h in **feet**::
-
-        L_w = h,   L_u = h / (0.177 + 0.000823 h)^1.2
-        sigma_w = 0.1 W20,   sigma_u = sigma_w / (0.177 + 0.000823 h)^0.4
-
-    The lengths are evaluated in feet and converted back to metres.  The sigmas are linear in W20, so they carry
-    the unit of W20 (m/s here) directly.
-
-    Parameters
-    ----------
-    altitude_m : float, m
-        Height above ground, 0 < h < 304.8 m (1000 ft).  (MATLAB's blocks clamp h below 10 ft; this function does
-        not, it evaluates the formulas as written.)
-    w20_mps : float, m/s
-        Wind speed 20 ft above ground, >= 0.
-    airspeed_mps : float, m/s, optional
-        V, the speed at which the field passes the vehicle.  Defaults to ``w20_mps`` (a vehicle holding station in
-        that mean wind), which must then be > 0.
-
-    Examples
-    --------
-    The paper's case (h = 10 m, W20 = 70 m/s) gives sigma_w = 7.00, sigma_u = 13.22 m/s, L_w = 10.0, L_u = 67.4 m.
-    """
-    if not math.isfinite(altitude_m) or not 0.0 < altitude_m < _LOW_ALTITUDE_MAX_M:
-        raise ValueError(
-            f"altitude_m must satisfy 0 < altitude_m < {_LOW_ALTITUDE_MAX_M:.1f} m (MIL-F-8785C low-altitude model, "
-            f"h < 1000 ft), got {altitude_m!r}"
-        )
-    if not math.isfinite(w20_mps) or w20_mps < 0.0:
-        raise ValueError(f"w20_mps must be a finite number >= 0, got {w20_mps!r}")
-    if airspeed_mps is None:
-        if w20_mps <= 0.0:
-            raise ValueError(
-                f"airspeed_mps defaults to w20_mps, which is {w20_mps!r}; the frozen-field model needs V > 0: "
-                "pass airspeed_mps explicitly"
-            )
-        airspeed_mps = w20_mps
-    h_ft = altitude_m * FT_PER_M
-    base = 0.177 + 0.000823 * h_ft  # MIL-F-8785C low-altitude model, h in ft
-    length_w_ft = h_ft
-    length_u_ft = h_ft / base**1.2
-    sigma_w = 0.1 * w20_mps
-    sigma_u = sigma_w / base**0.4
-    return TurbulenceParams(
-        sigma_u_mps=sigma_u,
-        sigma_w_mps=sigma_w,
-        length_u_m=length_u_ft / FT_PER_M,
-        length_w_m=length_w_ft / FT_PER_M,
-        airspeed_mps=float(airspeed_mps),
-    )
-
-
-def von_karman_psd(omega_radps: np.ndarray, params: TurbulenceParams) -> np.ndarray:
-    """The true (irrational) Von Karman spectra, one-sided per rad/s of time frequency.
-
-    ``Phi(omega) = Phi(Omega = omega / V) / V`` with the MIL-F-8785C spatial spectra (SPEC section 2), so that
-    ``sigma^2 = integral_0^inf Phi(omega) d omega``.
-
-    Returns
-    -------
-    (2, ...) ndarray, (m/s)^2 / (rad/s)
-        ``[Phi_u, Phi_w]`` at ``omega_radps``.
-    """
-    omega = np.asarray(omega_radps, dtype=float)
-    v = params.airspeed_mps
-    big_omega = omega / v
-    a_u = (1.339 * params.length_u_m * big_omega) ** 2
-    a_w = (1.339 * params.length_w_m * big_omega) ** 2
-    phi_u = params.sigma_u_mps**2 * (2.0 * params.length_u_m / math.pi) / (1.0 + a_u) ** (5.0 / 6.0)
-    phi_w = (
-        params.sigma_w_mps**2
-        * (params.length_w_m / math.pi)
-        * (1.0 + 8.0 / 3.0 * a_w)
-        / (1.0 + a_w) ** (11.0 / 6.0)
-    )
-    return np.stack([phi_u / v, phi_w / v])
+    def stationary_std(self) -> np.ndarray:
+        """(2,) standard deviations of ``[u_g, w_g]``, m/s (what the filters' default Q is sized to)."""
+        ...
 
 
 # ----------------------------------------------------------------------------------------------------------------------
@@ -311,23 +186,15 @@ class ShapingFilter:
         qd = phi @ e[:n, n:]
         return phi, 0.5 * (qd + qd.T)
 
-    def sampler(self, dt_s: float, *, form: str = "state") -> "GustSampler":
+    def sampler(self, dt_s: float) -> "GustSampler":
         """A sampler of the output at step ``dt_s`` that is exact in distribution (no Euler error).
 
-        ``form="state"`` is the literal Van Loan recursion ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, ``y = C x``,
-        ``x_0 ~ N(0, P)``: n random numbers per sample (the default: the recursion SPEC section 2 gives).
-        ``form="innovations"`` generates the same
-        Gaussian process from its steady-state innovations representation (see ``_innovations_sampler``): one
-        random number per sample; if its Riccati solution fails the accuracy checks it falls back to ``"state"``
-        (the returned sampler's ``form`` says which one was built).
+        The Van Loan recursion ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, ``y_k = C x_k``, started from the stationary
+        distribution ``x_0 ~ N(0, P)``: n random numbers per sample.
         """
-        if form not in SAMPLER_FORMS:
-            raise ValueError(f"form must be one of {SAMPLER_FORMS}, got {form!r}")
-        if form == "innovations":
-            sampler = _innovations_sampler(self, dt_s)
-            if sampler is not None:
-                return sampler
-        return _state_sampler(self, dt_s)
+        phi, qd = self.discretise(dt_s)
+        x0_factor = _noise_factor(self.stationary_covariance())
+        return GustSampler(phi, _noise_factor(qd), self.C[0].copy(), x0_factor)
 
     def __repr__(self) -> str:
         return f"ShapingFilter(num={self.num.tolist()!r}, den={self.den.tolist()!r}, S0={self.noise_intensity!r})"
@@ -403,6 +270,10 @@ def paper_default_wn_radps(params: TurbulenceParams, zeta: float) -> tuple[float
     return 2.0 * zeta * v / params.length_u_m, 4.0 * zeta * v / params.length_w_m
 
 
+def _valid_zeta(zeta: float) -> bool:
+    return math.isfinite(zeta) and zeta > 0.0
+
+
 def paper_filters(
     params: TurbulenceParams,
     *,
@@ -412,8 +283,7 @@ def paper_filters(
     """The paper's second-order form with the corrected gain, S0 = pi.
 
     ``ug'' + 2 zeta wn ug' + wn^2 ug = K n``, ``H(s) = K / (s^2 + 2 zeta wn s + wn^2)``, with
-    ``K = 2 sigma sqrt(zeta wn^3 / S0)`` (SPEC section 2; the paper's right-hand side ``wn^2 sigma^2 n`` has the
-    wrong units).  The stationary variance is ``S0 K^2 / (4 zeta wn^3) = sigma^2`` exactly.
+    ``K = 2 sigma sqrt(zeta wn^3 / S0)`` (the paper's right-hand side ``wn^2 sigma^2 n`` has the wrong units).  The stationary variance is ``S0 K^2 / (4 zeta wn^3) = sigma^2`` exactly.
 
     Parameters
     ----------
@@ -424,7 +294,7 @@ def paper_filters(
         Natural frequencies.  Default :func:`paper_default_wn_radps` (match the Von Karman level at omega = 0);
         for the paper's case (V = 70 m/s) that is 1.47 rad/s (u) and 19.8 rad/s (w).
     """
-    if not (math.isfinite(zeta) and zeta > 0.0):
+    if not _valid_zeta(zeta):
         raise ValueError(f"zeta must be > 0, got {zeta!r}")
     if wn_radps is None:
         wn_radps = paper_default_wn_radps(params, zeta)
@@ -460,7 +330,7 @@ def _block_len(n_steps: int) -> int:
 
 
 class GustSampler(NamedTuple):
-    """One gust component discretised at one step, as ``x_{k+1} = Phi x_k + G xi_k``, ``y_k = C x_k + D xi_k``.
+    """One gust component discretised at one step, as ``x_{k+1} = Phi x_k + G xi_k``, ``y_k = C x_k``.
 
     ``xi_k`` is standard normal (p components) and the initial state is ``x_0 = X0 z`` with z standard normal
     (n components).  Built by :meth:`ShapingFilter.sampler`.
@@ -470,63 +340,13 @@ class GustSampler(NamedTuple):
     phi : (n, n) ndarray
     g : (n, p) ndarray
     c : (n,) ndarray
-    d : (p,) ndarray
     x0_factor : (n, n) ndarray
-    form : str
-        ``"state"`` or ``"innovations"`` (see :meth:`ShapingFilter.sampler`).
     """
 
     phi: np.ndarray
     g: np.ndarray
     c: np.ndarray
-    d: np.ndarray
     x0_factor: np.ndarray
-    form: str
-
-
-#: Sampler forms, see :meth:`ShapingFilter.sampler`.
-SAMPLER_FORMS = ("innovations", "state")
-
-
-def _state_sampler(h: "ShapingFilter", dt_s: float) -> GustSampler:
-    """The SPEC recursion: ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, ``y_k = C x_k``, ``x_0 ~ N(0, P)``."""
-    phi, qd = h.discretise(dt_s)
-    x0_factor = _noise_factor(h.stationary_covariance())
-    return GustSampler(phi, _noise_factor(qd), h.C[0].copy(), np.zeros(h.order), x0_factor, "state")
-
-
-def _innovations_sampler(h: "ShapingFilter", dt_s: float) -> GustSampler | None:
-    """Steady-state innovations form of the sampled output, or None if it cannot be built reliably.
-
-    The samples y_k = C x_k of the exactly discretised filter form a stationary Gaussian sequence.  The steady
-    one-step predictor ``xh_{k+1} = Phi xh_k + K e_k``, ``y_k = C xh_k + e_k`` (Kalman predictor with exact
-    measurements, ``Sigma`` from the DARE ``Sigma = Phi Sigma Phi^T + Qd - K S K^T``, ``S = C Sigma C^T``,
-    ``K = Phi Sigma C^T / S``) has white innovations e_k ~ N(0, S).  Started from ``xh_0 ~ N(0, P - Sigma)`` it
-    reproduces the autocovariance ``C Phi^tau P C^T`` at every lag, hence the same Gaussian process, with one random
-    number per sample instead of n.
-    """
-    phi, qd = h.discretise(dt_s)
-    p = h.stationary_covariance()
-    c = h.C[0].copy()
-    try:
-        sigma = scipy.linalg.solve_discrete_are(phi.T, c[:, None], qd, np.zeros((1, 1)))
-    except (np.linalg.LinAlgError, ValueError):
-        return None
-    sigma = 0.5 * (sigma + sigma.T)
-    s = float(c @ sigma @ c)
-    if not (math.isfinite(s) and s > 0.0):
-        return None
-    k = phi @ sigma @ c / s
-    residual = phi @ sigma @ phi.T + qd - s * np.outer(k, k) - sigma
-    m = p - sigma
-    scale = float(np.max(np.abs(p)))
-    if np.max(np.abs(residual)) > 1e-9 * max(float(np.max(np.abs(qd))), 1e-300) or (
-        np.linalg.eigvalsh(m).min() < -1e-9 * scale
-    ):
-        return None
-    sqrt_s = math.sqrt(s)
-    x0_factor = _noise_factor(0.5 * (m + m.T))
-    return GustSampler(phi, (k * sqrt_s)[:, None], c, np.array([sqrt_s]), x0_factor, "innovations")
 
 
 def _chunk_len(n_records: int) -> int:
@@ -535,9 +355,9 @@ def _chunk_len(n_records: int) -> int:
 
 
 def _propagate(
-    phi: np.ndarray, g: np.ndarray, c: np.ndarray, d: np.ndarray, x0: np.ndarray, xi: np.ndarray
+    phi: np.ndarray, g: np.ndarray, c: np.ndarray, x0: np.ndarray, xi: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Outputs of ``x_{k+1} = Phi x_k + G xi_k``, ``y_k = C x_k + D xi_k`` for k = 0 .. m-1, vectorised over records.
+    """Outputs of ``x_{k+1} = Phi x_k + G xi_k``, ``y_k = C x_k`` for k = 0 .. m-1, vectorised over records.
 
     The same result (up to rounding) as the plain loop, computed as a two-level block scan so that the Python-level
     iterations are ~2 sqrt(m) instead of m:
@@ -545,15 +365,15 @@ def _propagate(
     1. split time into nb blocks of length b; run the recursion from a zero state inside every block at once
        (b iterations over arrays of n x (R nb) states), keeping ``C f_j`` and the end state ``f_b``;
     2. chain the block start states ``s_{i+1} = Phi^b s_i + f_b^(i)`` (nb iterations over n x R states);
-    3. add the free response: ``y[i b + j] = C Phi^j s_i + C f_j^(i) + D xi[i b + j]`` (vectorised).
+    3. add the free response: ``y[i b + j] = C Phi^j s_i + C f_j^(i)`` (vectorised).
 
     Parameters
     ----------
-    phi : (n, n) ndarray; g : (n, p) ndarray; c : (n,) ndarray; d : (p,) ndarray
+    phi : (n, n) ndarray; g : (n, p) ndarray; c : (n,) ndarray
     x0 : (R, n) ndarray
         State at k = 0.
     xi : (R, m, p) ndarray
-        Standard normal noise; ``xi[:, k]`` enters y_k and drives the step from k to k + 1.
+        Standard normal noise; ``xi[:, k]`` drives the step from k to k + 1.
 
     Returns
     -------
@@ -572,24 +392,19 @@ def _propagate(
         xi_pad = np.concatenate([xi, np.zeros((n_rec, m_pad - m, p))], axis=1)
     # Layout (b, p, R * nb): step j of every block is one contiguous slab.
     xi_t = np.ascontiguousarray(xi_pad.reshape(n_rec, nb, b, p).transpose(2, 3, 0, 1)).reshape(b, p, k_all)
-    # Step 1: zero-state responses inside all blocks at once (with the direct term D xi).  States are columns,
+    # Step 1: zero-state responses inside all blocks at once.  States are columns,
     # f : (n, R * nb), column r * nb + i is block i of record r.
     # Preallocated buffers (f and f_next swap) keep the loop free of large temporaries.
     f = np.zeros((n, k_all))
     f_next = np.empty((n, k_all))
     tmp = np.empty((n, k_all))
     yf = np.empty((b, k_all))
-    has_d = bool(np.any(d))
     for j in range(b):
         np.matmul(c, f, out=yf[j])
         np.matmul(phi, f, out=f_next)
         if p == 1:  # an outer product through matmul is slow: broadcast instead
-            if has_d:
-                yf[j] += d[0] * xi_t[j, 0]
             np.multiply(g, xi_t[j], out=tmp)
         else:
-            if has_d:
-                yf[j] += d @ xi_t[j]
             np.matmul(g, xi_t[j], out=tmp)
         f_next += tmp
         f, f_next = f_next, f
@@ -671,7 +486,7 @@ class Turbulence:
             self.filters = paper_filters(params, zeta=paper_zeta, wn_radps=paper_wn_radps)
         else:
             self.filters = None
-        self._samplers: dict[tuple[float, str], tuple[GustSampler, ...]] = {}
+        self._samplers: dict[float, tuple[GustSampler, ...]] = {}
 
     def stationary_std(self) -> np.ndarray:
         """(2,) ndarray, m/s: the stationary standard deviations of ``[u_g, w_g]`` of the filters themselves."""
@@ -686,11 +501,11 @@ class Turbulence:
             return np.zeros((2,) + f_hz.shape)
         return np.stack([2.0 * h.noise_intensity * np.abs(h.transfer(2.0 * math.pi * f_hz)) ** 2 for h in self.filters])
 
-    def samplers(self, dt_s: float, *, form: str = "state") -> tuple[GustSampler, ...]:
+    def samplers(self, dt_s: float) -> tuple[GustSampler, ...]:
         """``(u_g, w_g)`` samplers at step ``dt_s`` (:meth:`ShapingFilter.sampler`), cached; empty for "none"."""
-        key = (float(dt_s), form)
+        key = float(dt_s)
         if key not in self._samplers:
-            self._samplers[key] = tuple(h.sampler(key[0], form=form) for h in self.filters or ())
+            self._samplers[key] = tuple(h.sampler(key) for h in self.filters or ())
         return self._samplers[key]
 
     def generate(
@@ -700,12 +515,13 @@ class Turbulence:
         rng: np.random.Generator,
         *,
         n_records: int | None = None,
-        form: str = "state",
     ) -> np.ndarray:
         """Stationary gust record(s) ``[u_g, w_g]`` sampled every ``dt_s``.
 
         Exact discretisation of each filter at ``dt_s`` (:meth:`ShapingFilter.discretise`, Van Loan), started from
-        the stationary distribution so that the record is stationary from t = 0.  u_g and w_g are independent.
+        the stationary distribution so that the record is stationary from t = 0; each sample path is the recursion
+        ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, ``y_k = C x_k`` (:meth:`ShapingFilter.sampler`).  u_g and w_g are
+        independent.
 
         Parameters
         ----------
@@ -720,10 +536,6 @@ class Turbulence:
             n_records only, so record r of a batch differs from a single record drawn from the same seed.
         n_records : int, optional
             Number of independent records generated together (vectorised: cheaper per sample than one record).
-        form : {"innovations", "state"}
-            How each sample path is computed (:meth:`ShapingFilter.sampler`); both are exact in distribution.
-            ``"state"`` (default) is the literal SPEC recursion ``x_{k+1} = Phi x_k + chol(Qd) xi_k`` with n
-            random numbers per sample; ``"innovations"`` needs one per sample and component.
 
         Returns
         -------
@@ -741,20 +553,18 @@ class Turbulence:
             isinstance(n_records, bool) or not isinstance(n_records, (int, np.integer)) or n_records < 1
         ):
             raise ValueError(f"n_records must be an integer >= 1, got {n_records!r}")
-        if form not in SAMPLER_FORMS:
-            raise ValueError(f"form must be one of {SAMPLER_FORMS}, got {form!r}")
         n_rec = 1 if n_records is None else int(n_records)
         n_steps = int(n_steps)
         out = np.zeros((n_rec, n_steps, 2))
         if self.filters is not None and n_steps > 0:
-            samplers = self.samplers(dt_s, form=form)
+            samplers = self.samplers(dt_s)
             states = [rng.standard_normal((n_rec, smp.phi.shape[0])) @ smp.x0_factor.T for smp in samplers]
             chunk = _chunk_len(n_rec)
             for k0 in range(0, n_steps, chunk):
                 m = min(chunk, n_steps - k0)
                 for comp, smp in enumerate(samplers):
                     xi = rng.standard_normal((n_rec, m, smp.g.shape[1]))
-                    y, states[comp] = _propagate(smp.phi, smp.g, smp.c, smp.d, states[comp], xi)
+                    y, states[comp] = _propagate(smp.phi, smp.g, smp.c, states[comp], xi)
                     out[:, k0 : k0 + m, comp] = y
         return out[0] if n_records is None else out
 
@@ -763,87 +573,51 @@ class Turbulence:
 
 
 # ----------------------------------------------------------------------------------------------------------------------
-# Wind velocity in the world frame, and drag
+# The gust models of the registry: wind configuration -> gust model
 # ----------------------------------------------------------------------------------------------------------------------
 
 
-def gust_to_world_wind(gusts: np.ndarray, *, mean_wind_x_mps: float = 0.0) -> np.ndarray:
-    """World-frame wind velocity ``[wind_x, wind_z] = [mean_wind_x + u_g, -w_g]``.
+@GUST_MODELS.register("von_karman")
+def von_karman_gusts(wind_config: "WindConfig") -> Turbulence:
+    """MIL-F-8785C rational Von Karman filters (:func:`von_karman_filters`) with the configured parameters."""
+    return Turbulence("von_karman", turbulence_params(wind_config))
 
-    World x is north (+p_n, the direction of u_g); world z is up while w_g is positive down, hence the sign.
 
-    Parameters
-    ----------
-    gusts : (..., 2) ndarray, m/s
-        ``[u_g, w_g]`` as returned by :meth:`Turbulence.generate`.
-    mean_wind_x_mps : float, m/s
-        Mean wind along world x (blowing towards +p_n), added to u_g.  0 in the paper's scenario, which applies
-        only the gusts.
+@GUST_MODELS.register("dryden")
+def dryden_gusts(wind_config: "WindConfig") -> Turbulence:
+    """MIL-F-8785C Dryden filters (:func:`dryden_filters`) with the configured parameters."""
+    return Turbulence("dryden", turbulence_params(wind_config))
 
-    Returns
-    -------
-    (..., 2) ndarray, m/s
+
+@GUST_MODELS.register("paper")
+def paper_gusts(wind_config: "WindConfig") -> Turbulence:
+    """The paper's corrected second-order form (:func:`paper_filters`), damping ``paper_zeta``."""
+    return Turbulence("paper", turbulence_params(wind_config), paper_zeta=wind_config.paper_zeta)
+
+
+@GUST_MODELS.register("none")
+def no_gusts(wind_config: "WindConfig") -> Turbulence:
+    """Calm air: zero gusts (a mean wind may still blow)."""
+    return Turbulence("none")
+
+
+def gust_model(wind_config: "WindConfig") -> GustModel:
+    """The gust model ``wind_config.model`` names in :data:`quadsim.registry.GUST_MODELS`, built from the
+    configuration."""
+    return GUST_MODELS[wind_config.model](wind_config)
+
+
+def check_config(wind_config: "WindConfig") -> None:
+    """Check the turbulence parameters of a wind configuration without building a filter.
+
+    Every model but ``none`` takes the turbulence parameters (:func:`~quadsim.wind.mil8785c.turbulence_params`),
+    so they must be valid; ``paper`` also needs ``paper_zeta > 0``. Raises :class:`WindParameterError` whose
+    ``key`` is the configuration key at fault.
     """
-    gusts = np.asarray(gusts, dtype=float)
-    if gusts.shape[-1:] != (2,):
-        raise ValueError(f"gusts must have shape (..., 2), got {gusts.shape}")
-    wind = np.empty_like(gusts)
-    wind[..., 0] = gusts[..., 0] + mean_wind_x_mps
-    wind[..., 1] = -gusts[..., 1]
-    return wind
-
-
-def _quadratic_drag(v_air, half_rho_cda):
-    """The one drag equation, per axis: ``F = -(1/2 rho CdA) |v_air| v_air``.
-
-    Written with ``abs`` and ``*`` only, so the same line serves Python floats (:func:`drag_xz`) and numpy arrays
-    (:func:`drag_force`).
-    """
-    return -half_rho_cda * abs(v_air) * v_air
-
-
-def drag_force(v_air: np.ndarray, rho_kgpm3: float, cda_m2: np.ndarray) -> np.ndarray:
-    """Quadratic drag per world axis, ``F_i = -1/2 rho CdA_i |v_air,i| v_air,i`` (SPEC section 3).
-
-    Each axis has its own CdA and sees only its own air-relative velocity component (a per-axis model, as the brief
-    states; not ``|v_air|_2 v_air``).
-
-    Parameters
-    ----------
-    v_air : (..., 2) ndarray, m/s
-        Air-relative velocity ``v_vehicle - v_wind`` in the world frame, ``[x, z]`` (x north, z up).
-    rho_kgpm3 : float, kg/m^3
-        Air density (1.225 at sea level).
-    cda_m2 : (2,) array_like, m^2
-        Drag coefficient times area along x and along z.
-
-    Returns
-    -------
-    (..., 2) ndarray, N, world frame
-    """
-    v_air = np.asarray(v_air, dtype=float)
-    cda = np.asarray(cda_m2, dtype=float)
-    if v_air.shape[-1:] != (2,) or cda.shape != (2,):
-        raise ValueError(f"v_air must be (..., 2) and cda_m2 (2,), got {v_air.shape} and {cda.shape}")
-    return _quadratic_drag(v_air, 0.5 * rho_kgpm3 * cda)
-
-
-def drag_xz(
-    vx: float, vz: float, wind_x: float, wind_z: float, rho: float, cda_x: float, cda_z: float
-) -> tuple[float, float]:
-    """Scalar :func:`drag_force` for the per-physics-step hook: plain float math, no numpy.
-
-    Parameters
-    ----------
-    vx, vz : float, m/s
-        Vehicle velocity in the world frame (x north, z up).
-    wind_x, wind_z : float, m/s
-        Wind velocity in the world frame (:func:`gust_to_world_wind`).
-    rho : float, kg/m^3
-    cda_x, cda_z : float, m^2
-
-    Returns
-    -------
-    (fx, fz) : float, N, world frame
-    """
-    return (_quadratic_drag(vx - wind_x, 0.5 * rho * cda_x), _quadratic_drag(vz - wind_z, 0.5 * rho * cda_z))
+    if wind_config.model == "none":
+        return
+    turbulence_params(wind_config)
+    zeta = wind_config.paper_zeta
+    if wind_config.model == "paper" and not _valid_zeta(zeta):
+        raise WindParameterError("paper_zeta", zeta,
+                                 f"paper_zeta (the damping of the paper's second-order form) must be > 0, got {zeta!r}")

@@ -1,0 +1,140 @@
+"""Aerodynamics of the wind on the vehicle: world-frame wind velocity, quadratic drag, and the MuJoCo hook.
+
+Frames: world x = north = +p_n, world z = up (MuJoCo). A gust record is ``[u_g, w_g]`` (:mod:`quadsim.wind`) with
+u_g along world x and w_g positive **down**, so the world-z wind velocity is ``-w_g`` (:func:`gust_to_world_wind`).
+Drag acts per world axis on the air-relative velocity ``v_air = v_vehicle - v_wind``:
+``F_i = -1/2 rho CdA_i |v_air,i| v_air,i`` (:func:`drag_force` for arrays, :func:`drag_xz` for the per-step hook,
+the same equation). :class:`WindForce` writes that force into ``xfrc_applied`` before every physics step.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from quadsim.sim import TruthWorld
+
+__all__ = ["WindForce", "drag_force", "drag_xz", "gust_to_world_wind"]
+
+
+def gust_to_world_wind(gusts: np.ndarray, *, mean_wind_x_mps: float = 0.0) -> np.ndarray:
+    """World-frame wind velocity ``[wind_x, wind_z] = [mean_wind_x + u_g, -w_g]``.
+
+    World x is north (+p_n, the direction of u_g); world z is up while w_g is positive down, hence the sign.
+
+    Parameters
+    ----------
+    gusts : (..., 2) ndarray, m/s
+        ``[u_g, w_g]`` as a gust model's ``generate`` returns them (:class:`quadsim.wind.Turbulence`).
+    mean_wind_x_mps : float, m/s
+        Mean wind along world x (blowing towards +p_n), added to u_g.  0 in the paper's scenario, which applies
+        only the gusts.
+
+    Returns
+    -------
+    (..., 2) ndarray, m/s
+    """
+    gusts = np.asarray(gusts, dtype=float)
+    if gusts.shape[-1:] != (2,):
+        raise ValueError(f"gusts must have shape (..., 2), got {gusts.shape}")
+    wind = np.empty_like(gusts)
+    wind[..., 0] = gusts[..., 0] + mean_wind_x_mps
+    wind[..., 1] = -gusts[..., 1]
+    return wind
+
+
+def _quadratic_drag(v_air, half_rho_cda):
+    """The one drag equation, per axis: ``F = -(1/2 rho CdA) |v_air| v_air``.
+
+    Written with ``abs`` and ``*`` only, so the same line serves Python floats (:func:`drag_xz`) and numpy arrays
+    (:func:`drag_force`).
+    """
+    return -half_rho_cda * abs(v_air) * v_air
+
+
+def drag_force(v_air: np.ndarray, rho_kgpm3: float, cda_m2: np.ndarray) -> np.ndarray:
+    """Quadratic drag per world axis, ``F_i = -1/2 rho CdA_i |v_air,i| v_air,i``.
+
+    Each axis has its own CdA and sees only its own air-relative velocity component (a per-axis model, not
+    ``|v_air|_2 v_air``).
+
+    Parameters
+    ----------
+    v_air : (..., 2) ndarray, m/s
+        Air-relative velocity ``v_vehicle - v_wind`` in the world frame, ``[x, z]`` (x north, z up).
+    rho_kgpm3 : float, kg/m^3
+        Air density (1.225 at sea level).
+    cda_m2 : (2,) array_like, m^2
+        Drag coefficient times area along x and along z.
+
+    Returns
+    -------
+    (..., 2) ndarray, N, world frame
+    """
+    v_air = np.asarray(v_air, dtype=float)
+    cda = np.asarray(cda_m2, dtype=float)
+    if v_air.shape[-1:] != (2,) or cda.shape != (2,):
+        raise ValueError(f"v_air must be (..., 2) and cda_m2 (2,), got {v_air.shape} and {cda.shape}")
+    return _quadratic_drag(v_air, 0.5 * rho_kgpm3 * cda)
+
+
+def drag_xz(
+    vx: float, vz: float, wind_x: float, wind_z: float, rho: float, cda_x: float, cda_z: float
+) -> tuple[float, float]:
+    """Scalar :func:`drag_force` for the per-physics-step hook: plain float math, no numpy.
+
+    Parameters
+    ----------
+    vx, vz : float, m/s
+        Vehicle velocity in the world frame (x north, z up).
+    wind_x, wind_z : float, m/s
+        Wind velocity in the world frame (:func:`gust_to_world_wind`).
+    rho : float, kg/m^3
+    cda_x, cda_z : float, m^2
+
+    Returns
+    -------
+    (fx, fz) : float, N, world frame
+    """
+    return (_quadratic_drag(vx - wind_x, 0.5 * rho * cda_x), _quadratic_drag(vz - wind_z, 0.5 * rho * cda_z))
+
+
+class WindForce:
+    """Physics hook: drag of the air-relative velocity (:func:`drag_xz`), written into ``xfrc_applied`` before
+    each physics step.
+
+    ``wind_xz`` (n_physics, 2) is the world-frame wind velocity at each physics step (x north, z up,
+    :func:`gust_to_world_wind`). The applied force of every step is kept in ``force_xz`` (n_physics, 2), N, for the
+    recording. With a centre-of-pressure offset ``cop_offset_m`` along the body z axis the drag also pitches the
+    vehicle.
+    """
+
+    def __init__(self, world: "TruthWorld", wind_xz: np.ndarray, *, air_density_kgpm3: float, cda_x_m2: float,
+                 cda_z_m2: float, cop_offset_m: float = 0.0):
+        self._drag = drag_xz
+        self._wind_x = wind_xz[:, 0].tolist()  # plain floats: this runs once per millisecond of simulated time
+        self._wind_z = wind_xz[:, 1].tolist()
+        self._rho, self._cda_x, self._cda_z = air_density_kgpm3, cda_x_m2, cda_z_m2
+        self._cop = cop_offset_m
+        self._body = world.body_id
+        self._vx, self._vz = world._qvel[0], world._qvel[1]
+        self._pitch = world._qpos[2]
+        self.force_xz = np.zeros((len(wind_xz), 2))
+
+    def __call__(self, data: "mujoco.MjData", step: int) -> None:
+        qvel = data.qvel
+        fx, fz = self._drag(qvel[self._vx], qvel[self._vz], self._wind_x[step], self._wind_z[step], self._rho,
+                            self._cda_x, self._cda_z)
+        wrench = data.xfrc_applied[self._body]
+        wrench[0], wrench[2] = fx, fz
+        if self._cop:
+            # Force at r = d (-sin theta, 0, cos theta) from the centre of mass: world moment (r x F)_y, which is
+            # nose-down for a push along +x above the centre of mass (theta turns about -y).
+            theta = data.qpos[self._pitch]
+            wrench[4] = self._cop * (math.cos(theta) * fx + math.sin(theta) * fz)
+        self.force_xz[step] = fx, fz
