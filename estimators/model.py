@@ -2,10 +2,11 @@
 
 State ``x = [p_n, h, u, w, theta, q]`` (m, m, m/s, m/s, rad, rad/s): north position, altitude, forward and
 downward body velocity (Beard & McLain body frame, z down), pitch angle (nose-up positive) and pitch rate.
-Input ``u = [F, tau]`` (N, N m): total thrust along the body -z axis and pitching torque.
+Input ``u = [F, tau]`` (N, N m): total thrust and pitching torque (nose-up positive). The thrust acts along the
+body z axis and pushes the vehicle up, towards body -z (body z points down): it accelerates w by -F/m.
 
-One correction to the paper (see ``SPEC.md`` section 1): the paper's g(x) puts -F/m on the u' row, so that
-F = m g cannot hover. Thrust acts along the body z axis, so it enters w'::
+One correction to the paper (``docs/reference.md``): the paper's g(x) puts -F/m on the u' row, so that
+F = m g cannot hover. Thrust acts along the body z axis, so it enters w' with a minus sign::
 
     p_n'   = u cos(theta) + w sin(theta)
     h'     = u sin(theta) - w cos(theta)

@@ -1,6 +1,6 @@
 """Wind for the planar quadrotor: MIL-F-8785C gust fields and the drag they cause.
 
-Three parts (SPEC sections 2 and 3):
+Three parts:
 
 1. Parameters.  :class:`TurbulenceParams` holds the turbulence intensities sigma, the scale lengths L and the speed V
    at which the frozen turbulence field passes the vehicle.  :func:`low_altitude_params` evaluates the MIL-F-8785C
@@ -9,9 +9,10 @@ Three parts (SPEC sections 2 and 3):
 2. Gust generation.  Each gust component is the output of a continuous shaping filter ``H(s)``
    (:class:`ShapingFilter`) driven by white noise.  :class:`Turbulence` pairs a longitudinal filter (u_g, along
    +p_n) with a vertical one (w_g, positive **down**, like the body velocity w), discretises them exactly at the
-   simulation step (Van Loan) and generates stationary records, one or a batch at a time.  By default each sample
-   path comes from the exact innovations form of the sampled process (one random number per sample); the literal
-   state recursion of the SPEC is ``form="state"`` (:meth:`ShapingFilter.sampler`).
+   simulation step (Van Loan) and generates stationary records, one or a batch at a time.  By default
+   (``form="state"``) each sample path is the state recursion ``x_{k+1} = Phi x_k + chol(Qd) xi_k``, n random
+   numbers per sample; ``form="innovations"`` draws the same Gaussian process from its exact innovations form,
+   one random number per sample (:meth:`ShapingFilter.sampler`).
 
 3. Force.  :func:`drag_force` / :func:`drag_xz` turn the air-relative velocity into a drag force in the world frame,
    and :func:`gust_to_world_wind` turns a gust record into a world-frame wind velocity.
