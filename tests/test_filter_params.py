@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import yaml
 
-from estimators import EKF, UKF, Filter, FilterParams, ParticleFilter, default_params, default_q_diagonal, make_filter
+from estimators import EKF, UKF, FilterParams, ParticleFilter, default_params, default_q_diagonal, make_filter
 from estimators.model import QuadrotorModel
+from quadsim.config import load_filter_params
 
 PRESETS = Path(__file__).resolve().parents[1] / "configs" / "filters"
 GOOD_Q = np.diag([1e-4] * 6)
@@ -105,9 +106,10 @@ def test_presets_hold_the_papers_values(file):
     name, q, r = SPEC_PRESETS[file]
     assert set(data) <= ALLOWED_KEYS
     assert data["filter"] == name
-    # PyYAML reads 1e-18 (no dot) as a string: every number must have come back as a float
-    assert all(type(v) is float for v in data["q"] + data["r"])
     assert data["q"] == q and data["r"] == r
+    # PyYAML reads 1e-18 (no dot) as text: the project's own loader must accept every shipped preset as numbers
+    loaded = load_filter_params(PRESETS / file)
+    assert loaded.q == tuple(q) and loaded.r == tuple(r) and loaded.filter == name
     options = {k: data[k] for k in data if k not in ("filter", "q", "r")}
     params = FilterParams.from_diagonals(data["q"], data["r"], **options)
     if name == "ukf":
@@ -122,10 +124,41 @@ def test_presets_hold_the_papers_values(file):
 
 def test_make_filter():
     p, model = default_params(0.01, n_particles=100), QuadrotorModel()
-    assert isinstance(make_filter("EKF", p, model), EKF)
-    assert isinstance(make_filter("ukf", p, model, rng=np.random.default_rng(0)), UKF)  # rng ignored
-    assert isinstance(make_filter("pf", p, model, rng=np.random.default_rng(0)), ParticleFilter)
-    for name in ("ekf", "ukf", "pf"):
-        assert isinstance(make_filter(name, p, model, rng=np.random.default_rng(0)), Filter)
+    assert type(make_filter("EKF", p, model)) is EKF
+    assert type(make_filter("ukf", p, model, rng=np.random.default_rng(0))) is UKF  # rng ignored
+    assert type(make_filter("pf", p, model, rng=np.random.default_rng(0))) is ParticleFilter
     with pytest.raises(ValueError, match="unknown filter"):
         make_filter("kf", p, model)
+    with pytest.raises(ValueError, match="rng"):
+        make_filter("pf", p, model)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf", "pf"])
+def test_every_filter_keeps_the_interface_contract(name):
+    """What ``estimators.base.Filter`` promises, checked on values (an isinstance check on a runtime-checkable
+    Protocol would only see attribute names): y = 0 and S = H P H^T + R before the first update; after
+    ``update``, x_prior and P_prior are what ``predict`` left, y = z - H x_prior and S = H P_prior H^T + R."""
+    p, model = default_params(0.01, n_particles=500), QuadrotorModel()
+    f = make_filter(name, p, model, rng=np.random.default_rng(0))
+    H, R = model.H, p.R
+    assert f.name == name
+    np.testing.assert_array_equal(f.y, np.zeros(2))
+    np.testing.assert_allclose(f.S, H @ f.P @ H.T + R, rtol=0, atol=1e-14 * np.abs(f.S).max())
+    if name != "pf":  # the PF's P is the sample covariance of its initial cloud
+        np.testing.assert_array_equal(f.x, p.x0)
+        np.testing.assert_array_equal(f.P, p.P0)
+    u = model.params.hover_input() + [0.5, 0.01]
+    for z in ([0.05, 10.1], [0.02, 9.95], [-0.1, 10.0]):
+        f.predict(u)
+        x_pred, P_pred = f.x.copy(), f.P.copy()
+        f.update(np.array(z))
+        assert f.x.shape == (6,) and f.P.shape == (6, 6) and f.y.shape == (2,) and f.S.shape == (2, 2)
+        np.testing.assert_array_equal(f.x_prior, x_pred)
+        np.testing.assert_array_equal(f.P_prior, P_pred)
+        np.testing.assert_allclose(f.y, np.array(z) - H @ x_pred, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(f.S, H @ P_pred @ H.T + R, rtol=0, atol=1e-12 * np.abs(f.S).max())
+        np.testing.assert_allclose(f.P, f.P.T, rtol=0, atol=1e-15 * np.abs(f.P).max())
+        assert np.all(np.linalg.eigvalsh(f.P) > 0)
+        # the update moved the estimate towards the measurement and shrank the position variance
+        assert np.linalg.norm(H @ f.x - z) < np.linalg.norm(H @ x_pred - z)
+        assert np.all(np.diag(f.P)[:2] < np.diag(P_pred)[:2])

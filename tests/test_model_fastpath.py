@@ -66,6 +66,9 @@ def test_broadcasting_and_input_untouched():
     np.testing.assert_array_equal(out[2, 4], model.propagate(x[2, 4], u[4], 0.01, PARAMS))
     one_state_many_inputs = model.propagate(x[0, 0], u, 0.01, PARAMS)
     assert one_state_many_inputs.shape == (10, 6)
+    for i in range(10):  # each row is that state under input i
+        np.testing.assert_array_equal(one_state_many_inputs[i], model.propagate(x[0, 0], u[i], 0.01, PARAMS))
+    assert len({tuple(row) for row in one_state_many_inputs}) == 10  # the inputs differ, so must the rows
 
 
 def test_hover_is_a_fixed_point_of_the_fast_step():

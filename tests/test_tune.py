@@ -89,8 +89,22 @@ def test_cli_writes_a_params_file_that_run_loads(tmp_path):
     result = run_cli("--filter", "ekf", "--duration", "0.5", "--generations", "2", "--population", "6",
                      "--tuning", str(tuning), "--out", str(out))
     assert result.returncode == 0, result.stderr
-    assert "held-out" in result.stdout and "paper preset" in result.stdout
-    assert load_filter_params(out).filter == "ekf"
+    # the table: one row per candidate, its J1 on the tuning seed (0) and on the held-out seed (1)
+    lines = result.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("candidate"))
+    rows = {line[:14].strip(): [float(v) for v in line[14:].split()] for line in lines[header + 1:header + 4]}
+    assert list(rows) == ["default", "paper preset", "tuned"] and all(len(v) == 2 for v in rows.values())
+    assert rows["tuned"][0] <= min(rows["default"][0], rows["paper preset"][0])
+    # the printed costs are what the written file and the starts really score (to the 6 digits printed)
+    tuned = load_filter_params(out)
+    assert tuned.filter == "ekf"
+    defaults = default_filter_params(CONFIG)
+    preset = load_filter_params(CONFIG_DIR / "filters" / "paper_ekf_j1.yaml").apply(defaults)
+    candidates = [defaults, preset, tuned.apply(defaults)]
+    for column, seeds in enumerate(([0], [1])):
+        costs = population_costs("ekf", candidates, TuningData.make(CONFIG, seeds, 0.5), "j1")
+        for name, cost in zip(rows, costs):
+            assert rows[name][column] == pytest.approx(cost, rel=1e-5), (name, seeds)
     assert out.with_suffix(".trace.csv").read_text().startswith("generation,evaluations,best,mean")
     assert out.with_suffix(".trace.png").stat().st_size > 1000
     run = subprocess.run([sys.executable, "-m", "quadsim.run", "--filter", "ekf", "--params", str(out),

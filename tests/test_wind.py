@@ -209,7 +209,6 @@ def test_von_karman_rational_filters_follow_true_spectrum():
         model = h.noise_intensity / math.pi * np.abs(h.transfer(omega)) ** 2
         true = wind.von_karman_psd(omega, PAPER)[comp]
         err_db = np.abs(10 * np.log10(model / true))
-        assert err_db.max() < 1.0
         assert err_db.max() < 0.25
     # They carry ~96-97 % of sigma^2 (they roll off faster than omega^-5/3 above omega L / V ~ 10).
     frac = wind.Turbulence("von_karman", PAPER).stationary_std() ** 2 / np.array(
@@ -545,6 +544,10 @@ def test_scalar_and_vector_drag_agree():
     np.testing.assert_array_equal(f_sca, f_vec)  # the same equation in the same float operations
 
 
-def test_drag_xz_uses_plain_floats():
-    fx, fz = wind.drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1)
-    assert type(fx) is float and type(fz) is float
+def test_drag_xz_by_hand():
+    # v_air = (1 - 0.5, 2 - (-1)) = (0.5, 3) m/s: F = -1/2 rho CdA |v_air| v_air per axis, against v_air.
+    expected = (-0.5 * RHO * 0.05 * 0.25, -0.5 * RHO * 0.1 * 9.0)
+    assert wind.drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1) == pytest.approx(expected, rel=1e-15)
+    # the physics hook passes MuJoCo's qvel entries (numpy float64): same numbers
+    args = [np.float64(v) for v in (1.0, 2.0, 0.5, -1.0)]
+    assert wind.drag_xz(*args, RHO, 0.05, 0.1) == pytest.approx(expected, rel=1e-15)

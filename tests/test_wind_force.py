@@ -121,6 +121,12 @@ def test_recording_holds_wind_series(tmp_path):
                              "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     series = read_scalars(out)
-    for entity, n in (("/wind/u_g", 201), ("/wind/w_g", 201), ("/wind/force/x", 200), ("/wind/force/z", 200)):
-        assert len(series[entity][0]) == n
+    # the run's defaults: the paper's scenario, seed 0; the recording must hold exactly that trial's wind
+    truth = simulate_truth(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), seed=0, duration_s=2.0)
+    steps = np.arange(201) * 0.01
+    for entity, values, t in (("/wind/u_g", truth.gust[:, 0], steps), ("/wind/w_g", truth.gust[:, 1], steps),
+                              ("/wind/force/x", truth.wind_force[:, 0], steps[:-1]),  # mean over each step,
+                              ("/wind/force/z", truth.wind_force[:, 1], steps[:-1])):  # at the step's start
+        np.testing.assert_allclose(series[entity][0], t, rtol=0, atol=1e-9, err_msg=entity)
+        np.testing.assert_array_equal(series[entity][1], values, err_msg=entity)
     assert np.std(series["/wind/u_g"][1]) > 1.0  # hurricane gusts, m/s
