@@ -36,7 +36,7 @@ paper's case, ``configs/hurricane_cat5.yaml`` (h = 10 m, W20 = V = 70 m/s, no me
 
    Measured on hurricane_cat5 with the command line's Q (MuJoCo truth, Von Karman gusts, drag, open-loop hover,
    30 s, seeds 0 to 4; raw measurement RMSE 0.10 m per axis, 0.14 m in position): "white_noise" gave the EKF and
-   UKF a position RMSE of 0.058-0.061 m with mean NEES 3.4-5.4 (6 expected) and NIS 1.86-1.96 (2 expected), and
+   UKF a position RMSE of 0.058-0.061 m with mean NEES 3.3-5.4 (6 expected) and NIS 1.86-1.96 (2 expected), and
    the 5000-particle PF 0.058-0.062 m; "per_step" gave the EKF 0.094-0.170 m, no better than the raw
    measurements, with mean NEES 74-229 (over-confident).
 
@@ -44,7 +44,7 @@ Pitch: this wind exerts no moment by default, so the pitch pair gets a floor tha
 and lets the filter follow small torque-model errors: an angular acceleration of 0.1 rad/s^2 (a torque of
 0.006 N m on J_y = 0.057 kg m^2), in the per-step form: Q_theta = (0.1 dt^2/2)^2 = 2.5e-11 rad^2 and
 Q_q = (0.1 dt)^2 = 1e-6 (rad/s)^2 at dt = 0.01 s. The filters' model can explain a horizontal acceleration only
-by pitch (u' = -g sin theta), so their pitch estimates wander (to 0.25-0.4 rad for the EKF and UKF in the
+by pitch (u' = -g sin theta), so their pitch estimates wander (to 0.24-0.39 rad for the EKF and UKF in the
 runs above) while the true pitch stays at zero. The bootstrap PF is over-confident on this weakly observed state: in the runs above its pitch standard
 deviation fell below 1e-3 rad on three of five seeds while its pitch error was 0.1-0.35 rad, and its mean NEES
 was 8.8-3540. A floor of 0.01 rad/s^2 leaves the EKF's position RMSE unchanged (within 0.3 mm) and does not
