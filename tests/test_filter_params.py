@@ -81,7 +81,7 @@ def test_default_q_follows_the_drag_reasoning():
     assert default_q_diagonal(0.02)[2] == pytest.approx(2 * q[2])  # white noise: velocity variance ~ dt
     assert default_q_diagonal(0.02, kind="per_step")[2] == pytest.approx(4 * q_step[2])  # per step: ~ dt^2
     p = default_params(dt)
-    np.testing.assert_array_equal(p.R, np.diag([0.01, 0.01]))  # the true measurement noise (SPEC section 4)
+    np.testing.assert_array_equal(p.R, np.diag([0.01, 0.01]))  # the true measurement noise
     np.testing.assert_array_equal(np.diag(p.Q), q)
     with pytest.raises(ValueError):
         default_q_diagonal(0.0)
@@ -89,7 +89,7 @@ def test_default_q_follows_the_drag_reasoning():
         default_q_diagonal(dt, kind="dwna")
 
 
-SPEC_PRESETS = {
+PAPER_PRESETS = {
     "paper_ekf_j1.yaml": ("ekf", [4.83e-05, 2.25e-03, 1.25e-03, 1.86e-03, 2.23e-05, 2.19e-05], [0.9999, 0.9999]),
     "paper_ekf_j2.yaml": ("ekf", [9.9924e-05, 3.7216e-05, 7.5426e-05, 2.9733e-04, 9.3899e-05, 1.7283e-05],
                           [0.9999, 0.999]),
@@ -100,10 +100,10 @@ ALLOWED_KEYS = {"filter", "q", "r", "alpha", "beta", "kappa", "n_particles", "re
                 "x0", "p0"}
 
 
-@pytest.mark.parametrize("file", sorted(SPEC_PRESETS))
+@pytest.mark.parametrize("file", sorted(PAPER_PRESETS))
 def test_presets_hold_the_papers_values(file):
     data = yaml.safe_load((PRESETS / file).read_text())
-    name, q, r = SPEC_PRESETS[file]
+    name, q, r = PAPER_PRESETS[file]
     assert set(data) <= ALLOWED_KEYS
     assert data["filter"] == name
     assert data["q"] == q and data["r"] == r

@@ -44,7 +44,7 @@ def test_mujoco_agrees_with_analytic_model(hover_config, initial):
     dt, substeps = config.timing.control_step_s, config.timing.substeps
     for k in range(truth.n_steps):
         x = model.propagate(x, truth.command[k], dt, PARAMS, substeps=substeps)
-        # RK4 at the physics step on both sides: they agree to rounding (SPEC section 1 reports ~1e-13).
+        # RK4 at the physics step on both sides: they agree to rounding (measured: 2e-13 to 5e-12 over these 5 s).
         np.testing.assert_allclose(truth.state[k + 1], x, rtol=0, atol=1e-9)
     assert np.abs(truth.state[-1, 4] - initial[4]) > 0.05  # the test did exercise pitch
 

@@ -74,7 +74,7 @@ def var_of_sample_variance(r: np.ndarray) -> float:
 def test_paper_case_parameters():
     p = PAPER
     assert sig3(p.sigma_w_mps) == 7.00
-    assert round(p.sigma_u_mps, 2) == 13.22  # SPEC quotes 4 digits; 3 would be 13.2
+    assert round(p.sigma_u_mps, 2) == 13.22  # quoted to 4 digits; 3 would be 13.2
     assert sig3(p.length_w_m) == 10.0
     assert sig3(p.length_u_m) == 67.4
     assert p.airspeed_mps == 70.0  # V defaults to W20
@@ -432,7 +432,7 @@ def test_stationary_from_t0(model, form):
 
 @pytest.mark.parametrize("model", GUST_MODELS)
 def test_state_form_variance(model):
-    """The literal SPEC recursion (form="state") has the stationary variance too: 32 records x 65 s, 3 exact SEs
+    """The literal state recursion (form="state") has the stationary variance too: 32 records x 65 s, 3 exact SEs
     (99.7 % per check)."""
     turb = wind.Turbulence(model, PAPER)
     n_rec, n_steps = 32, 1 << 16

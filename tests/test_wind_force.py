@@ -1,4 +1,4 @@
-"""Wind enters MuJoCo as drag where it is claimed to (SPEC section 3)."""
+"""Wind enters MuJoCo as drag where it is claimed to (docs/reference.md, "Wind as a force")."""
 
 import dataclasses
 
