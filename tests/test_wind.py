@@ -228,7 +228,6 @@ def test_von_karman_rational_filters_follow_true_spectrum():
         model = h.noise_intensity / math.pi * np.abs(h.transfer(omega)) ** 2
         true = wind.von_karman_psd(omega, PAPER)[comp]
         err_db = np.abs(10 * np.log10(model / true))
-        assert err_db.max() < 1.0
         assert err_db.max() < 0.25
     # They carry ~96-97 % of sigma^2 (they roll off faster than omega^-5/3 above omega L / V ~ 10).
     frac = wind.Turbulence("von_karman", PAPER).stationary_std() ** 2 / np.array(

@@ -1,5 +1,5 @@
-"""Wind enters MuJoCo as drag where it is claimed to (quadsim.world.aero), and a gust model added through the
-registry drives the truth with nothing but its registration."""
+"""Wind enters MuJoCo as drag where it is claimed to (quadsim.world.aero; docs/reference.md, "Wind as a force"),
+and a gust model added through the registry drives the truth with nothing but its registration."""
 
 import dataclasses
 
@@ -64,9 +64,13 @@ def test_scalar_and_vector_drag_agree():
     np.testing.assert_array_equal(f_sca, f_vec)  # the same equation in the same float operations
 
 
-def test_drag_xz_uses_plain_floats():
-    fx, fz = drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1)
-    assert type(fx) is float and type(fz) is float
+def test_drag_xz_by_hand():
+    # v_air = (1 - 0.5, 2 - (-1)) = (0.5, 3) m/s: F = -1/2 rho CdA |v_air| v_air per axis, against v_air.
+    expected = (-0.5 * RHO * 0.05 * 0.25, -0.5 * RHO * 0.1 * 9.0)
+    assert drag_xz(1.0, 2.0, 0.5, -1.0, RHO, 0.05, 0.1) == pytest.approx(expected, rel=1e-15)
+    # the physics hook passes MuJoCo's qvel entries (numpy float64): same numbers
+    args = [np.float64(v) for v in (1.0, 2.0, 0.5, -1.0)]
+    assert drag_xz(*args, RHO, 0.05, 0.1) == pytest.approx(expected, rel=1e-15)
 
 
 def test_wind_forced_mujoco_matches_analytic_model_plus_drag():
@@ -164,8 +168,14 @@ def test_recording_holds_wind_series(tmp_path):
                              "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     series = read_scalars(out)
-    for entity, n in (("/wind/u_g", 201), ("/wind/w_g", 201), ("/wind/force/x", 200), ("/wind/force/z", 200)):
-        assert len(series[entity][0]) == n
+    # the run's defaults: the paper's scenario, seed 0; the recording must hold exactly that trial's wind
+    truth = simulate_truth(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), seed=0, duration_s=2.0)
+    steps = np.arange(201) * 0.01
+    for entity, values, t in (("/wind/u_g", truth.gust[:, 0], steps), ("/wind/w_g", truth.gust[:, 1], steps),
+                              ("/wind/force/x", truth.wind_force[:, 0], steps[:-1]),  # mean over each step,
+                              ("/wind/force/z", truth.wind_force[:, 1], steps[:-1])):  # at the step's start
+        np.testing.assert_allclose(series[entity][0], t, rtol=0, atol=1e-9, err_msg=entity)
+        np.testing.assert_array_equal(series[entity][1], values, err_msg=entity)
     assert np.std(series["/wind/u_g"][1]) > 1.0  # hurricane gusts, m/s
 
 
