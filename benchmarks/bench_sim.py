@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 
 from quadsim.config import ScenarioConfig
-from quadsim.sim import TruthWorld
+from quadsim.world.truth import TruthWorld
 from quadsim.trial import model_params
 
 

@@ -1,12 +1,20 @@
-"""One trial: the single place where the simulation loop lives.
+"""One trial: the single place where time advances.
 
-``simulate_truth`` steps MuJoCo under the open-loop command and returns time-major arrays. The commands do not
-depend on the estimates (the paper's scenario is open-loop hover), so the filters run afterwards over the same
-truth and measurements: every filter sees identical data, and tuning can replay it.
+Per control step the loop has four moments, always in this order: the **world** (MuJoCo physics substeps with the
+wind's force hook) → the **sensors** (each at its own rate, from its own random stream) → the **estimator**
+(``predict`` with the command actually applied, ``update`` with whatever readings arrived) → the **controller**
+(the next command, from the estimate or from a schedule). ``fly`` is that loop for one vehicle.
+
+Whether commands depend on the estimate is the controller's ``open_loop`` property. Open loop (the paper's hover):
+the truth is flown once without an estimator and every filter is replayed over its commands and readings, the
+estimator moment alone (``replay``): every filter sees identical data, and tuning and campaigns can pair them seed
+by seed. Closed loop: every filter flies its own vehicle on its own estimate, in the same gusts and with the same
+sensor-noise draws (both come from the seed's named streams).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import os
 import time
@@ -16,18 +24,24 @@ from typing import Callable
 
 import numpy as np
 
-from estimators import FilterParams, default_params, make_filter
-from estimators.model import QuadrotorModel, QuadrotorParams
+from estimators import FilterParams, default_params
+from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
+from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
+from quadsim.control.open_loop import Schedule
+from quadsim.filters import FilterEntry, resolve
 from quadsim.metrics import FilterScore, FilterStatus, filter_status, rmse, score
-from quadsim.sensors import measure_positions
+from quadsim.registry import CONTROLLERS
 from quadsim.seeding import stream
-from quadsim.sim import TruthWorld
 from quadsim.wind import gust_model, turbulence_params
 from quadsim.world.aero import WindForce, gust_to_world_wind
+from quadsim.world.sensors import PositionSensor, SensorRecord
+from quadsim.world.truth import TruthWorld
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
 CommandFn = Callable[[float, int], np.ndarray]
+#: ``progress(stage, k, n)``: k of the run's n control steps done in ``stage`` ("truth" or a filter's name)
+Progress = Callable[[str, int, int], None]
 
 
 class ExitStatus(enum.Enum):
@@ -112,20 +126,80 @@ def model_params(config: ScenarioConfig) -> QuadrotorParams:
     return QuadrotorParams(mass_kg=v.mass_kg, gravity_mps2=v.gravity_mps2, pitch_inertia_kgm2=v.pitch_inertia_kgm2)
 
 
-def hover_command(config: ScenarioConfig) -> CommandFn:
-    """Open-loop hover F = m g, tau = 0 (the paper's input)."""
-    u = model_params(config).hover_input()
-    return lambda t_s, k: u
+def sensors_of(config: ScenarioConfig) -> list:
+    """The scenario's sensors (the paper's: the position fix at every control step)."""
+    return [PositionSensor.from_config(config)]
 
 
-def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
-                   command: CommandFn | None = None,
-                   progress: Callable[[int, int], None] | None = None) -> TruthRecord:
-    """Run MuJoCo for ``duration_s`` (default: the config's) from the configured initial state, in the
-    configured wind drawn from ``seed``'s wind stream."""
+def _sensor_stream(seed: int, name: str) -> np.random.Generator:
+    # the paper's position fix keeps the stream it always had ("sensor"); every other sensor gets its own
+    return stream(seed, "sensor" if name == "position" else f"sensor/{name}")
+
+
+class EstimatorRun:
+    """One filter through the estimator moment of the loop, recording what it says after every control step."""
+
+    def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
+                 n_steps: int):
+        self.name = name
+        self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
+        self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
+        self.vehicle_index = np.array([self.state_names.index(s) for s in STATE_NAMES])
+        n_x = len(self.state_names)
+        self.x, self.P = np.full((n_steps, n_x), np.nan), np.full((n_steps, n_x, n_x), np.nan)
+        self.y, self.S = np.full((n_steps, 2), np.nan), np.full((n_steps, 2, 2), np.nan)
+        self.step_time_s = np.full(n_steps, np.nan)
+        self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
+        self.error: str | None = None
+
+    @property
+    def estimate(self) -> np.ndarray | None:
+        """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step (None once the filter broke down)."""
+        return None if self.error else np.asarray(self.filter.x)[self.vehicle_index]
+
+    def step(self, k: int, t_s: float, command: np.ndarray, readings: list) -> None:
+        """Predict with ``command``, update with each ``(sensor, z)`` of ``readings``, record step ``k``."""
+        if self.error:
+            return
+        f = self.filter
+        t0 = time.perf_counter()
+        try:
+            # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
+            with np.errstate(all="ignore"):
+                f.predict(command)
+                for sensor, z in readings:
+                    f.update(z)
+        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
+            # a numerical breakdown (e.g. a covariance no longer positive definite) ends this filter; NaN after
+            self.error = f"{type(err).__name__} at t = {t_s:.2f} s: {err}".splitlines()[0]
+            return
+        self.step_time_s[k] = time.perf_counter() - t0
+        self.x[k], self.P[k] = f.x, f.P
+        if readings:
+            self.y[k], self.S[k] = f.y, f.S
+        if self.ess is not None:
+            self.ess[k] = f.ess
+
+    def record(self) -> "FilterRecord":
+        f, v = self.filter, self.vehicle_index
+        # C order, as the scores' sums over time round by memory layout
+        x, P = np.ascontiguousarray(self.x[:, v]), np.ascontiguousarray(self.P[:, v[:, None], v])
+        return FilterRecord(name=self.name, x=x, P=P, y=self.y, S=self.S,
+                            step_time_s=self.step_time_s,
+                            n_degenerate_updates=int(getattr(f, "n_degenerate_updates", 0)),
+                            n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
+                            ess=self.ess, error=self.error, state_names=self.state_names, x_all=self.x,
+                            std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))))
+
+
+def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float | None = None,
+        estimator: EstimatorRun | None = None, progress: Progress | None = None,
+        stage: str = "truth") -> tuple[TruthRecord, dict[str, SensorRecord]]:
+    """The loop for one vehicle: world -> sensors -> estimator (if any) -> controller, every control step, from the
+    configured initial state in the wind of ``seed``; stops early when the truth crashes or breaks down."""
     timing = config.timing
     n = timing.n_control_steps(duration_s)
-    command = command or hover_command(config)
+    dt = timing.control_step_s
     world = TruthWorld(config.vehicle, timing)
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
@@ -135,18 +209,32 @@ def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float |
         hook = WindForce(world, gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps),
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
+    sensors = sensors_of(config)
+    rngs = [_sensor_stream(seed, s.name) for s in sensors]
+    due = [np.arange(s.period_steps - 1, n, s.period_steps) for s in sensors]  # steps after which each reads
+    readings = [np.full((len(d), s.size), np.nan) for s, d in zip(sensors, due)]
+    taken = [0] * len(sensors)
     states = np.empty((n + 1, 6))
     commands = np.empty((n, 2))
     states[0] = world.state()
     status, event_time_s, detail = ExitStatus.COMPLETE, None, ""
-    dt = timing.control_step_s
+    estimate = None
     for k in range(n):
-        commands[k] = command(k * dt, k)
-        world.step(commands[k], hook)
+        commands[k] = u = controller.command(k * dt, estimate)  # controller: the command of this step
+        world.step(u, hook)  # world: physics substeps under the wind's force
         states[k + 1] = x = world.state()
-        if progress is not None and ((k + 1) % 1000 == 0 or k + 1 == n):
-            progress(k + 1, n)
         status, event_time_s, detail = _truth_check(world, states[k], x, k * dt, dt)
+        now = []
+        for i, s in enumerate(sensors):  # sensors: those due after this step
+            if (k + 1) % s.period_steps == 0:
+                readings[i][taken[i]] = z = s.read(x, rngs[i])
+                taken[i] += 1
+                now.append((s.name, z))
+        if estimator is not None:  # estimator: predict with the applied command, update with what arrived
+            estimator.step(k, (k + 1) * dt, u, now)
+            estimate = estimator.estimate
+        if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
+            progress(stage, k + 1, n)
         if status is not ExitStatus.COMPLETE:
             states, commands, n = states[: k + 2], commands[: k + 1], k + 1
             break
@@ -156,8 +244,47 @@ def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float |
         gust_at_steps = gust[:: world.substeps][: n + 1]
     else:
         force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
-    return TruthRecord(time_s=time_s, state=states, command=commands, status=status, gust=gust_at_steps,
-                       wind_force=force, event_time_s=event_time_s, status_detail=detail)
+    truth = TruthRecord(time_s=time_s, state=states, command=commands, status=status, gust=gust_at_steps,
+                        wind_force=force, event_time_s=event_time_s, status_detail=detail)
+    records = {}
+    for s, d, z, count in zip(sensors, due, readings, taken):
+        records[s.name] = SensorRecord(s.name, d[:count], time_s[d[:count] + 1], z[:count])
+    return truth, records
+
+
+def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
+                   command: CommandFn | None = None, progress: Callable[[int, int], None] | None = None) -> TruthRecord:
+    """The truth alone: MuJoCo for ``duration_s`` (default: the config's) under ``command(t_s, k)`` (default the
+    open-loop hover), in the configured wind drawn from ``seed``'s wind stream."""
+    controller = (CONTROLLERS["open_loop"](config) if command is None
+                  else Schedule(command, config.timing.control_step_s))
+    truth, _ = fly(config, controller, seed=seed, duration_s=duration_s,
+                   progress=None if progress is None else lambda stage, k, n: progress(k, n))
+    return truth
+
+
+def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecord],
+           progress: Progress | None = None) -> None:
+    """The estimator moment of the loop alone, over the commands and readings of a flown truth (open loop)."""
+    n = truth.n_steps
+    arrivals: list[list] = [[] for _ in range(n)]
+    for name, rec in sensors.items():
+        for k, z in zip(rec.step, rec.z):
+            arrivals[k].append((name, z))
+    dt = truth.time_s[1] - truth.time_s[0] if n else 0.0
+    for k in range(n):
+        run.step(k, (k + 1) * dt, truth.command[k], arrivals[k])
+        if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
+            progress(run.name, k + 1, n)
+
+
+def run_filter(name: str, params: FilterParams, config: ScenarioConfig, truth: TruthRecord,
+               measurement: np.ndarray, *, seed: int) -> "FilterRecord":
+    """One filter replayed over a truth's commands and the position readings ``measurement`` (n, 2)."""
+    run = EstimatorRun(name, resolve(name), params, config, seed, truth.n_steps)
+    steps = np.arange(truth.n_steps)
+    replay(run, truth, {"position": SensorRecord("position", steps, truth.time_s[1:], measurement)})
+    return run.record()
 
 
 def _truth_check(world: TruthWorld, before: np.ndarray, after: np.ndarray, t_s: float, dt_s: float):
@@ -175,43 +302,6 @@ def _truth_check(world: TruthWorld, before: np.ndarray, after: np.ndarray, t_s: 
         return (ExitStatus.CRASHED, t_hit,
                 f"the vehicle reached the ground (h = 0) at t = {t_hit:.2f} s, {abs(after[3]):.1f} m/s")
     return ExitStatus.COMPLETE, None, ""
-
-
-# --- estimation ------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class FilterRecord:
-    """One filter's run over a trial, time-major at ``truth.time_s[1:]`` (after each update)."""
-
-    name: str
-    x: np.ndarray  # (n, 6) posterior estimate
-    P: np.ndarray  # (n, 6, 6) posterior covariance
-    y: np.ndarray  # (n, 2) innovation
-    S: np.ndarray  # (n, 2, 2) innovation covariance
-    step_time_s: np.ndarray  # (n,) wall time of predict + update
-    n_degenerate_updates: int = 0  # PF updates in which no particle could explain the measurement (prior kept)
-    n_underflow_updates: int = 0  # PF updates with every particle beyond ~37 sigma of the measurement (lost track)
-    ess: np.ndarray | None = None  # (n,) a particle filter's effective sample size after each update
-    error: str | None = None  # what the filter raised, if it broke down (its later estimates are NaN)
-
-
-@dataclass(frozen=True)
-class TrialResult:
-    """Truth, measurements and every filter's estimate of one (scenario, seed)."""
-
-    config: ScenarioConfig
-    seed: int
-    truth: TruthRecord
-    measurement: np.ndarray  # (n, 2) [p_n, h] at truth.time_s[1:]
-    filters: dict[str, FilterRecord]
-    scores: dict[str, FilterScore]
-    statuses: dict[str, tuple[FilterStatus, str, float | None]] = field(default_factory=dict)
-
-    @property
-    def measurement_rmse(self) -> np.ndarray:
-        """(2,) RMSE of the raw measurements against the true position, m."""
-        return rmse(self.measurement, self.truth.state[1:, :2])
 
 
 def unmodelled_wind(config: ScenarioConfig) -> dict[str, float]:
@@ -242,65 +332,111 @@ def filter_model(config: ScenarioConfig) -> QuadrotorModel:
     return QuadrotorModel(params=model_params(config), dt_s=config.timing.control_step_s)
 
 
-def run_filter(name: str, params: FilterParams, config: ScenarioConfig, truth: TruthRecord,
-               measurement: np.ndarray, *, seed: int, progress: Callable[[int], None] | None = None) -> FilterRecord:
-    """Run one filter over the commands and measurements of a trial (never the truth)."""
-    f = make_filter(name, params, filter_model(config), rng=stream(seed, name))
-    n = truth.n_steps
-    x, P = np.empty((n, 6)), np.empty((n, 6, 6))
-    y, S = np.empty((n, 2)), np.empty((n, 2, 2))
-    step_time = np.empty(n)
-    ess = np.full(n, np.nan) if hasattr(f, "ess") else None
-    clock = time.perf_counter
-    error = None
-    # A diverging filter overflows: its status says so (filter_status), numpy's warnings would only be noise.
-    with np.errstate(all="ignore"):
-        for k in range(n):
-            t0 = clock()
-            try:
-                f.predict(truth.command[k])
-                f.update(measurement[k])
-            except (ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
-                # a numerical breakdown (e.g. a covariance that is no longer positive definite) ends this filter
-                error = f"{type(err).__name__} at t = {(k + 1) * truth.time_s[1]:.2f} s: {err}".splitlines()[0]
-                x[k:], P[k:], y[k:], S[k:], step_time[k:] = np.nan, np.nan, np.nan, np.nan, np.nan
-                break
-            step_time[k] = clock() - t0
-            x[k], P[k], y[k], S[k] = f.x, f.P, f.y, f.S
-            if ess is not None:
-                ess[k] = f.ess
-            if progress is not None and (k + 1) % 500 == 0:
-                progress(500)
-    return FilterRecord(name=name, x=x, P=P, y=y, S=S, step_time_s=step_time,
-                        n_degenerate_updates=int(getattr(f, "n_degenerate_updates", 0)),
-                        n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
-                        ess=ess, error=error)
+# --- results ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FilterRecord:
+    """One filter's run over a trial, time-major at ``truth.time_s[1:]`` (after each control step).
+
+    ``x``, ``P`` are its estimate of the vehicle's ``[p_n, h, u, w, theta, q]`` (the states its layout names so);
+    ``x_all`` (n, n_x) and ``std_all`` hold every state of its own layout ``state_names``, extra states included.
+    """
+
+    name: str
+    x: np.ndarray  # (n, 6) posterior estimate
+    P: np.ndarray  # (n, 6, 6) posterior covariance
+    y: np.ndarray  # (n, 2) innovation of the position update (NaN at steps without one)
+    S: np.ndarray  # (n, 2, 2) its covariance
+    step_time_s: np.ndarray  # (n,) wall time of predict + update
+    n_degenerate_updates: int = 0  # PF updates in which no particle could explain the measurement (prior kept)
+    n_underflow_updates: int = 0  # PF updates with every particle beyond ~37 sigma of the measurement (lost track)
+    ess: np.ndarray | None = None  # (n,) a particle filter's effective sample size after each update
+    error: str | None = None  # what the filter raised, if it broke down (its later estimates are NaN)
+    state_names: tuple[str, ...] = STATE_NAMES
+    x_all: np.ndarray | None = None  # (n, n_x)
+    std_all: np.ndarray | None = None  # (n, n_x)
+
+    @property
+    def extra_states(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """States beyond the vehicle's: name -> (estimate (n,), std (n,))."""
+        if self.x_all is None:
+            return {}
+        return {s: (self.x_all[:, i], self.std_all[:, i]) for i, s in enumerate(self.state_names)
+                if s not in STATE_NAMES}
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Truth, measurements and every filter's estimate of one (scenario, seed).
+
+    Open loop, one truth serves every filter; closed loop, ``truths[name]`` is the vehicle ``name`` flew (and
+    ``truth``, ``measurement`` are those of the first filter's flight)."""
+
+    config: ScenarioConfig
+    seed: int
+    truth: TruthRecord
+    measurement: np.ndarray  # (n, 2) [p_n, h] at truth.time_s[1:]
+    filters: dict[str, FilterRecord]
+    scores: dict[str, FilterScore]
+    statuses: dict[str, tuple[FilterStatus, str, float | None]] = field(default_factory=dict)
+    sensors: dict[str, SensorRecord] = field(default_factory=dict)
+    truths: dict[str, TruthRecord] = field(default_factory=dict)
+    open_loop: bool = True
+
+    @property
+    def measurement_rmse(self) -> np.ndarray:
+        """(2,) RMSE of the raw measurements against the true position, m."""
+        return rmse(self.measurement, self.truth.state[1:len(self.measurement) + 1, :2])
+
+    def truth_of(self, name: str) -> TruthRecord:
+        return self.truths.get(name, self.truth)
 
 
 def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
-              filters: dict[str, FilterParams] | None = None, progress=None) -> TrialResult:
-    """Truth from MuJoCo, one measurement per control step, then every filter on the same data."""
-    truth = simulate_truth(config, seed=seed, duration_s=duration_s,
-                           progress=None if progress is None else lambda k, n: progress("truth", k, n))
-    measurement = measure_positions(truth.state[1:], config.sensors.position_std_m, stream(seed, "sensor"))
+              filters: dict[str, FilterParams] | None = None, controller=None,
+              progress: Progress | None = None) -> TrialResult:
+    """Every filter of ``filters`` (name -> params; a name is registered or ``module:attribute``) through the loop.
+
+    ``controller`` defaults to the scenario's (the open-loop hover). Open loop: one truth, every filter replayed
+    over it. Closed loop: each filter flies its own vehicle on its own estimate."""
+    filters = filters or {}
+    controller = controller or CONTROLLERS["open_loop"](config)
+    n = config.timing.n_control_steps(duration_s)
+    entries = {name: resolve(name) for name in filters}
+    runs = {name: EstimatorRun(name, entries[name], params, config, seed, n) for name, params in filters.items()}
+    truths, sensor_records = {}, {}
+    if controller.open_loop:
+        truth, sensors = fly(config, controller, seed=seed, duration_s=duration_s, progress=progress)
+        for run in runs.values():
+            replay(run, truth, sensors, progress)
+    else:
+        for name, run in runs.items():
+            truths[name], sensor_records[name] = fly(config, controller, seed=seed, duration_s=duration_s,
+                                                     estimator=run, progress=progress, stage=name)
+        if not runs:
+            truths["none"], sensor_records["none"] = fly(config, controller, seed=seed, duration_s=duration_s,
+                                                         progress=progress)
+        first = next(iter(truths))
+        truth, sensors = truths[first], sensor_records[first]
     records, scores, statuses = {}, {}, {}
-    for name, params in (filters or {}).items():
-        done = [0]
-
-        def tick(k, name=name, done=done):
-            done[0] += k
-            progress(name, done[0], truth.n_steps)
-
-        record = run_filter(name, params, config, truth, measurement, seed=seed,
-                            progress=None if progress is None else tick)
+    for name, run in runs.items():
+        own_truth = truths.get(name, truth)
+        k = own_truth.n_steps
+        record = run.record()
+        record = dataclasses.replace(record, **{f: getattr(record, f)[:k] for f in ("x", "P", "y", "S", "step_time_s")},
+                                     ess=None if record.ess is None else record.ess[:k],
+                                     x_all=record.x_all[:k], std_all=record.std_all[:k])
         records[name] = record
+        z = (sensor_records.get(name, sensors))["position"].z
         with np.errstate(all="ignore"):
-            scores[name] = score(record.x, record.P, record.y, record.S, truth.state[1:], measurement,
+            scores[name] = score(record.x, record.P, record.y, record.S, own_truth.state[1:], z[:k],
                                  record.step_time_s)
-            statuses[name] = filter_status(record.x - truth.state[1:], record.P,
+            statuses[name] = filter_status(record.x - own_truth.state[1:], record.P,
                                            position_std_m=config.sensors.position_std_m,
                                            dt_s=config.timing.control_step_s, ess=record.ess)
         if record.error is not None:
             statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
-    return TrialResult(config=config, seed=seed, truth=truth, measurement=measurement, filters=records,
-                       scores=scores, statuses=statuses)
+    return TrialResult(config=config, seed=seed, truth=truth, measurement=sensors["position"].z, filters=records,
+                       scores=scores, statuses=statuses, sensors=sensors, truths=truths,
+                       open_loop=controller.open_loop)

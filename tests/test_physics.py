@@ -8,7 +8,7 @@ import pytest
 
 from estimators import model
 from quadsim.config import InitialState
-from quadsim.sim import TruthWorld, compute_substeps
+from quadsim.world.truth import TruthWorld, compute_substeps
 from quadsim.trial import model_params, simulate_truth
 from tests.conftest import with_timing
 

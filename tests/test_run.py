@@ -1,6 +1,7 @@
 """The main job, ``python -m quadsim.run``: filters against MuJoCo truth, the table, the metrics file, the recording."""
 
 import json
+from pathlib import Path
 import subprocess
 import sys
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.metrics import metrics_dict
 from quadsim.record import read_scalars
 from quadsim.trial import default_filter_params, run_trial
 
@@ -138,3 +140,16 @@ def test_paper_presets_load_and_run(tmp_path):
         result = run_cli("--filter", name, "--params", str(preset), "--duration", "0.5",
                          "--out", str(tmp_path / f"{preset.stem}.rrd"))
         assert result.returncode == 0, (preset, result.stderr)
+
+
+def test_open_loop_ekf_and_ukf_are_bit_identical_to_the_reference():
+    # The numbers of the paper's open-loop case before the stepped loop and the plug-in registry (commit
+    # 8e52dfb): restructuring must not change one bit of them.
+    reference = json.loads((Path(__file__).parent / "data" / "open_loop_seed5_reference.json").read_text())
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = default_filter_params(config)
+    result = run_trial(config, seed=5, duration_s=20.0, filters={"ekf": params, "ukf": params})
+    metrics = metrics_dict(result, 20.0)
+    for name, expected in reference["filters"].items():
+        got = metrics["filters"][name]
+        assert {k: got[k] for k in expected} == expected, name

@@ -9,7 +9,7 @@ import pytest
 from estimators import model
 from quadsim.config import CONFIG_DIR, InitialState, load_scenario
 from quadsim.registry import GUST_MODELS
-from quadsim.sim import TruthWorld
+from quadsim.world.truth import TruthWorld
 from quadsim.trial import model_params, simulate_truth
 from quadsim.wind import gust_model
 from quadsim.world.aero import WindForce, drag_force, drag_xz, gust_to_world_wind

@@ -17,7 +17,7 @@ import numpy as np
 if TYPE_CHECKING:
     import mujoco
 
-    from quadsim.sim import TruthWorld
+    from quadsim.world.truth import TruthWorld
 
 __all__ = ["WindForce", "drag_force", "drag_xz", "gust_to_world_wind"]
 

@@ -1,0 +1,145 @@
+"""The filter registry's entries: how to build a filter, a population of it, what can be tuned, how it looks.
+
+A filter is any class with the interface of ``estimators.base.Filter`` built as ``cls(params, model)`` or
+``cls(params, model, rng)``; ``FilterEntry.of`` wraps such a class, so a user's filter needs no quadsim code::
+
+    python -m quadsim.run --filter examples.cv_filter:ConstantVelocityKF
+
+The package's own filters are registered at the bottom of this module. An installed package registers its own
+under the entry-point group ``quadsim.filters`` (the entry point names a class or a ``FilterEntry``).
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, field
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from estimators import EKF, UKF, FilterParams, ParticleFilter
+from estimators.batched import run_population
+from estimators.model import STATE_NAMES
+from quadsim.registry import FILTERS
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """One block of a filter's search space: ``size`` numbers, each searched within ``bounds`` (a ``--tuning``
+    file overrides the bounds under ``name``); ``get(params) -> (size,)`` reads them, ``put(params, values)``
+    returns new params with them."""
+
+    name: str
+    bounds: tuple[float, float]
+    size: Callable[[FilterParams], int]
+    get: Callable[[FilterParams], np.ndarray]
+    put: Callable[[FilterParams, np.ndarray], FilterParams]
+
+
+def _diagonal(attribute: str) -> Tunable:
+    return Tunable(f"log10_{attribute.lower()}", (-20.0, 1.0) if attribute == "Q" else (-4.0, 1.0),
+                   size=lambda p: getattr(p, attribute).shape[0],
+                   get=lambda p: np.log10(np.diag(getattr(p, attribute))),
+                   put=lambda p, v: p.replace(**{attribute: np.diag(10.0 ** np.asarray(v, dtype=float))}))
+
+
+def _scalar(name: str, bounds: tuple[float, float]) -> Tunable:
+    return Tunable(name, bounds, size=lambda p: 1, get=lambda p: np.array([getattr(p, name)]),
+                   put=lambda p, v: p.replace(**{name: float(v[0])}))
+
+
+#: log10 of the diagonals of Q and R: what every FilterParams-driven filter can tune (the paper's q1..q6, r1, r2)
+NOISE = (_diagonal("Q"), _diagonal("R"))
+#: the UKF's sigma-point scaling (van der Merwe)
+SIGMA_POINTS = (_scalar("alpha", (0.01, 1.0)), _scalar("beta", (0.0, 4.0)), _scalar("kappa", (-3.0, 3.0)))
+
+
+@dataclass(frozen=True)
+class FilterEntry:
+    """What the commands need to know about one filter.
+
+    build(params, model, rng) -> a filter; ``rng`` is the filter's own random stream (ignored by deterministic
+        filters).
+    population(candidates, model, commands, measurements, rng) -> (P, n_steps, n) posterior estimates of a whole
+        GA population on fixed data in one pass, or None (tuning then runs the candidates one at a time).
+    tunable : the search space of ``quadsim.tune``.
+    colour : RGB of its traces in the recording (None: one is derived from the name).
+    """
+
+    name: str
+    build: Callable[[FilterParams, Any, np.random.Generator], Any]
+    population: Callable[..., np.ndarray] | None = None
+    tunable: tuple[Tunable, ...] = NOISE
+    colour: tuple[int, int, int] | None = None
+    description: str = ""
+
+    @classmethod
+    def of(cls, name: str, obj: Any) -> "FilterEntry":
+        """``obj`` as an entry: an entry as it is, or a filter class built as ``cls(params, model[, rng])``."""
+        if isinstance(obj, FilterEntry):
+            return obj
+        if not callable(obj):
+            raise TypeError(f"{name} is neither a FilterEntry nor a filter class")
+        try:
+            takes_rng = len(inspect.signature(obj).parameters) >= 3
+        except (TypeError, ValueError):
+            takes_rng = False
+        build = (lambda p, m, rng: obj(p, m, rng)) if takes_rng else (lambda p, m, rng: obj(p, m))
+        doc = (inspect.getdoc(obj) or "").split("\n")[0]
+        return cls(name=name, build=build, description=doc)
+
+    def state_names(self, params: FilterParams, model: Any) -> tuple[str, ...]:
+        """The filter's state layout (its ``state_names``; the vehicle's six when it declares none)."""
+        return tuple(getattr(self.build(params, model, np.random.default_rng(0)), "state_names", STATE_NAMES))
+
+    def run_population(self, candidates: Sequence[FilterParams], model: Any, commands: np.ndarray,
+                       measurements: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(P, n_steps, n) posterior estimates of every candidate: the batched pass when the entry has one,
+        otherwise each candidate built and run in turn, from a copy of ``rng`` (common random numbers)."""
+        if self.population is not None:
+            return self.population(candidates, model, commands, measurements, rng)
+        out = None
+        for i, params in enumerate(candidates):
+            f = self.build(params, model, _copy(rng))
+            with np.errstate(all="ignore"):
+                for k, (u, z) in enumerate(zip(commands, measurements)):
+                    try:
+                        f.predict(u)
+                        f.update(z)
+                    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+                        x = np.full_like(np.asarray(f.x, dtype=float), np.nan)
+                        out[i, k:] = np.nan
+                        break
+                    x = np.asarray(f.x, dtype=float)
+                    if out is None:
+                        out = np.full((len(candidates), len(commands), x.size), np.nan)
+                    out[i, k] = x
+        return out
+
+
+def _copy(rng: np.random.Generator) -> np.random.Generator:
+    g = np.random.Generator(type(rng.bit_generator)())
+    g.bit_generator.state = rng.bit_generator.state
+    return g
+
+
+def _batched(name: str):
+    def population(candidates, model, commands, measurements, rng):
+        return run_population(name, candidates, model, commands, measurements, seed=rng)
+    return population
+
+
+def resolve(name: str) -> FilterEntry:
+    """The entry for a registered name or a ``module:attribute``; ``registry.UnknownName`` otherwise."""
+    return FILTERS.resolve(name, FilterEntry.of)
+
+
+FILTERS.register("ekf", FilterEntry(
+    "ekf", lambda p, m, rng: EKF(p, m), _batched("ekf"), colour=(230, 120, 20),
+    description="extended Kalman filter (filterpy; RK4 mean, 4th-order Taylor transition)"))
+FILTERS.register("ukf", FilterEntry(
+    "ukf", lambda p, m, rng: UKF(p, m), _batched("ukf"), tunable=NOISE + SIGMA_POINTS, colour=(30, 150, 230),
+    description="unscented Kalman filter (filterpy; Merwe sigma points)"))
+FILTERS.register("pf", FilterEntry(
+    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(200, 60, 200),
+    description="bootstrap particle filter (vectorised over particles)"))
