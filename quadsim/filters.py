@@ -12,7 +12,7 @@ under the entry-point group ``quadsim.filters`` (the entry point names a class o
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -64,6 +64,8 @@ class FilterEntry:
         GA population on fixed data in one pass, or None (tuning then runs the candidates one at a time).
     tunable : the search space of ``quadsim.tune``.
     colour : RGB of its traces in the recording (None: one is derived from the name).
+    particles : whether it uses ``n_particles``, ``resampling`` and ``resample_threshold`` of its params
+        (tuning then keeps the particle count fixed and writes them to the params file).
     """
 
     name: str
@@ -71,6 +73,7 @@ class FilterEntry:
     population: Callable[..., np.ndarray] | None = None
     tunable: tuple[Tunable, ...] = NOISE
     colour: tuple[int, int, int] | None = None
+    particles: bool = False
     description: str = ""
 
     @classmethod
@@ -95,26 +98,24 @@ class FilterEntry:
     def run_population(self, candidates: Sequence[FilterParams], model: Any, commands: np.ndarray,
                        measurements: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(P, n_steps, n) posterior estimates of every candidate: the batched pass when the entry has one,
-        otherwise each candidate built and run in turn, from a copy of ``rng`` (common random numbers)."""
+        otherwise each candidate built and run in turn, from a copy of ``rng`` (common random numbers); a
+        candidate that breaks down is NaN from there on."""
         if self.population is not None:
             return self.population(candidates, model, commands, measurements, rng)
-        out = None
-        for i, params in enumerate(candidates):
+        rows = []
+        for params in candidates:
             f = self.build(params, model, _copy(rng))
+            est = np.full((len(commands), np.asarray(f.x).size), np.nan)
             with np.errstate(all="ignore"):
                 for k, (u, z) in enumerate(zip(commands, measurements)):
                     try:
                         f.predict(u)
                         f.update(z)
                     except (ArithmeticError, ValueError, np.linalg.LinAlgError):
-                        x = np.full_like(np.asarray(f.x, dtype=float), np.nan)
-                        out[i, k:] = np.nan
                         break
-                    x = np.asarray(f.x, dtype=float)
-                    if out is None:
-                        out = np.full((len(candidates), len(commands), x.size), np.nan)
-                    out[i, k] = x
-        return out
+                    est[k] = f.x
+            rows.append(est)
+        return np.stack(rows)
 
 
 def _copy(rng: np.random.Generator) -> np.random.Generator:
@@ -134,6 +135,17 @@ def resolve(name: str) -> FilterEntry:
     return FILTERS.resolve(name, FilterEntry.of)
 
 
+def filter_option(value: str) -> str:
+    """argparse type of a filter option: a registered name or a loadable ``module:attribute``, else one line."""
+    import argparse
+
+    try:
+        resolve(value)
+    except (ValueError, TypeError) as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return value
+
+
 FILTERS.register("ekf", FilterEntry(
     "ekf", lambda p, m, rng: EKF(p, m), _batched("ekf"), colour=(230, 120, 20),
     description="extended Kalman filter (filterpy; RK4 mean, 4th-order Taylor transition)"))
@@ -141,5 +153,5 @@ FILTERS.register("ukf", FilterEntry(
     "ukf", lambda p, m, rng: UKF(p, m), _batched("ukf"), tunable=NOISE + SIGMA_POINTS, colour=(30, 150, 230),
     description="unscented Kalman filter (filterpy; Merwe sigma points)"))
 FILTERS.register("pf", FilterEntry(
-    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(200, 60, 200),
+    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(200, 60, 200), particles=True,
     description="bootstrap particle filter (vectorised over particles)"))

@@ -21,22 +21,25 @@ from estimators.model import STATE_NAMES
 from quadsim import record
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
-from quadsim.config import CONFIG_DIR, FILTER_NAMES, load_filter_params, load_scenario
+from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
+from quadsim.filters import filter_option
+from quadsim.registry import FILTERS
 from quadsim.metrics import FilterStatus, metrics_dict, normalised_squared
 from quadsim.trial import TrialResult, check_memory, default_filter_params, run_trial
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
-FILTER_CHOICES = FILTER_NAMES + ("all", "none")
 
 
 def parse_args(argv: list[str] | None):
     p = ArgumentParser(prog=PROG, description="Simulate the MuJoCo quadrotor in turbulence, estimate its position "
                        "with the paper's filters, print a table and write a Rerun recording (open it with "
                        "`rerun FILE.rrd`).")
-    p.add_argument("--filter", default="ukf", choices=FILTER_CHOICES,
-                   help="estimator: ekf, ukf, pf, all (the three on the same truth and measurements) or none "
-                        "(truth only); default: ukf")
+    p.add_argument("--filter", default="ukf", type=lambda v: v if v in ("all", "none") else filter_option(v),
+                   metavar="NAME",
+                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered filter on the same truth "
+                        "and measurements), none (truth only), or module:attribute (a filter class of your own, "
+                        "see README 'Your own filter'); default: ukf")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                    help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
     p.add_argument("--params", type=Path, default=None,
@@ -55,12 +58,12 @@ def parse_args(argv: list[str] | None):
     if args.seed < 0:
         p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.params is not None and args.filter == "none":
-        p.error("--params needs a filter (--filter ekf, ukf, pf or all)")
+        p.error("--params needs a filter (--filter NAME or all)")
     return args
 
 
 def filter_names(choice: str) -> tuple[str, ...]:
-    return FILTER_NAMES if choice == "all" else () if choice == "none" else (choice,)
+    return FILTERS.names() if choice == "all" else () if choice == "none" else (choice,)
 
 
 def write_recording(path: Path, result: TrialResult) -> Path:

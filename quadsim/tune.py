@@ -30,12 +30,13 @@ import numpy as np
 import yaml
 
 from estimators import FilterParams
-from estimators.batched import run_population
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically, written_atomically)
-from quadsim.config import (CONFIG_DIR, FILTER_NAMES, ScenarioConfig, load, load_filter_params, load_scenario,
+from quadsim.config import (CONFIG_DIR, ScenarioConfig, load, load_filter_params, load_scenario,
                             require)
+from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.metrics import cost_j1, cost_j2
+from quadsim.registry import FILTERS
 from quadsim.seeding import stream
 from quadsim.trial import TrialResult, default_filter_params, filter_model, run_trial
 
@@ -55,11 +56,12 @@ class TuningConfig:
     crossover_probability: float = 0.8
     tolerance: float = 1e-6  # stop when the best cost changes by less than this, relative, over the stall window
     stall_generations: int = 50
-    log10_q: tuple[float, ...] = (-20.0, 1.0)
-    log10_r: tuple[float, ...] = (-4.0, 1.0)
-    alpha: tuple[float, ...] = (0.01, 1.0)
-    beta: tuple[float, ...] = (0.0, 4.0)
-    kappa: tuple[float, ...] = (-3.0, 3.0)
+    # search bounds [low, high] per block of the filter's search space (None: the filter entry's own)
+    log10_q: tuple[float, ...] | None = None
+    log10_r: tuple[float, ...] | None = None
+    alpha: tuple[float, ...] | None = None
+    beta: tuple[float, ...] | None = None
+    kappa: tuple[float, ...] | None = None
     holdout_seeds: int = 3  # seeds after the tuning seeds on which the result is reported
 
     def __post_init__(self):
@@ -71,39 +73,41 @@ class TuningConfig:
         require(self.tolerance >= 0.0, "tolerance", self.tolerance, "must be >= 0")
         for name in ("log10_q", "log10_r", "alpha", "beta", "kappa"):
             bounds = getattr(self, name)
-            require(len(bounds) == 2 and bounds[0] < bounds[1], name, list(bounds),
-                     "must be [low, high] with low < high")
-        require(self.alpha[0] > 0, "alpha", list(self.alpha), "must be positive")
-        require(self.kappa[0] > -6, "kappa", list(self.kappa), "must stay above -n = -6")
+            require(bounds is None or len(bounds) == 2 and bounds[0] < bounds[1], name,
+                    None if bounds is None else list(bounds), "must be [low, high] with low < high")
+        require(self.alpha is None or self.alpha[0] > 0, "alpha", self.alpha and list(self.alpha), "must be positive")
+        require(self.kappa is None or self.kappa[0] > -6, "kappa", self.kappa and list(self.kappa),
+                "must stay above -n = -6")
 
 
 class SearchSpace:
-    """Decision vector <-> FilterParams: ``[log10 q1..q6, log10 r1, r2 (, alpha, beta, kappa for the UKF)]``."""
+    """Decision vector <-> FilterParams, from the filter's registry entry (``FilterEntry.tunable``): for the
+    package's filters ``[log10 q1..q6, log10 r1, r2]`` and, for the UKF, ``alpha, beta, kappa``. A ``--tuning``
+    file's bounds (``log10_q``, ``log10_r``, ``alpha``, ``beta``, ``kappa``) replace the entry's under that name."""
 
-    def __init__(self, filter_name: str, tuning: TuningConfig, base: FilterParams):
-        self.filter_name, self.base = filter_name, base
-        bounds = [tuning.log10_q] * 6 + [tuning.log10_r] * 2
-        self.names = [f"log10_q{i}" for i in range(1, 7)] + ["log10_r1", "log10_r2"]
-        if filter_name == "ukf":
-            bounds += [tuning.alpha, tuning.beta, tuning.kappa]
-            self.names += ["alpha", "beta", "kappa"]
-        self.lower, self.upper = np.array(bounds, dtype=float).T
+    def __init__(self, entry: FilterEntry, tuning: TuningConfig, base: FilterParams):
+        self.base = base
+        self.blocks = entry.tunable
+        self.sizes = [t.size(base) for t in self.blocks]
+        bounds, self.names = [], []
+        for t, size in zip(self.blocks, self.sizes):
+            bounds += [getattr(tuning, t.name, None) or t.bounds] * size
+            self.names += [t.name] if size == 1 else [f"{t.name}{i}" for i in range(1, size + 1)]
+        self.lower, self.upper = np.array(bounds, dtype=float).reshape(-1, 2).T
 
     @property
     def n_var(self) -> int:
         return len(self.names)
 
     def encode(self, params: FilterParams) -> np.ndarray:
-        v = list(np.log10(np.diag(params.Q))) + list(np.log10(np.diag(params.R)))
-        if self.filter_name == "ukf":
-            v += [params.alpha, params.beta, params.kappa]
-        return np.clip(np.array(v), self.lower, self.upper)
+        return np.clip(np.concatenate([t.get(params) for t in self.blocks]), self.lower, self.upper)
 
     def decode(self, v: np.ndarray) -> FilterParams:
-        changes = {"Q": np.diag(10.0 ** v[:6]), "R": np.diag(10.0 ** v[6:8])}
-        if self.filter_name == "ukf":
-            changes.update(alpha=float(v[8]), beta=float(v[9]), kappa=float(v[10]))
-        return self.base.replace(**changes)
+        params, i = self.base, 0
+        for t, size in zip(self.blocks, self.sizes):
+            params = t.put(params, v[i:i + size])
+            i += size
+        return params
 
 
 @dataclass(frozen=True)
@@ -123,10 +127,11 @@ def population_costs(filter_name: str, candidates: Sequence[FilterParams], data:
     The particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s`` (common random
     numbers), so a candidate's cost is deterministic."""
     model = filter_model(data.config)
+    entry = resolve(filter_name)
     total = np.zeros(len(candidates))
     for trial in data.trials:
-        est = run_population(filter_name, candidates, model, trial.truth.command, trial.measurement,
-                             seed=stream(trial.seed, filter_name))[..., :2]
+        est = entry.run_population(candidates, model, trial.truth.command, trial.measurement,
+                                   stream(trial.seed, filter_name))[..., :2]
         if cost == "j1":
             total += cost_j1(est, trial.truth.state[1:, :2])
         else:
@@ -154,7 +159,7 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
     from pymoo.operators.mutation.pm import PM
 
     base = next(iter(starts.values()))
-    space = SearchSpace(filter_name, tuning, base)
+    space = SearchSpace(resolve(filter_name), tuning, base)
     rng = stream(seed, "optimiser")
     first = rng.uniform(space.lower, space.upper, size=(tuning.population, space.n_var))
     for i, params in enumerate(list(starts.values())[: tuning.population]):
@@ -201,11 +206,14 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
 
 
 def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
+    """A ``--params`` file: Q and R diagonals, the tuned scalars of the filter's search space and, for a filter
+    that has particles, their count and resampling."""
     data = {"filter": filter_name, "q": [float(v) for v in np.diag(params.Q)],
             "r": [float(v) for v in np.diag(params.R)]}
-    if filter_name == "ukf":
-        data.update(alpha=params.alpha, beta=params.beta, kappa=params.kappa)
-    if filter_name == "pf":
+    for block in resolve(filter_name).tunable:
+        if block.name in ("alpha", "beta", "kappa"):
+            data[block.name] = float(getattr(params, block.name))
+    if resolve(filter_name).particles:
         data.update(n_particles=params.n_particles, resampling=params.resampling,
                     resample_threshold=params.resample_threshold)
     # repr of a float always has a '.' or an exponent with a '.', which YAML reads back as a number
@@ -252,7 +260,8 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
 def parse_args(argv):
     p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa) with a "
                        "genetic algorithm on fixed trajectories, and write a --params file for quadsim.run.")
-    p.add_argument("--filter", required=True, choices=FILTER_NAMES, help="filter to tune")
+    p.add_argument("--filter", required=True, type=filter_option, metavar="NAME",
+                   help=f"filter to tune: {', '.join(FILTERS.names())} or module:attribute")
     p.add_argument("--cost", default="j1", help="j1 (squared position error, needs truth) or j2 (the paper's "
                    "smoothness cost, no truth); default j1")
     p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml", help="scenario YAML")
@@ -302,7 +311,7 @@ def _main(args) -> int:
         preset_name = PRESETS.get((args.filter, args.cost))
         if preset_name:
             starts["paper preset"] = load_filter_params(CONFIG_DIR / "filters" / preset_name).apply(defaults)
-        if args.filter == "pf":
+        if resolve(args.filter).particles:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
     out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
