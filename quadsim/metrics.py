@@ -1,4 +1,4 @@
-"""Scores of an estimate against truth: RMSE, NEES and NIS with chi-square bounds, the paper's J1 and J2 (SPEC §6).
+"""Scores of an estimate against truth: RMSE, NEES and NIS with chi-square bounds, the paper's J1 and J2 (docs/reference.md, "The metrics file").
 
 Arrays are time-major with any leading batch axes: ``(..., n_steps, n)``, so the same functions score one run or a
 whole GA population.

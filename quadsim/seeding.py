@@ -1,4 +1,4 @@
-"""Every random stream of a run from one seed (SPEC section 4).
+"""Every random stream of a run from one seed (docs/reference.md, "Random streams").
 
 Each stream has a fixed name, so it does not change when another stream is added or a filter is left out:
 the wind of seed 3 is the same whether one filter runs or three.

@@ -1,4 +1,4 @@
-# Particle filter hand-tuned in the paper (it could not run the GA on the PF; SPEC section 5).
+# Particle filter hand-tuned in the paper (it could not run the GA on the PF).
 # q, r: diagonals of Q (6 states [p_n, h, u, w, theta, q]) and R ([p_n, h]), per filter step.
 # The paper states neither resampling scheme nor threshold: this preset resamples at every step (the
 # classic bootstrap / SIR filter) with the systematic scheme.

@@ -1,4 +1,4 @@
-# UKF tuned by the paper's GA with the truth cost J1, sigma-point parameters included (SPEC section 5).
+# UKF tuned by the paper's GA with the truth cost J1, sigma-point parameters included (docs/reference.md, "Filters").
 # q, r: diagonals of Q (6 states [p_n, h, u, w, theta, q]) and R ([p_n, h]), per filter step.
 # Note alpha = 0.4 with kappa = 0 gives a negative centre covariance weight (W_c0 = -2.41).
 filter: ukf
