@@ -166,11 +166,21 @@ class FilterScore:
 
 
 def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, innovation_cov: np.ndarray,
-          truth: np.ndarray, measurement: np.ndarray, step_time_s: np.ndarray) -> FilterScore:
+          truth: np.ndarray, measurement: np.ndarray, step_time_s: np.ndarray, *,
+          estimated: np.ndarray | None = None) -> FilterScore:
     """Score one filter: per-step posterior ``estimate`` (n, 6) and ``covariance`` (n, 6, 6), ``innovation`` (n, 2)
-    and its covariance (n, 2, 2), ``truth`` (n, 6), ``measurement`` (n, 2), ``step_time_s`` (n,)."""
+    and its covariance (n, 2, 2), ``truth`` (n, 6), ``measurement`` (n, 2), ``step_time_s`` (n,).
+
+    ``estimated`` : indices of the vehicle states the filter estimates (default all six; p_n and h at least); the
+    others are NaN in ``estimate`` (their RMSE is NaN) and the NEES has one degree of freedom per estimated state.
+    """
     error = estimate - truth
-    nees = normalised_squared(error, covariance)
+    if estimated is None or len(estimated) == truth.shape[1]:
+        nees = normalised_squared(error, covariance)
+        dof = truth.shape[1]
+    else:
+        nees = normalised_squared(error[:, estimated], covariance[:, estimated[:, None], estimated])
+        dof = len(estimated)
     nis = normalised_squared(innovation, innovation_cov)
     n = len(truth)
     return FilterScore(
@@ -178,7 +188,7 @@ def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, 
         rmse_position=float(np.sqrt(np.mean(np.sum(error[:, :2] ** 2, axis=1)))),
         nees_mean=float(np.mean(nees)),
         nis_mean=float(np.mean(nis)),
-        nees_bounds=chi2_mean_bounds(truth.shape[1], n),
+        nees_bounds=chi2_mean_bounds(dof, n),
         nis_bounds=chi2_mean_bounds(measurement.shape[1], n),
         cost_j1=float(cost_j1(estimate[:, :2], truth[:, :2])),
         cost_j2=float(cost_j2(estimate[:, :2], measurement)),

@@ -140,7 +140,8 @@ def _main(args) -> int:
                 bar.set_description(f"{config.name}: {stage}")
             bar.update(k - bar.n)
 
-        result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
+        with reported_errors(PROG):  # a filter that cannot be built is named before any step is taken
+            result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
     out = write_recording(args.out, result)
     if args.metrics:
         metrics = metrics_dict(result, duration_s)

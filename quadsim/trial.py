@@ -142,9 +142,17 @@ class EstimatorRun:
     def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
                  n_steps: int):
         self.name = name
-        self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
+        try:
+            self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
+        except Exception as err:  # a user's filter class that does not take (params, model[, rng])
+            raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
-        self.vehicle_index = np.array([self.state_names.index(s) for s in STATE_NAMES])
+        if "p_n" not in self.state_names or "h" not in self.state_names:
+            raise ConfigError("--filter", name, f"its state_names {self.state_names} must include p_n and h (the "
+                              "position every filter is scored on)")
+        #: the vehicle states it estimates (indices into STATE_NAMES) and where they are in its own state
+        self.estimated = np.array([i for i, s in enumerate(STATE_NAMES) if s in self.state_names])
+        self.vehicle_index = np.array([self.state_names.index(STATE_NAMES[i]) for i in self.estimated])
         n_x = len(self.state_names)
         self.x, self.P = np.full((n_steps, n_x), np.nan), np.full((n_steps, n_x, n_x), np.nan)
         self.y, self.S = np.full((n_steps, 2), np.nan), np.full((n_steps, 2, 2), np.nan)
@@ -154,8 +162,13 @@ class EstimatorRun:
 
     @property
     def estimate(self) -> np.ndarray | None:
-        """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step (None once the filter broke down)."""
-        return None if self.error else np.asarray(self.filter.x)[self.vehicle_index]
+        """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step, NaN where the filter has no such
+        state (None once the filter broke down)."""
+        if self.error:
+            return None
+        x = np.full(len(STATE_NAMES), np.nan)
+        x[self.estimated] = np.asarray(self.filter.x)[self.vehicle_index]
+        return x
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list) -> None:
         """Predict with ``command``, update with each ``(sensor, z)`` of ``readings``, record step ``k``."""
@@ -181,14 +194,20 @@ class EstimatorRun:
             self.ess[k] = f.ess
 
     def record(self) -> "FilterRecord":
-        f, v = self.filter, self.vehicle_index
-        # C order, as the scores' sums over time round by memory layout
-        x, P = np.ascontiguousarray(self.x[:, v]), np.ascontiguousarray(self.P[:, v[:, None], v])
+        f, v, e = self.filter, self.vehicle_index, self.estimated
+        if len(e) == len(STATE_NAMES):
+            # C order, as the scores' sums over time round by memory layout
+            x, P = np.ascontiguousarray(self.x[:, v]), np.ascontiguousarray(self.P[:, v[:, None], v])
+        else:  # the vehicle states it does not estimate stay NaN
+            n, k = len(self.x), len(STATE_NAMES)
+            x, P = np.full((n, k), np.nan), np.full((n, k, k), np.nan)
+            x[:, e], P[:, e[:, None], e] = self.x[:, v], self.P[:, v[:, None], v]
         return FilterRecord(name=self.name, x=x, P=P, y=self.y, S=self.S,
                             step_time_s=self.step_time_s,
                             n_degenerate_updates=int(getattr(f, "n_degenerate_updates", 0)),
                             n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
-                            ess=self.ess, error=self.error, state_names=self.state_names, x_all=self.x,
+                            ess=self.ess, error=self.error, state_names=self.state_names, estimated=e,
+                            x_all=self.x,
                             std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))))
 
 
@@ -354,6 +373,7 @@ class FilterRecord:
     ess: np.ndarray | None = None  # (n,) a particle filter's effective sample size after each update
     error: str | None = None  # what the filter raised, if it broke down (its later estimates are NaN)
     state_names: tuple[str, ...] = STATE_NAMES
+    estimated: np.ndarray = field(default_factory=lambda: np.arange(len(STATE_NAMES)))  # vehicle states it has
     x_all: np.ndarray | None = None  # (n, n_x)
     std_all: np.ndarray | None = None  # (n, n_x)
 
@@ -431,8 +451,9 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
         z = (sensor_records.get(name, sensors))["position"].z
         with np.errstate(all="ignore"):
             scores[name] = score(record.x, record.P, record.y, record.S, own_truth.state[1:], z[:k],
-                                 record.step_time_s)
-            statuses[name] = filter_status(record.x - own_truth.state[1:], record.P,
+                                 record.step_time_s, estimated=record.estimated)
+            e = record.estimated
+            statuses[name] = filter_status((record.x - own_truth.state[1:])[:, e], record.P[:, e[:, None], e],
                                            position_std_m=config.sensors.position_std_m,
                                            dt_s=config.timing.control_step_s, ess=record.ess)
         if record.error is not None:
