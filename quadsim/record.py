@@ -1,13 +1,21 @@
-"""Rerun recordings of a finished trial (SPEC section 7): an observer of the arrays, never of the physics.
+"""Rerun recordings of a finished trial: an observer of the arrays, never of the physics.
 
 Everything is written column-wise (``rr.send_columns``) on the ``sim_time`` timeline, so a 60 s run with three
 filters costs a handful of calls. The file appears only when complete: it is written beside its target and
 renamed into place.
+
+How a person sees it: every filter has a colour of its own (``filter_style``) and a line width of its own, the
+widest drawn first, so that two filters that agree still show as a thin line inside a wide one; NEES and NIS are
+also logged as log10, with their chi-square bands; ``blueprint`` lays the views out.
 """
 
 from __future__ import annotations
 
+import colorsys
 import os
+import re
+import zlib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
@@ -16,10 +24,53 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from estimators.model import STATE_NAMES
+from quadsim.metrics import chi2_mean_bounds
 
 TIMELINE = "sim_time"
 TRUTH_COLOR = (235, 235, 235)
 MEASUREMENT_COLOR = (150, 150, 150)
+WIND_COLOR = (80, 200, 255)
+FORCE_COLOR = (255, 170, 40)
+WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
+FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
+WINDOW_BEFORE_S, WINDOW_AFTER_S = 3.0, 1.0  # the position plots' window around the time cursor
+LEGEND_STRIP = 0.25  # share of a plot's time axis left empty for its legend
+END_MARGIN = 0.03  # whole-run plots end this share of the run after its last time, so that the last label shows
+# The 3-D view looks along +y at the x-z plane (north to the right, up is up) from this far, following the truth's
+# body (the viewer follows an entity with geometry, not a bare transform), over a 1 m grid standing behind it.
+SIDE_VIEW_DISTANCE_M = 3.0
+TRACKED_ENTITY = "/world/truth/body/frame"
+SIDE_GRID = rrb.LineGrid3D(visible=True, spacing=1.0,
+                           plane=rr.components.Plane3D(normal=(0.0, 1.0, 0.0), distance=-2.0))  # the plane y = 2
+
+
+# The one palette of filters, keyed by name (Okabe-Ito colours: told apart on a dark background and with the common
+# colour-vision deficiencies). A name not in it gets a colour from a stable hash of the name.
+FILTER_PALETTE: dict[str, tuple[int, int, int]] = {
+    "ekf": (230, 159, 0),  # orange
+    "ukf": (86, 180, 233),  # sky blue
+    "pf": (204, 121, 167),  # reddish purple
+}
+# Line widths (UI points). Rerun draws the series of a plot in entity-path order, the last on top, so the filters'
+# widths shrink along that order: where two filters agree, the later, thinner line lies inside the wider one.
+THINNEST_WIDTH = 1.5
+WIDTH_STEP = 2.0
+WIDEST_WIDTH = 9.5
+TRUTH_WIDTH = 1.25  # truth is drawn last of all (``/truth`` sorts after ``/estimate``): thinner than any filter
+# Series only shown over the whole run (u, w, theta, q, NEES, NIS) are dense: half the steps, from a thinner base.
+DENSE_THINNEST_WIDTH = 1.0
+DENSE_TRUTH_WIDTH = 0.75
+WHOLE_RUN_STATES = ("u", "w", "theta", "q")
+BAND_WIDTH = 0.75  # each filter's 2-sigma band, in a darker shade of its colour
+BAND_SIGMAS = 2.0
+BAND_NAME = f"±{BAND_SIGMAS:g}σ bands"
+# NEES and NIS are logged as log10 too: a lost filter reaches 1e2..1e6 and would flatten the others on a linear
+# axis, and the time-series view has no log scale. A collapsed particle cloud has an infinite NEES: the log is
+# clamped to this range so that one such step does not take the axis with it.
+LOG10_RANGE = (-3.0, 12.0)
+CHI2_CONFIDENCE = 0.95
+CHI2_BAND_COLOR = (200, 200, 200)
+MEASURED = ("p_n", "h")
 
 
 class Recording:
@@ -31,6 +82,8 @@ class Recording:
         self._partial = self.path.with_name(f".{self.path.name}.partial")
         self.stream = rr.RecordingStream(application_id, recording_id=recording_id)
         self.stream.save(self._partial)
+        self.filters: list[str] = []  # in the order written
+        self.chi2_band_written = False
 
     def scalars(self, entity: str, time_s: np.ndarray, values: np.ndarray) -> None:
         """One scalar series, ``values`` of shape (n,) at ``time_s`` (n,)."""
@@ -67,7 +120,9 @@ class Recording:
         log(f"{entity}/path", rr.LineStrips3D([translation], colors=[color], radii=[0.01]), static=True)
 
     def close(self, blueprint: rrb.BlueprintLike | None = None) -> Path:
-        """Send the blueprint, finish the file and move it into place."""
+        """Write the filters' line styles (their widths depend on every filter written), send the blueprint, finish
+        the file and move it into place."""
+        write_filter_styles(self, self.filters)
         if blueprint is not None:
             self.stream.send_blueprint(blueprint)
         self.stream.flush()
@@ -84,16 +139,11 @@ class Recording:
 def write_truth(rec: Recording, time_s: np.ndarray, state: np.ndarray) -> None:
     """``/truth/*`` series and the true vehicle under ``/world/truth``."""
     for name in STATE_NAMES:
-        rec.style(f"/truth/{name}", TRUTH_COLOR, "truth", width=2.0)
+        rec.style(f"/truth/{name}", TRUTH_COLOR, "truth",
+                  width=DENSE_TRUTH_WIDTH if name in WHOLE_RUN_STATES else TRUTH_WIDTH)
     rec.states("/truth", time_s, state)
     rec.stream.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.vehicle("/world/truth", time_s, state, TRUTH_COLOR)
-
-
-WIND_COLOR = (80, 200, 255)
-FORCE_COLOR = (255, 170, 40)
-WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
-FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
 
 
 def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.ndarray, state: np.ndarray) -> None:
@@ -102,10 +152,11 @@ def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.n
     ``gust`` (n + 1, 2) at ``time_s``; ``force`` (n, 2) is the mean drag over each control step, logged at the step's
     start; ``state`` (n + 1, 6) places the arrows.
     """
-    rec.style("/wind/u_g", WIND_COLOR, "u_g (along +p_n)")
-    rec.style("/wind/w_g", (40, 120, 255), "w_g (positive down)")
-    rec.style("/wind/force/x", FORCE_COLOR, "drag x")
-    rec.style("/wind/force/z", (255, 110, 40), "drag z (up)")
+    # Short legend names: the views' titles carry the units and the signs.
+    rec.style("/wind/u_g", WIND_COLOR, "u_g")
+    rec.style("/wind/w_g", (40, 120, 255), "w_g")
+    rec.style("/wind/force/x", FORCE_COLOR, "x")
+    rec.style("/wind/force/z", (255, 110, 40), "z")
     rec.scalars("/wind/u_g", time_s, gust[:, 0])
     rec.scalars("/wind/w_g", time_s, gust[:, 1])
     rec.scalars("/wind/force/x", time_s[:-1], force[:, 0])
@@ -120,79 +171,212 @@ def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.n
         rec.stream.log(entity, rr.Arrows3D.from_fields(colors=[color], radii=[0.015]), static=True)
 
 
-FILTER_COLORS = {"ekf": (255, 90, 90), "ukf": (90, 200, 110), "pf": (190, 120, 255)}
-BAND_SIGMAS = 2.0
+@dataclass(frozen=True)
+class FilterStyle:
+    """How one filter is drawn: ``color`` everywhere, ``width`` for its lines in the windowed plots (p_n, h,
+    errors), ``dense_width`` in the whole-run ones."""
+
+    color: tuple[int, int, int]
+    width: float
+    dense_width: float
+
+    @property
+    def faint(self) -> tuple[int, int, int]:
+        """The colour of its 2-sigma band."""
+        return tuple(int(0.55 * c) for c in self.color)
 
 
-def filter_color(name: str) -> tuple[int, int, int]:
-    return FILTER_COLORS.get(name, (240, 200, 60))
+def _fallback_color(name: str) -> tuple[int, int, int]:
+    # crc32, not hash(): Python salts str hashes per process, and a name must keep its colour between recordings.
+    hue = zlib.crc32(name.encode("utf-8")) / 2**32
+    return tuple(int(round(255 * c)) for c in colorsys.hsv_to_rgb(hue, 0.6, 0.95))
+
+
+def draw_order_key(name: str) -> list[tuple]:
+    """Sort key close to rerun's own order of entity-path parts (natural: ``f9`` before ``f10``, case-insensitive)."""
+    return [(0, int(part), "") if part.isdigit() else (1, part.lower(), part) for part in re.findall(r"\d+|\D+", name)]
+
+
+def filter_style(name: str, among: Iterable[str] = ()) -> FilterStyle:
+    """The style of filter ``name`` in a recording that also holds the filters ``among``.
+
+    The colour depends on the name only (the palette, else a stable hash of the name); the width on the name's place
+    in rerun's drawing order among all of them, the first drawn the widest, so that every filter of one recording
+    has a width of its own and the thinner lines lie on top."""
+    names = sorted(set(among) | {name}, key=draw_order_key)
+    above = len(names) - 1 - names.index(name)  # filters drawn over this one
+    step = min(WIDTH_STEP, (WIDEST_WIDTH - THINNEST_WIDTH) / max(len(names) - 1, 1))
+    return FilterStyle(FILTER_PALETTE.get(name) or _fallback_color(name), THINNEST_WIDTH + above * step,
+                       DENSE_THINNEST_WIDTH + above * step / 2)
+
+
+def entity_part(name: str) -> str:
+    """``name`` as one entity-path part (a filter named ``examples.cv_filter:ConstantVelocityKF`` has a ``:``)."""
+    return rr.escape_entity_path_part(name)
 
 
 def write_measurements(rec: Recording, time_s: np.ndarray, measurement: np.ndarray) -> None:
     """``/measurement/{p_n,h}`` as points (they are noisy samples, not a curve)."""
-    for i, name in enumerate(("p_n", "h")):
+    for i, name in enumerate(MEASURED):
         rec.points_style(f"/measurement/{name}", MEASUREMENT_COLOR, "measurement")
         rec.scalars(f"/measurement/{name}", time_s, measurement[:, i])
 
 
+def log10_clamped(values: np.ndarray) -> np.ndarray:
+    """``log10(values)`` clamped to ``LOG10_RANGE`` (0 and inf included); NaN stays NaN."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.clip(np.log10(np.asarray(values, dtype=float)), *LOG10_RANGE)
+
+
+def chi2_band(dof: int) -> tuple[float, float]:
+    """The two-sided 95 % interval of one chi-square(dof) sample: where one step's NEES (dof = state size) or NIS
+    (dof = measurement size) of a consistent filter falls 95 % of the time."""
+    return chi2_mean_bounds(dof, 1, confidence=CHI2_CONFIDENCE)
+
+
+def write_chi2_band(rec: Recording, time_s: np.ndarray, *, nees_dof: int, nis_dof: int) -> None:
+    """``/chi2_band/log10_{nees,nis}/{lower,upper}``: log10 of the per-step 95 % chi-square interval, as lines."""
+    # A constant: a few hundred samples draw it as well as every step would, in any time window.
+    t = time_s[np.unique(np.linspace(0, len(time_s) - 1, min(len(time_s), 400)).astype(int))]
+    for quantity, dof in (("nees", nees_dof), ("nis", nis_dof)):
+        for side, bound in zip(("lower", "upper"), chi2_band(dof)):
+            entity = f"/chi2_band/log10_{quantity}/{side}"
+            rec.style(entity, CHI2_BAND_COLOR, f"{CHI2_CONFIDENCE:.0%} band", width=1.0)
+            rec.scalars(entity, t, np.full(len(t), np.log10(bound)))
+
+
 def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray, P: np.ndarray,
                    truth: np.ndarray, nees: np.ndarray, nis: np.ndarray) -> None:
-    """One filter: ``/estimate/<name>/*`` with ``std/*`` (1 sigma) and a 2-sigma ``band/*``, ``/error/<name>/*``,
-    ``/consistency/<name>/{nees,nis}`` and its vehicle in the 3-D view. Arrays are at ``time_s`` (n,)."""
-    color = filter_color(name)
+    """One filter: ``/estimate/<name>/<state>`` with its 2-sigma ``<state>/band/{upper,lower}`` and
+    ``std/<state>`` (1 sigma), ``/error/<name>/{p_n,h}``, ``/consistency/<name>/{nees,nis}`` with
+    ``log10_{nees,nis}``, and its vehicle under ``/world/estimate/<name>``; the first filter also writes the
+    chi-square bands. Arrays are at ``time_s`` (n,). The line styles are written by ``Recording.close``, once every
+    filter is known."""
+    if name in rec.filters:
+        raise ValueError(f"filter {name!r} written twice to {rec.path}")
+    rec.filters.append(name)
+    f = entity_part(name)
     std = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
-    faint = tuple(int(0.55 * c) for c in color)
     for i, state in enumerate(STATE_NAMES):
-        rec.style(f"/estimate/{name}/{state}", color, name)
-        rec.scalars(f"/estimate/{name}/{state}", time_s, x[:, i])
-        rec.scalars(f"/estimate/{name}/std/{state}", time_s, std[:, i])
+        rec.scalars(f"/estimate/{f}/{state}", time_s, x[:, i])
+        rec.scalars(f"/estimate/{f}/std/{state}", time_s, std[:, i])
         for side, sign in (("upper", 1.0), ("lower", -1.0)):
-            entity = f"/estimate/{name}/band/{state}/{side}"
-            rec.style(entity, faint, f"{name} ±{BAND_SIGMAS:g}σ", width=0.8)
-            rec.scalars(entity, time_s, x[:, i] + sign * BAND_SIGMAS * std[:, i])
-    for i, state in enumerate(("p_n", "h")):
-        rec.style(f"/error/{name}/{state}", color, f"{name} error")
-        rec.scalars(f"/error/{name}/{state}", time_s, x[:, i] - truth[:, i])
-    rec.style(f"/consistency/{name}/nees", color, f"{name} NEES")
-    rec.style(f"/consistency/{name}/nis", faint, f"{name} NIS")
-    rec.scalars(f"/consistency/{name}/nees", time_s, nees)
-    rec.scalars(f"/consistency/{name}/nis", time_s, nis)
-    rec.vehicle(f"/world/estimate/{name}", time_s, x, color)
+            rec.scalars(f"/estimate/{f}/{state}/band/{side}", time_s, x[:, i] + sign * BAND_SIGMAS * std[:, i])
+    for i, state in enumerate(MEASURED):
+        rec.scalars(f"/error/{f}/{state}", time_s, x[:, i] - truth[:, i])
+    for quantity, values in (("nees", nees), ("nis", nis)):
+        rec.scalars(f"/consistency/{f}/{quantity}", time_s, values)
+        rec.scalars(f"/consistency/{f}/log10_{quantity}", time_s, log10_clamped(values))
+    if not rec.chi2_band_written:
+        write_chi2_band(rec, time_s, nees_dof=x.shape[1], nis_dof=len(MEASURED))
+        rec.chi2_band_written = True
+    rec.vehicle(f"/world/estimate/{f}", time_s, x, filter_style(name).color)
 
 
-def blueprint(*, filters: Iterable[str] = (), wind: bool = False) -> rrb.Blueprint:
-    """The layout a recording opens with: the 3-D view beside position plots (truth, measurements and every
-    filter with its 2-sigma band, the paper's Figs. 3 to 6), then the other states, errors and consistency."""
-    filters = list(filters)
+def write_filter_styles(rec: Recording, names: Iterable[str]) -> None:
+    """The plot styles of every filter's series; widths depend on all of ``names`` (see ``filter_style``)."""
+    names = list(names)
+    for name in names:
+        style = filter_style(name, names)
+        f = entity_part(name)
+        for state in STATE_NAMES:
+            width = style.dense_width if state in WHOLE_RUN_STATES else style.width
+            rec.style(f"/estimate/{f}/{state}", style.color, name, width=width)
+            rec.style(f"/estimate/{f}/std/{state}", style.faint, f"{name} 1σ", width=BAND_WIDTH)
+            for side in ("upper", "lower"):
+                # One name for every filter's band: one legend entry that shows or hides all bands at once.
+                rec.style(f"/estimate/{f}/{state}/band/{side}", style.faint, BAND_NAME, width=BAND_WIDTH)
+        for state in MEASURED:
+            rec.style(f"/error/{f}/{state}", style.color, name, width=style.width)
+        for quantity in ("nees", "nis"):
+            rec.style(f"/consistency/{f}/{quantity}", style.color, name, width=style.dense_width)
+            rec.style(f"/consistency/{f}/log10_{quantity}", style.color, name, width=style.dense_width)
+
+
+def _strip(shown_s: float) -> float:
+    """Seconds to add left of ``shown_s`` of data so that ``LEGEND_STRIP`` of the time axis is empty."""
+    return shown_s * LEGEND_STRIP / (1.0 - LEGEND_STRIP)
+
+
+def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: float | None = None) -> rrb.Blueprint:
+    """The layout a recording opens with.
+
+    Left: the 3-D side view following the vehicle, gusts and drag, the states u, w, theta and q over the whole run.
+    Right: p_n and h with truth, measurements and every filter with its 2-sigma band in a window that follows the
+    time cursor (the paper's Figs. 3 to 6), log10 NEES and NIS with their 95 % chi-square bands over the whole run,
+    and the position errors in the cursor's window.
+
+    ``duration_s`` (the last time of the recording) lets the whole-run plots keep an empty strip before t = 0 for
+    their legend; without it their legend sits in the top-left corner over the data."""
+    filters = [entity_part(f) for f in filters]
+    span_s = WINDOW_BEFORE_S + WINDOW_AFTER_S
+    legend = rrb.PlotLegend(corner="LeftTop", visible=True)
+    no_legend = rrb.PlotLegend(visible=False)
+
+    def whole(strip: bool) -> dict:
+        """Whole-run plots: the time axis starts before 0 (an empty strip for the legend) and ends a little after
+        the last time, so that its label shows."""
+        if duration_s is None:
+            return {}
+        return {"axis_x": rrb.TimeAxis(view_range=rrb.TimeRange(
+            start=rrb.TimeRangeBoundary.absolute(seconds=-_strip(duration_s) if strip else 0.0),
+            end=rrb.TimeRangeBoundary.absolute(seconds=duration_s * (1.0 + END_MARGIN))))}
+
+    # The positions wander tens of metres while the filters differ by centimetres: these plots follow the time
+    # cursor through a window (the paper's zoomed insets), their y range follows the data in it, and their time
+    # axis reaches further back than the window: the empty strip holds the legend.
+    window = {"time_ranges": rrb.VisibleTimeRange(
+                  TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-WINDOW_BEFORE_S),
+                  end=rrb.TimeRangeBoundary.cursor_relative(seconds=WINDOW_AFTER_S)),
+              "axis_x": rrb.TimeAxis(view_range=rrb.TimeRange(
+                  start=rrb.TimeRangeBoundary.cursor_relative(seconds=-WINDOW_BEFORE_S - _strip(span_s)),
+                  end=rrb.TimeRangeBoundary.cursor_relative(seconds=WINDOW_AFTER_S)))}
+    in_window = f"{span_s:g} s window"
 
     def state_view(name: str, title: str, *, measured: bool, **options) -> rrb.TimeSeriesView:
         contents = [f"/truth/{name}"] + ([f"/measurement/{name}"] if measured else [])
         for f in filters:
-            contents += [f"/estimate/{f}/{name}", f"/estimate/{f}/band/{name}/**"]
+            contents.append(f"/estimate/{f}/{name}/**")  # the line and its band
         return rrb.TimeSeriesView(name=title, origin="/", contents=contents, **options)
 
-    no_legend = {"plot_legend": rrb.PlotLegend(visible=False)}
-    # The positions wander tens of metres while the filters differ by centimetres: these two views follow the
-    # time cursor through a 4 s window (the paper's zoomed insets); the 3-D view shows the whole path.
-    window = {"time_ranges": rrb.VisibleTimeRange(TIMELINE, start=rrb.TimeRangeBoundary.cursor_relative(seconds=-3.0),
-                                                  end=rrb.TimeRangeBoundary.cursor_relative(seconds=1.0))}
-    position = [state_view(name, f"{name} (m), 4 s around the cursor" if filters else f"{name} (m)",
-                           measured=True, **(window if filters else {})) for name in ("p_n", "h")]
-    units = {"u": "m/s", "w": "m/s, down", "theta": "rad", "q": "rad/s"}
-    others = [state_view(name, f"{name} ({units[name]})", measured=False, **no_legend) for name in STATE_NAMES[2:]]
+    right, right_shares = [], []
+    for name in MEASURED:
+        title = f"{name} (m), {in_window}" if filters else f"{name} (m)"
+        right.append(state_view(name, title, measured=bool(filters), plot_legend=legend,
+                                **(window if filters else whole(True))))
+        right_shares.append(3)
     if filters:
-        others.append(rrb.TimeSeriesView(name="position error (m)", origin="/error", **no_legend))
-        others.append(rrb.TimeSeriesView(name="NEES / NIS", origin="/consistency", **no_legend))
-    camera = rrb.archetypes.EyeControls3D(position=[0.0, -4.0, 10.6], look_target=[0.0, 0.0, 10.0],
-                                           eye_up=[0.0, 0.0, 1.0], tracking_entity="/world/truth/body")
-    left = [rrb.Spatial3DView(name="vehicle (side view, north to the right)", origin="/world", eye_controls=camera)]
+        right.append(rrb.Horizontal(*(rrb.TimeSeriesView(
+            name=f"log10 {label}, 95% χ² band", origin="/", plot_legend=legend, **whole(True),
+            contents=[f"/chi2_band/log10_{q}/**"] + [f"/consistency/{f}/log10_{q}" for f in filters])
+            for q, label in (("nees", "NEES"), ("nis", "NIS")))))
+        right.append(rrb.Horizontal(*(rrb.TimeSeriesView(
+            name=f"{name} error (m), {in_window}", origin="/", plot_legend=legend, **window,
+            contents=[f"/error/{f}/{name}" for f in filters]) for name in MEASURED)))
+        right_shares += [2.5, 2.5]
+
+    # Tracking keeps the eye's offset from the vehicle: SIDE_VIEW_DISTANCE_M along -y, level with it.
+    camera = rrb.EyeControls3D(kind="Orbital", position=[0.0, -SIDE_VIEW_DISTANCE_M, 0.0],
+                               look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0], tracking_entity=TRACKED_ENTITY)
+    left = [rrb.Spatial3DView(name="vehicle, side view: north to the right, up is up", origin="/world",
+                              eye_controls=camera, line_grid=SIDE_GRID)]
+    left_shares = [3.0]
     if wind:
-        left.append(rrb.TimeSeriesView(name="gust velocity (m/s)", origin="/", contents=["/wind/u_g", "/wind/w_g"]))
-        left.append(rrb.TimeSeriesView(name="drag force (N, world)", origin="/wind/force"))
+        left.append(rrb.TimeSeriesView(name="gust (m/s): u_g along north, w_g positive down", origin="/",
+                                       contents=["/wind/u_g", "/wind/w_g"],
+                                       plot_legend=legend, **whole(True)))
+        left.append(rrb.TimeSeriesView(name="drag force (N, world frame, z up)", origin="/wind/force",
+                                       plot_legend=legend, **whole(True)))
+        left_shares += [1.5, 1.5]
+    units = {"u": "m/s", "w": "m/s, down", "theta": "rad", "q": "rad/s"}
+    others = [state_view(name, f"{name} ({units[name]})", measured=False, plot_legend=no_legend, **whole(False))
+              for name in STATE_NAMES[2:]]
+    left += [rrb.Horizontal(*others[:2]), rrb.Horizontal(*others[2:])]
+    left_shares += [1.5, 1.5]
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(*left, row_shares=[2, 1, 1][: len(left)]),
-            rrb.Vertical(*position, rrb.Grid(*others), row_shares=[2, 2, 3]),
+            rrb.Vertical(*left, row_shares=left_shares),
+            rrb.Vertical(*right, row_shares=right_shares),
             column_shares=[2, 3],
         ),
         collapse_panels=True,
