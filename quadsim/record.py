@@ -35,7 +35,7 @@ WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
 FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
 WINDOW_BEFORE_S, WINDOW_AFTER_S = 3.0, 1.0  # the position plots' window around the time cursor
 LEGEND_STRIP = 0.25  # share of a plot's time axis left empty for its legend
-END_MARGIN = 0.03  # whole-run plots end this share of the run after its last time, so that the last label shows
+END_MARGIN = 0.06  # whole-run plots end this share of the run after its last time, so that the last label shows
 # The 3-D view looks along +y at the x-z plane (north to the right, up is up) from this far, following the truth's
 # body (the viewer follows an entity with geometry, not a bare transform), over a 1 m grid standing behind it.
 SIDE_VIEW_DISTANCE_M = 3.0
