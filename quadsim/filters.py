@@ -63,7 +63,9 @@ class FilterEntry:
     population(candidates, model, commands, measurements, rng) -> (P, n_steps, n) posterior estimates of a whole
         GA population on fixed data in one pass, or None (tuning then runs the candidates one at a time).
     tunable : the search space of ``quadsim.tune``.
-    colour : RGB of its traces in the recording (None: one is derived from the name).
+    colour : RGB of its traces in the recording (None: one is derived from the name). The package's filters use
+        Okabe-Ito colours (orange, sky blue, reddish purple), told apart on a dark background and with the
+        common colour-vision deficiencies.
     particles : whether it uses ``n_particles``, ``resampling`` and ``resample_threshold`` of its params
         (tuning then keeps the particle count fixed and writes them to the params file).
     """
@@ -147,11 +149,11 @@ def filter_option(value: str) -> str:
 
 
 FILTERS.register("ekf", FilterEntry(
-    "ekf", lambda p, m, rng: EKF(p, m), _batched("ekf"), colour=(230, 120, 20),
+    "ekf", lambda p, m, rng: EKF(p, m), _batched("ekf"), colour=(230, 159, 0),
     description="extended Kalman filter (filterpy; RK4 mean, 4th-order Taylor transition)"))
 FILTERS.register("ukf", FilterEntry(
-    "ukf", lambda p, m, rng: UKF(p, m), _batched("ukf"), tunable=NOISE + SIGMA_POINTS, colour=(30, 150, 230),
+    "ukf", lambda p, m, rng: UKF(p, m), _batched("ukf"), tunable=NOISE + SIGMA_POINTS, colour=(86, 180, 233),
     description="unscented Kalman filter (filterpy; Merwe sigma points)"))
 FILTERS.register("pf", FilterEntry(
-    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(200, 60, 200), particles=True,
+    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(204, 121, 167), particles=True,
     description="bootstrap particle filter (vectorised over particles)"))

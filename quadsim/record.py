@@ -44,13 +44,8 @@ SIDE_GRID = rrb.LineGrid3D(visible=True, spacing=1.0,
                            plane=rr.components.Plane3D(normal=(0.0, 1.0, 0.0), distance=-2.0))  # the plane y = 2
 
 
-# The one palette of filters, keyed by name (Okabe-Ito colours: told apart on a dark background and with the common
-# colour-vision deficiencies). A name not in it gets a colour from a stable hash of the name.
-FILTER_PALETTE: dict[str, tuple[int, int, int]] = {
-    "ekf": (230, 159, 0),  # orange
-    "ukf": (86, 180, 233),  # sky blue
-    "pf": (204, 121, 167),  # reddish purple
-}
+# The one palette of filters is the filter registry's: each entry's ``colour`` (quadsim/filters.py). A filter
+# without one (a user's ``module:attribute``) gets a colour from a stable hash of its name.
 # Line widths (UI points). Rerun draws the series of a plot in entity-path order, the last on top, so the filters'
 # widths shrink along that order: where two filters agree, the later, thinner line lies inside the wider one.
 THINNEST_WIDTH = 1.5
@@ -186,6 +181,13 @@ class FilterStyle:
         return tuple(int(0.55 * c) for c in self.color)
 
 
+def registered_colour(name: str) -> tuple[int, int, int] | None:
+    """The colour of a registered filter's entry, or None."""
+    from quadsim.filters import FILTERS
+
+    return FILTERS[name].colour if name in FILTERS else None
+
+
 def _fallback_color(name: str) -> tuple[int, int, int]:
     # crc32, not hash(): Python salts str hashes per process, and a name must keep its colour between recordings.
     hue = zlib.crc32(name.encode("utf-8")) / 2**32
@@ -206,7 +208,7 @@ def filter_style(name: str, among: Iterable[str] = ()) -> FilterStyle:
     names = sorted(set(among) | {name}, key=draw_order_key)
     above = len(names) - 1 - names.index(name)  # filters drawn over this one
     step = min(WIDTH_STEP, (WIDEST_WIDTH - THINNEST_WIDTH) / max(len(names) - 1, 1))
-    return FilterStyle(FILTER_PALETTE.get(name) or _fallback_color(name), THINNEST_WIDTH + above * step,
+    return FilterStyle(registered_colour(name) or _fallback_color(name), THINNEST_WIDTH + above * step,
                        DENSE_THINNEST_WIDTH + above * step / 2)
 
 

@@ -80,7 +80,7 @@ def write_recording(path: Path, result: TrialResult) -> Path:
             nees = normalised_squared(f.x - truth.state[1:], f.P)
             nis = normalised_squared(f.y, f.S)
             record.write_estimate(rec, name, t[1:], f.x, f.P, truth.state[1:], nees, nis)
-        return rec.close(record.blueprint(filters=result.filters, wind=has_wind))
+        return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1])))
     except BaseException:
         rec.abandon()
         raise

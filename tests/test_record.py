@@ -12,6 +12,7 @@ from scipy import stats
 
 from estimators.model import STATE_NAMES
 from quadsim import record
+from quadsim.filters import FILTERS
 
 BUILT_IN = ("ekf", "ukf", "pf")
 PLUG_INS = ("examples.cv_filter:ConstantVelocityKF", "my_filters:KF2", "my_filters:KF10")
@@ -61,7 +62,7 @@ def test_every_filter_of_a_recording_has_its_own_colour_and_width():
     assert len({s.width for s in styles.values()}) == len(names)
     assert len({s.color for s in styles.values()}) == len(names)
     # the built-in filters take their colours from the one palette
-    assert all(styles[n].color == record.FILTER_PALETTE[n] for n in BUILT_IN)
+    assert all(styles[n].color == FILTERS[n].colour for n in BUILT_IN)
     # colours stay far from truth (white) and measurements (grey): a filter is never mistaken for either
     for s in styles.values():
         assert max(s.color) - min(s.color) > 60, s
@@ -88,7 +89,7 @@ def test_an_unknown_filter_name_gets_the_same_colour_in_every_process():
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                            env={**os.environ, "PYTHONHASHSEED": seed}).stdout.strip()
     assert child == str(record.filter_style(name).color)
-    assert record.filter_style(name).color not in record.FILTER_PALETTE.values()
+    assert record.filter_style(name).color not in [FILTERS[n].colour for n in FILTERS]
 
 
 def test_written_scalars_read_back_as_written(tmp_path):
