@@ -2,11 +2,15 @@
 
     python -m quadsim.report runs/campaign          # rebuild DIR/report.md from DIR/trials.parquet
 
-Statistics. Every filter of a campaign runs on the same truth and measurements at a (scenario, seed), so filters are
-compared by paired ratios per seed: for a metric m, ``r = m_A / m_B`` at each (scenario, seed), summarised as the
-geometric mean of r with a t-interval on ``log r`` (95%). Pooled over scenarios, each scenario weighs the same
-(the mean of the per-scenario means of log r, its standard error from theirs). A claim "A < B" holds when the whole
-interval of ``m_A / m_B`` lies below 1, is contradicted when it lies above 1, and is not resolved otherwise.
+The statistics are those of ``quadsim.statistics``: paired ratios per seed (geometric mean, 95% t-interval on the log
+ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
+``m_A / m_B`` lies below 1, is contradicted when it lies above 1, and is not resolved otherwise.
+
+Which trials count. Every trial has a truth status (complete, unstable, crashed, nonfinite; error when the trial
+raised) and a filter status (ok, lost, collapsed). Accuracy (RMSE, NEES) is compared only over trials that completed
+with filter status ok, and a pair at a seed counts only when both filters qualify; step times are compared over
+every trial that ran (all but errors), since a filter's cost per step is measured whatever became of its estimate.
+The report counts every status per scenario and filter and lists the trials left out, with their reasons.
 
 NEES coverage: the fraction of trials whose mean NEES lies inside the chi-square 95% band of one run's mean
 (``quadsim.metrics.chi2_mean_bounds``; it treats the steps of a run as independent, which they are not, so even a
@@ -17,85 +21,139 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
+from quadsim import statistics
 from quadsim.cli import write_text_atomically
+from quadsim.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
 
 FILTER_ORDER = ("ekf", "ukf", "pf")
 FILTER_COLOURS = {"ekf": "#1f77b4", "ukf": "#2ca02c", "pf": "#d62728"}
-CONFIDENCE = 0.95
+#: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
+TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "error")
+FILTER_STATUSES = ("ok", "lost", "collapsed")
+#: Status names of older stores, read as today's.
+_LEGACY_STATUS = {"non-finite state": "nonfinite"}
+LEFT_OUT_TITLE = "Trials left out"
 
 
-# --- statistics ------------------------------------------------------------------------------------------------
+# --- which trials count ----------------------------------------------------------------------------------------
 
 
-def t_interval(values, *, confidence: float = CONFIDENCE) -> tuple[float, float, float]:
-    """Mean of ``values`` and its two-sided t-interval; the interval is NaN for fewer than two values."""
-    x = np.asarray(values, dtype=float)
-    mean = float(np.mean(x)) if len(x) else math.nan
-    if len(x) < 2:
-        return mean, math.nan, math.nan
-    half = stats.t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x))
-    return mean, mean - half, mean + half
+def normalised(frame):
+    """The table with the status columns every report needs, also for stores written before they existed:
+    ``filter_status`` "ok" for a trial that ran (none for an error), ``status_detail``, ``crash_time_s`` and
+    ``error`` empty when absent."""
+    frame = frame.copy()
+    frame["status"] = frame["status"].replace(_LEGACY_STATUS)
+    ran = frame["status"] != "error"
+    if "filter_status" not in frame:
+        frame["filter_status"] = None
+    frame["filter_status"] = frame["filter_status"].where(frame["filter_status"].notna() | ~ran, "ok")
+    for column in ("status_detail", "crash_time_s", "error"):
+        if column not in frame:
+            frame[column] = None
+    return frame
 
 
-def bootstrap_mean(values, *, confidence: float = CONFIDENCE, n_resamples: int = 4000) -> tuple[float, float, float]:
-    """Mean of ``values`` and its percentile-bootstrap interval (fixed seed: the report is reproducible).
-
-    Unlike the t-interval it stays inside the data's range, which matters for a positive, heavy-tailed quantity
-    such as the RMSE of a filter that sometimes loses track."""
-    x = np.asarray(values, dtype=float)
-    if len(x) < 2:
-        return (float(np.mean(x)) if len(x) else math.nan), math.nan, math.nan
-    means = np.random.default_rng(0).choice(x, size=(n_resamples, len(x))).mean(axis=1)
-    tail = 50 * (1 - confidence)
-    lo, hi = np.percentile(means, [tail, 100 - tail])
-    return float(np.mean(x)), float(lo), float(hi)
+def accuracy_rows(frame):
+    """Trials that count for accuracy: truth complete, filter status ok, a finite position RMSE."""
+    rmse = frame["rmse_position"].astype(float) if "rmse_position" in frame else np.nan
+    return frame[(frame["status"] == "complete") & (frame["filter_status"] == "ok") & np.isfinite(rmse)]
 
 
-def wilson_interval(k: int, n: int, *, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """Wilson score interval of a proportion k / n."""
-    if n == 0:
-        return math.nan, math.nan
-    z = stats.norm.ppf(0.5 + confidence / 2)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return centre - half, centre + half
+def timing_rows(frame):
+    """Trials that count for step times: every one that ran (not an error) with a finite step time."""
+    step = frame["step_time_us_median"].astype(float) if "step_time_us_median" in frame else np.nan
+    return frame[(frame["status"] != "error") & np.isfinite(step)]
 
 
-@dataclass(frozen=True)
-class Ratio:
-    """Geometric-mean paired ratio ``A / B`` of a metric with its 95% interval, over ``n`` pairs."""
+def status_counts(frame):
+    """Per (scenario, filter): number of trials, of each truth and filter status, and of those used for accuracy."""
+    import pandas as pd
 
-    value: float
-    lo: float
-    hi: float
-    n: int
+    frame = normalised(frame)
+    used = accuracy_rows(frame)
+    rows = []
+    for (scenario, name), block in frame.groupby(["scenario", "filter"], sort=False):
+        truth = block["status"].value_counts()
+        filt = block["filter_status"].value_counts()
+        extra = sorted(set(truth.index) - set(TRUTH_STATUSES)) + sorted(set(filt.index) - set(FILTER_STATUSES))
+        row = {"scenario": scenario, "filter": name, "trials": len(block)}
+        row |= {s: int(truth.get(s, 0)) for s in TRUTH_STATUSES}
+        row |= {f"filter {s}": int(filt.get(s, 0)) for s in FILTER_STATUSES}
+        row |= {s: int(truth.get(s, 0) + filt.get(s, 0)) for s in extra}
+        row["used for accuracy"] = int(((used.scenario == scenario) & (used["filter"] == name)).sum())
+        rows.append(row)
+    table = pd.DataFrame(rows).fillna(0)
+    order = {s: i for i, s in enumerate(scenario_order(frame))}
+    rank = {f: i for i, f in enumerate(_filters(frame))}
+    return table.sort_values(["scenario", "filter"], key=lambda c: c.map(order if c.name == "scenario" else rank),
+                             ignore_index=True)
 
-    def verdict(self, claim_below_one: bool) -> str:
-        if not np.isfinite(self.lo):
-            return "not resolved"
-        below, above = self.hi < 1.0, self.lo > 1.0
-        if (below and claim_below_one) or (above and not claim_below_one):
-            return "holds"
-        if below or above:
-            return "contradicted"
-        return "not resolved"
 
-    def text(self) -> str:
-        if not np.isfinite(self.lo):
-            return f"{_ratio(self.value)} (n = {self.n}, no interval)"
-        return f"{_ratio(self.value)} [{_ratio(self.lo)}, {_ratio(self.hi)}] (n = {self.n})"
+def status_text(frame) -> str:
+    """The status counts as a plain-text table (for a terminal)."""
+    table = status_counts(frame)
+    table["filter"] = table["filter"].str.upper()
+    return table.to_string(index=False)
 
 
-def _ratio(value: float) -> str:
-    """Four decimals near 1 (where the differences are), four significant digits elsewhere."""
-    return f"{value:.4f}" if 0.1 <= value < 10 else f"{value:.4g}"
+def status_lines(frame) -> list[str]:
+    """The status counts as a markdown table."""
+    table = status_counts(frame)
+    header = list(table.columns)
+    lines = ["| " + " | ".join(header) + " |", "|---|---|" + "---:|" * (len(header) - 2)]
+    for row in table.itertuples(index=False):
+        cells = [str(row[0]), str(row[1]).upper(), *(str(int(v)) for v in row[2:])]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _reason(row) -> str:
+    """Why one trial does not count for accuracy, in a few words."""
+    status, filter_status = row["status"], row["filter_status"]
+    if status == "error":
+        return f"error: {row['error']}" if isinstance(row["error"], str) else "error"
+    parts = []
+    if status != "complete":
+        crash = row["crash_time_s"]
+        parts.append(f"crashed at {float(crash):.3g} s" if status == "crashed" and crash is not None
+                     and np.isfinite(float(crash)) else status)
+    if filter_status != "ok":
+        detail = row["status_detail"]
+        parts.append(f"filter {filter_status}" + (f" ({detail})" if isinstance(detail, str) and detail else ""))
+    if not parts:
+        parts.append("non-finite position RMSE")
+    return "; ".join(parts)
+
+
+def left_out_lines(frame, *, max_seeds: int = 30) -> list[str]:
+    """The ``LEFT_OUT_TITLE`` section: one bullet per (scenario, filter, reason) of the trials that do not count
+    for accuracy, with their seeds; empty when every trial counts."""
+    used = set(accuracy_rows(frame).trial_id)
+    out = frame[~frame.trial_id.isin(used)]
+    if not len(out):
+        return []
+    out = out.assign(reason=[_reason(row) for _, row in out.iterrows()])
+    lines = [f"## {LEFT_OUT_TITLE}", "",
+             f"{len(out)} of {len(frame)} trials are left out of the accuracy comparisons (RMSE, NEES), which use "
+             "only trials that completed with filter status ok; the step-time comparisons leave out only the "
+             "trials with status error. Every trial is in trials.parquet (columns status, filter_status, "
+             "status_detail, crash_time_s, error).", ""]
+    for (scenario, name, reason), group in out.groupby(["scenario", "filter", "reason"], sort=False):
+        seeds = sorted(int(s) for s in group.seed)
+        shown = ", ".join(map(str, seeds[:max_seeds])) + (f", ... ({len(seeds) - max_seeds} more)"
+                                                            if len(seeds) > max_seeds else "")
+        total = int(((frame.scenario == scenario) & (frame["filter"] == name)).sum())
+        lines.append(f"- {name.upper()} at {scenario}: {len(group)} of {total} trials, {reason} "
+                     f"(seed{'s' * (len(seeds) > 1)} {shown})")
+    return lines + [""]
+
+
+# --- paired comparisons ----------------------------------------------------------------------------------------
 
 
 def paired_log_ratios(frame, metric: str, a: str, b: str) -> dict[str, np.ndarray]:
@@ -103,10 +161,8 @@ def paired_log_ratios(frame, metric: str, a: str, b: str) -> dict[str, np.ndarra
     wide = frame.pivot_table(index=["scenario", "seed"], columns="filter", values=metric, aggfunc="first")
     out = {}
     for scenario, block in wide.groupby(level="scenario", sort=False):
-        if a not in block or b not in block:
-            continue
-        ratio = np.asarray(block[a] / block[b], dtype=float)
-        out[scenario] = np.log(ratio[np.isfinite(ratio) & (ratio > 0)])
+        if a in block and b in block:
+            out[scenario] = statistics.log_ratios(block[a].to_numpy(dtype=float), block[b].to_numpy(dtype=float))
     return out
 
 
@@ -114,19 +170,21 @@ def paired_ratio(frame, metric: str, a: str, b: str, *, scenario: str | None = N
     """Paired ratio ``A / B`` in one scenario, or pooled (equal weight per scenario) when ``scenario`` is None."""
     logs = paired_log_ratios(frame, metric, a, b)
     if scenario is not None:
-        x = logs.get(scenario, np.array([]))
-        mean, lo, hi = t_interval(x)
-        return Ratio(math.exp(mean) if np.isfinite(mean) else math.nan, math.exp(lo), math.exp(hi), len(x))
-    groups = [x for x in logs.values() if len(x)]
-    if not groups:
-        return Ratio(math.nan, math.nan, math.nan, 0)
-    mean = float(np.mean([x.mean() for x in groups]))
-    n = sum(len(x) for x in groups)
-    if any(len(x) < 2 for x in groups):
-        return Ratio(math.exp(mean), math.nan, math.nan, n)
-    se = math.sqrt(sum(x.var(ddof=1) / len(x) for x in groups)) / len(groups)
-    half = stats.t.ppf(0.5 + CONFIDENCE / 2, sum(len(x) - 1 for x in groups)) * se
-    return Ratio(math.exp(mean), math.exp(mean - half), math.exp(mean + half), n)
+        return statistics.ratio(logs.get(scenario, np.array([])))
+    return statistics.pooled_ratio(list(logs.values()))
+
+
+def ratio_text(r: Ratio) -> str:
+    if r.n == 0:
+        return "no pairs"
+    if not r.has_interval:
+        return f"{_ratio(r.value)} (n = {r.n}, no interval)"
+    return f"{_ratio(r.value)} [{_ratio(r.lo)}, {_ratio(r.hi)}] (n = {r.n})"
+
+
+def _ratio(value: float) -> str:
+    """Four decimals near 1 (where the differences are), four significant digits elsewhere."""
+    return f"{value:.4f}" if 0.1 <= value < 10 else f"{value:.4g}"
 
 
 # --- the paper's claims ----------------------------------------------------------------------------------------
@@ -138,36 +196,50 @@ CLAIMS = (
     ("(c) the PF is the slowest", "step_time_us_median", [("ukf", "pf"), ("ekf", "pf")]),
     ("(d) the PF is the least accurate", "rmse_position", [("ekf", "pf"), ("ukf", "pf")]),
 )
-#: A paired ratio whose whole interval lies within 1 +- NEGLIGIBLE is reported as a negligible difference.
-NEGLIGIBLE = 0.01
 METRIC_WORDS = {"rmse_position": "position RMSE", "step_time_us_median": "median step time"}
+ACCURACY_METRICS = {"rmse_position"}
 
 
-def combine(verdicts: list[str]) -> str:
-    if "contradicted" in verdicts:
-        return "contradicted"
-    return "holds" if verdicts and all(v == "holds" for v in verdicts) else "not resolved"
+def untested_reason(frame, rows, name: str, requested: list[str], *, accuracy: bool) -> str | None:
+    """Why a claim about filter ``name`` cannot be tested, or None when it can: the filter was not requested,
+    none of its trials has finished, or none of them counts (then the reason points to the list of those left
+    out, which the report has whenever a trial is left out)."""
+    if name not in requested:
+        return f"{name} was not in this campaign"
+    total = int((frame["filter"] == name).sum())
+    if total == 0:
+        return f"no {name.upper()} trial of this campaign has finished; run the campaign again to run them"
+    if not (rows["filter"] == name).any():
+        which = "completed with filter status ok" if accuracy else "ran without an error"
+        return f"none of the {total} {name.upper()} trials {which}; see {LEFT_OUT_TITLE} above"
+    return None
 
 
-def claim_lines(frame, scenarios: list[str]) -> list[str]:
-    """Markdown lines: each claim's verdict, pooled and per scenario, with the paired ratios behind it."""
-    present = set(frame["filter"])
+def claim_lines(frame, scenarios: list[str], requested: list[str] | None = None) -> list[str]:
+    """Markdown lines: each claim's verdict, pooled and per scenario, with the paired ratios behind it.
+
+    ``frame`` is the normalised table of every trial; accuracy claims use ``accuracy_rows``, timing claims
+    ``timing_rows``. ``requested`` are the filters the campaign ran (default: those in ``frame``)."""
+    requested = list(requested) if requested is not None else list(_filters(frame))
+    selections = {True: accuracy_rows(frame), False: timing_rows(frame)}
     lines = []
     for label, metric, pairs in CLAIMS:
-        missing = sorted({f for pair in pairs for f in pair} - present)
-        if missing:
-            lines += [f"- **{label}**: not tested (no completed {', '.join(m.upper() for m in missing)} trials in "
-                      "this campaign; see the trials left out above).", ""]
+        rows = selections[metric in ACCURACY_METRICS]
+        names = list(dict.fromkeys(f for pair in pairs for f in pair))
+        reasons = [r for n in names if (r := untested_reason(frame, rows, n, requested,
+                                                              accuracy=metric in ACCURACY_METRICS))]
+        if reasons:
+            lines += [f"- **{label}**: not tested: {'; '.join(reasons)}.", ""]
             continue
-        pooled = [(a, b, paired_ratio(frame, metric, a, b)) for a, b in pairs]
-        verdict = combine([r.verdict(True) for _, _, r in pooled])
-        per_scenario = {s: combine([paired_ratio(frame, metric, a, b, scenario=s).verdict(True) for a, b in pairs])
-                        for s in scenarios}
-        holds_in = [s for s, v in per_scenario.items() if v == "holds"]
-        against = [s for s, v in per_scenario.items() if v == "contradicted"]
+        pooled = [(a, b, paired_ratio(rows, metric, a, b)) for a, b in pairs]
+        verdict = statistics.combine(statistics.verdict(r) for _, _, r in pooled)
+        per_scenario = {s: statistics.combine(statistics.verdict(paired_ratio(rows, metric, a, b, scenario=s))
+                                              for a, b in pairs) for s in scenarios}
+        holds_in = [s for s, v in per_scenario.items() if v == statistics.HOLDS]
+        against = [s for s, v in per_scenario.items() if v == statistics.CONTRADICTED]
         closest = max(pooled, key=lambda p: p[2].value)  # the pair nearest to contradicting "A < B"
-        within = all(np.isfinite(r.lo) and 1 - NEGLIGIBLE < r.lo and r.hi < 1 + NEGLIGIBLE for _, _, r in pooled)
-        if verdict == "not resolved":
+        within = all(statistics.negligible(r) for _, _, r in pooled)
+        if verdict == statistics.NOT_RESOLVED:
             note = f" (any difference is within ±{NEGLIGIBLE:.0%})" if within else ""
         else:
             a, b, r = closest
@@ -177,10 +249,10 @@ def claim_lines(frame, scenarios: list[str]) -> list[str]:
                      f"{len(holds_in)} of {len(scenarios)}" + (f" ({', '.join(holds_in)})" if holds_in else "")
                      + (f", is contradicted in {', '.join(against)}" if against else "") + ".")
         for a, b, r in pooled:
-            lines.append(f"  - {METRIC_WORDS[metric]} {a.upper()} / {b.upper()} = {r.text()}, i.e. "
-                         f"{a.upper()} {_percent(r)} (pooled; claim: below 1)")
+            lines.append(f"  - {METRIC_WORDS[metric]} {a.upper()} / {b.upper()} = {ratio_text(r)}"
+                         + (f", i.e. {a.upper()} {_percent(r)}" if r.n else "") + " (pooled; claim: below 1)")
         for s in scenarios:
-            parts = [f"{a.upper()}/{b.upper()} {paired_ratio(frame, metric, a, b, scenario=s).text()}"
+            parts = [f"{a.upper()}/{b.upper()} {ratio_text(paired_ratio(rows, metric, a, b, scenario=s))}"
                      for a, b in pairs]
             lines.append(f"  - {s}: {per_scenario[s]}; " + "; ".join(parts))
         lines.append("")
@@ -190,7 +262,7 @@ def claim_lines(frame, scenarios: list[str]) -> list[str]:
 def _percent(r: Ratio) -> str:
     change = (r.value - 1.0) * 100
     side = "lower" if change < 0 else "higher"
-    if not np.isfinite(r.lo):
+    if not r.has_interval:
         return f"{abs(change):.2g}% {side}"
     return f"{abs(change):.3g}% {side} (95% CI {(r.lo - 1) * 100:+.3g}% to {(r.hi - 1) * 100:+.3g}%)"
 
@@ -376,20 +448,6 @@ def summary_lines(frame, scenarios: list[str]) -> list[str]:
     return lines
 
 
-def excluded_lines(frame) -> list[str]:
-    """One bullet per (scenario, filter, status) of the trials left out, with the first error message."""
-    bad = frame[(frame.status != "complete") | ~np.isfinite(frame.rmse_position.astype(float))]
-    if not len(bad):
-        return []
-    lines = [""]
-    for (scenario, name, status), group in bad.groupby(["scenario", "filter", "status"], sort=False):
-        total = int(((frame.scenario == scenario) & (frame["filter"] == name)).sum())
-        message = group.error.dropna().iloc[0] if "error" in group and group.error.notna().any() else status
-        lines.append(f"- {name.upper()} at {scenario}: {len(group)} of {total} trials {status} "
-                     f"(seeds {', '.join(str(s) for s in group.seed.head(10))}; {message})")
-    return lines + [""]
-
-
 def code_check(frame) -> list[str]:
     """A warning when the trials were computed by more than one version of the code."""
     if "code_digest" not in frame or frame.code_digest.nunique() <= 1:
@@ -412,44 +470,65 @@ def truth_check(frame) -> str:
             "comparisons are not valid for them.")
 
 
-def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign") -> Path:
-    """Write ``out_dir/report.md`` with ``rmse_position.png``, ``tradeoff.png`` and ``nees.png``."""
+def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
+                 filters: list[str] | None = None) -> Path:
+    """Write ``out_dir/report.md`` with ``rmse_position.png``, ``tradeoff.png`` and ``nees.png``.
+
+    ``frame`` holds every finished trial of the campaign, whatever its status; ``filters`` are the filters the
+    campaign was asked to run (default: those in ``frame``), so that a claim about a filter that was not run says
+    so rather than pointing at failures."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    complete = frame[(frame.status == "complete") & np.isfinite(frame.rmse_position)]
-    dropped = len(frame) - len(complete)
-    scenarios = scenario_order(complete) if len(complete) else []
-    if not scenarios:
-        path = out_dir / "report.md"
-        path.write_text(f"# {title}\n\nNo complete trial with a finite RMSE ({len(frame)} trials).\n")
+    path = out_dir / "report.md"
+    if not len(frame):
+        write_text_atomically(path, f"# {title}\n\nNo trial has finished yet.\n")
         return path
-    plots = {"rmse": plot_rmse(complete, scenarios, out_dir / "rmse_position.png"),
-             "tradeoff": plot_tradeoff(complete, scenarios, out_dir / "tradeoff.png"),
-             "nees": plot_nees(complete, scenarios, out_dir / "nees.png")}
-    params = complete.groupby("filter").params_path.first()
-    particles = complete.loc[complete["filter"] == "pf", "n_particles"].dropna().unique()
-    durations = ", ".join(f"{d:g}" for d in sorted(complete.duration_s.unique()))
-    seeds = sorted(complete.seed.unique())
+    frame = normalised(frame)
+    requested = list(filters) if filters is not None else _filters(frame)
+    used = accuracy_rows(frame)
+    scenarios = scenario_order(frame)
+    seeds = sorted(frame.seed.unique())
+    durations = ", ".join(f"{d:g}" for d in sorted(frame.duration_s.unique()))
+    dropped = len(frame) - len(used)
     lines = [f"# {title}", "",
-             f"{len(frame)} trials: {len(scenarios)} scenarios x {len(seeds)} seeds "
-             f"({seeds[0]}..{seeds[-1]}) x {len(params)} filters, {durations} s simulated each."
-             + (f" {dropped} trials did not complete or gave a non-finite RMSE and are left out of everything "
-                f"below:" if dropped else ""),
-             *excluded_lines(frame),
-             "", "Filter parameters: " + ", ".join(f"{f.upper()} {params[f]}" for f in _filters(complete))
-             + (f"; PF with {', '.join(str(int(n)) for n in particles)} particles." if len(particles) else "."),
-             "", "Scenarios: " + "; ".join(
-                 f"{s} (W20 {g.w20_mps.iloc[0]:.4g} m/s, sigma_u {g.sigma_u_mps.iloc[0]:.3g}, "
-                 f"sigma_w {g.sigma_w_mps.iloc[0]:.3g} m/s, {g.wind_model.iloc[0]})"
-                 for s, g in ((s, complete[complete.scenario == s]) for s in scenarios)) + ".",
-             "", truth_check(complete), *code_check(frame), "",
-             "## The paper's claims, checked here", "",
-             "Paired ratios per seed (geometric mean, 95% t-interval on the log ratio; pooled: every scenario weighs "
-             "the same). A claim holds when the whole interval is on its side of 1, is contradicted when the whole "
-             "interval is on the other side, and is not resolved otherwise. Step times are wall-clock per "
-             "filter step in busy worker processes: compare them within a campaign, not across machines.", ""]
-    lines += claim_lines(complete, scenarios)
-    lines += ["## Per scenario and filter", ""] + summary_lines(complete, scenarios) + [""]
+             f"{len(frame)} trials: {len(scenarios)} scenarios x {len(seeds)} seeds ({seeds[0]}..{seeds[-1]}) x "
+             f"{len(requested)} filters ({', '.join(f.upper() for f in requested)}), {durations} s simulated "
+             f"each; {len(used)} count for accuracy"
+             + (f", {dropped} are left out (see {LEFT_OUT_TITLE})." if dropped else "."), "",
+             "## Trial statuses", "",
+             "Truth status of each trial (error: the trial raised), the filter's status, and how many trials "
+             "count for accuracy (truth complete, filter ok).", "",
+             *status_lines(frame), "", *left_out_lines(frame)]
+    if not len(used):
+        lines += ["No trial completed with filter status ok: no claim about accuracy can be checked, and there "
+                  "are no plots.", ""]
+        lines += ["## The paper's claims, checked here", "", *claim_lines(frame, scenarios, requested)]
+        write_text_atomically(path, "\n".join(lines))
+        return path
+    plotted = scenario_order(used)
+    plots = {"rmse": plot_rmse(used, plotted, out_dir / "rmse_position.png"),
+             "tradeoff": plot_tradeoff(used, plotted, out_dir / "tradeoff.png"),
+             "nees": plot_nees(used, plotted, out_dir / "nees.png")}
+    params = frame[frame.status != "error"].groupby("filter").params_path.first()
+    particles = frame.loc[frame["filter"] == "pf", "n_particles"].dropna().unique()
+    lines += ["Filter parameters: " + ", ".join(f"{f.upper()} {params[f]}" for f in _filters(frame) if f in params)
+              + (f"; PF with {', '.join(str(int(n)) for n in particles)} particles." if len(particles) else "."),
+              "", "Scenarios: " + "; ".join(
+                  f"{s} (W20 {g.w20_mps.iloc[0]:.4g} m/s, sigma_u {g.sigma_u_mps.iloc[0]:.3g}, "
+                  f"sigma_w {g.sigma_w_mps.iloc[0]:.3g} m/s, {g.wind_model.iloc[0]})"
+                  for s, g in ((s, frame[frame.scenario == s]) for s in scenarios)) + ".",
+              "", truth_check(frame[frame.status != "error"]), *code_check(frame), "",
+              "## The paper's claims, checked here", "",
+              "Paired ratios per seed (geometric mean, 95% t-interval on the log ratio; pooled: every scenario weighs "
+              "the same, Welch-Satterthwaite degrees of freedom). A claim holds when the whole interval is on its "
+              "side of 1, is contradicted when the whole interval is on the other side, and is not resolved "
+              f"otherwise; a difference whose whole interval lies within ±{NEGLIGIBLE:.0%} is negligible. "
+              "Accuracy is compared over the seeds at which both filters completed with filter status ok, step "
+              "times over the seeds at which both ran. Step times are wall-clock per filter step in busy worker "
+              "processes: compare them within a campaign, not across machines.", ""]
+    lines += claim_lines(frame, scenarios, requested)
+    lines += ["## Per scenario and filter", "",
+              "Over the trials that count for accuracy.", "", *summary_lines(used, plotted), ""]
     lines += ["## Plots", "",
               f"![position RMSE]({plots['rmse'].name})", "",
               "Position RMSE per trial; the dashed line is the raw measurements' position RMSE.", "",
@@ -461,7 +540,6 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign") -
               "single run's mean. That band assumes independent steps; filter errors are correlated over a run, "
               "so even a consistent filter falls outside it more often than 5% of the time. A mean NEES far above "
               "the band is an overconfident filter (covariance too small), far below an underconfident one.", ""]
-    path = out_dir / "report.md"
     write_text_atomically(path, "\n".join(lines))
     return path
 

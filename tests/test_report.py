@@ -1,0 +1,171 @@
+"""The campaign report on built tables of trials: which trials count, what a claim says when it cannot be tested,
+and the status counts."""
+
+import re
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from quadsim.report import (accuracy_rows, claim_lines, normalised, paired_ratio, status_counts, status_text,
+                            timing_rows, write_report)
+
+SCENARIOS = {"calm": 0.0, "storm": 20.0}
+#: Position RMSE and median step time of each filter relative to the EKF.
+RMSE_FACTOR = {"ekf": 1.0, "ukf": 0.8, "pf": 1.5}
+STEP_US = {"ekf": 20.0, "ukf": 60.0, "pf": 900.0}
+
+
+def trials(filters=("ekf", "ukf"), seeds=range(6), *, seed=0) -> pd.DataFrame:
+    """A table shaped like ``TrialStore.table``: every trial complete with filter status ok, the UKF 20% more
+    accurate than the EKF at every seed (with noise), step times in a fixed order."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for s in seeds:
+        for scenario, w20 in SCENARIOS.items():
+            base = 0.05 * (1 + w20 / 10) * rng.lognormal(0, 0.3)
+            for name in filters:
+                rows.append({
+                    "trial_id": f"{scenario}_{name}_seed{s}", "scenario": scenario, "config_path": f"{scenario}.yaml",
+                    "filter": name, "params_path": "default", "seed": s, "duration_s": 10.0, "w20_mps": w20,
+                    "sigma_u_mps": w20 / 10, "sigma_w_mps": w20 / 20, "wind_model": "von_karman",
+                    "n_particles": 500 if name == "pf" else None,
+                    "rmse_position": base * RMSE_FACTOR[name] * rng.lognormal(0, 0.02),
+                    "nees_mean": 6.0 * rng.lognormal(0, 0.1), "nees_lo_95": 5.5, "nees_hi_95": 6.5,
+                    "measurement_rmse_p_n": 0.1, "measurement_rmse_h": 0.1,
+                    "step_time_us_median": STEP_US[name] * rng.lognormal(0, 0.05), "wall_time_s": 1.0,
+                    "truth_digest": f"{scenario}{s}", "code_digest": "abc", "status": "complete",
+                    "crash_time_s": None, "filter_status": "ok", "status_detail": None, "error": None})
+    return pd.DataFrame(rows)
+
+
+def claim(text: str, letter: str) -> str:
+    """The first line of claim (letter) in the report."""
+    return next(line for line in text.splitlines() if line.startswith(f"- **({letter})"))
+
+
+def test_claims_about_a_filter_that_was_not_requested_say_so(tmp_path):
+    text = write_report(trials(), tmp_path, filters=["ekf", "ukf"]).read_text()
+    assert "HOLDS" in claim(text, "a")  # the UKF is 20% more accurate at every seed
+    for letter in "bcd":
+        assert claim(text, letter).endswith("not tested: pf was not in this campaign.")
+    assert "left out" not in text.lower() and "see Trials" not in text  # nothing is left out: no such pointer
+    assert (tmp_path / "rmse_position.png").is_file()
+
+
+def test_a_requested_filter_without_finished_trials_is_not_blamed_on_failures(tmp_path):
+    text = write_report(trials(), tmp_path, filters=["ekf", "ukf", "pf"]).read_text()
+    assert "no PF trial of this campaign has finished" in claim(text, "d")
+    assert "Trials left out" not in text
+
+
+def test_a_claim_whose_trials_were_left_out_points_to_a_list_that_exists(tmp_path):
+    frame = trials(("ekf", "ukf", "pf"))
+    pf = frame["filter"] == "pf"
+    frame.loc[pf, "status"] = "error"
+    frame.loc[pf, "error"] = "LinAlgError: Singular matrix"
+    frame.loc[pf, ["rmse_position", "step_time_us_median", "nees_mean"]] = np.nan
+    frame.loc[pf, "filter_status"] = None
+    text = write_report(frame, tmp_path, filters=["ekf", "ukf", "pf"]).read_text()
+    for letter in "bcd":
+        assert "none of the 12 PF trials" in claim(text, letter) and "see Trials left out above" in claim(text, letter)
+    assert "\n## Trials left out\n" in text
+    section = text.split("\n## Trials left out\n")[1].split("\n## ")[0]
+    assert "- PF at calm: 6 of 6 trials, error: LinAlgError: Singular matrix (seeds 0, 1, 2, 3, 4, 5)" in section
+    assert "- PF at storm: 6 of 6 trials, error: LinAlgError: Singular matrix" in section
+    assert "HOLDS" in claim(text, "a")
+
+
+def broken_trials() -> pd.DataFrame:
+    """Trials of every status; the ones that do not count have an RMSE that would contradict claim (a)."""
+    frame = trials(seeds=range(8))
+    ukf_storm = (frame["filter"] == "ukf") & (frame.scenario == "storm")
+    cases = {
+        0: {"status": "crashed", "crash_time_s": 3.25},
+        1: {"filter_status": "lost", "status_detail": "position error above 37 sigma for 2.0 s"},
+        2: {"filter_status": "collapsed", "status_detail": "covariance not positive definite"},
+        3: {"status": "unstable"},
+        4: {"status": "nonfinite"},
+        5: {"status": "error", "error": "ValueError: boom", "filter_status": None},
+    }
+    for seed, values in cases.items():
+        at = ukf_storm & (frame.seed == seed)
+        for column, value in values.items():
+            frame.loc[at, column] = value
+        frame.loc[at, "rmse_position"] = 50.0  # far worse than the EKF: counted, it would flip claim (a)
+    return frame
+
+
+def test_statuses_are_counted_per_scenario_and_filter():
+    counts = status_counts(broken_trials()).set_index(["scenario", "filter"])
+    storm = counts.loc[("storm", "ukf")]
+    assert storm["trials"] == 8
+    assert (storm["complete"], storm["crashed"], storm["unstable"], storm["nonfinite"], storm["error"]) == (4, 1, 1,
+                                                                                                           1, 1)
+    assert (storm["filter ok"], storm["filter lost"], storm["filter collapsed"]) == (5, 1, 1)
+    assert storm["used for accuracy"] == 2  # seeds 6 and 7
+    for key in [("calm", "ekf"), ("calm", "ukf"), ("storm", "ekf")]:
+        row = counts.loc[key]
+        assert row["trials"] == row["complete"] == row["filter ok"] == row["used for accuracy"] == 8
+        assert row["crashed"] == row["error"] == row["filter lost"] == 0
+    assert list(counts.index) == [("calm", "ekf"), ("calm", "ukf"), ("storm", "ekf"), ("storm", "ukf")]
+    text = status_text(broken_trials())
+    assert re.search(r"storm\s+UKF\s+8\s+4\s+1\s+1\s+1\s+1\s+5\s+1\s+1\s+2", text), text
+
+
+def test_the_report_lists_every_left_out_trial_with_its_reason_and_uses_only_ok_trials(tmp_path):
+    frame = broken_trials()
+    text = write_report(frame, tmp_path, filters=["ekf", "ukf"]).read_text()
+    assert "| storm | UKF | 8 | 4 | 1 | 1 | 1 | 1 | 5 | 1 | 1 | 2 |" in text
+    section = text.split("\n## Trials left out\n")[1].split("\n## ")[0]
+    assert "6 of 32 trials are left out" in section
+    expected = ["crashed at 3.25 s (seed 0)",
+                "filter lost (position error above 37 sigma for 2.0 s) (seed 1)",
+                "filter collapsed (covariance not positive definite) (seed 2)",
+                "unstable (seed 3)", "nonfinite (seed 4)", "error: ValueError: boom (seed 5)"]
+    for reason in expected:
+        assert f"- UKF at storm: 1 of 8 trials, {reason}" in section
+    assert section.count("\n- ") == 6
+    # Claim (a) holds: pooled over 8 calm pairs and the 2 storm pairs at which both filters count.
+    line = claim(text, "a")
+    assert "HOLDS" in line
+    pooled = re.search(r"position RMSE UKF / EKF = (\S+) \[\S+, (\S+)\] \(n = 10\)", text)
+    assert pooled and 0.75 < float(pooled[1]) < 0.85 and float(pooled[2]) < 1, text
+    assert re.search(r"  - storm: [a-z ]+; UKF/EKF \S+ \[\S+, \S+\] \(n = 2\)", text)
+    # Step times count every trial that ran (all but the error): 15 pairs for EKF/UKF.
+    assert paired_ratio(timing_rows(normalised(frame)), "step_time_us_median", "ekf", "ukf").n == 15
+
+
+def test_accuracy_rows_drop_a_non_finite_rmse_even_when_the_status_is_ok():
+    frame = trials()
+    frame.loc[0, "rmse_position"] = np.inf
+    assert len(accuracy_rows(normalised(frame))) == len(frame) - 1
+
+
+def test_tables_written_before_the_status_columns_still_report(tmp_path):
+    frame = trials().drop(columns=["filter_status", "status_detail", "crash_time_s"])
+    frame.loc[frame.seed == 0, "status"] = "non-finite state"  # the old name of nonfinite
+    counts = status_counts(frame).set_index(["scenario", "filter"])
+    assert counts.loc[("calm", "ekf"), "nonfinite"] == 1 and counts.loc[("calm", "ekf"), "filter ok"] == 6
+    text = write_report(frame, tmp_path).read_text()
+    assert "- EKF at calm: 1 of 6 trials, nonfinite (seed 0)" in text
+
+
+def test_no_trial_that_counts_still_gives_the_statuses(tmp_path):
+    frame = trials()
+    frame["filter_status"] = "lost"
+    text = write_report(frame, tmp_path, filters=["ekf", "ukf"]).read_text()
+    assert "No trial completed with filter status ok" in text
+    assert "| calm | EKF | 6 | 6 | 0 | 0 | 0 | 0 | 0 | 6 | 0 | 0 |" in text
+    assert "none of the 12 EKF trials completed with filter status ok; see Trials left out above" in claim(text, "a")
+    assert claim(text, "b").endswith("not tested: pf was not in this campaign.")
+
+
+@pytest.mark.parametrize("filters", [None, ["ekf", "ukf"]])
+def test_claim_lines_default_to_the_filters_in_the_table(filters):
+    lines = claim_lines(normalised(trials()), ["calm", "storm"], filters)
+    assert any("pf was not in this campaign" in line for line in lines)
+
+
+def test_an_empty_table_gives_a_short_report(tmp_path):
+    assert "No trial has finished yet" in write_report(trials().iloc[:0], tmp_path).read_text()
