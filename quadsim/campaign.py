@@ -16,10 +16,15 @@ The store is ``OUT/trials/<trial id>.json``, one file per finished trial, writte
 trial's result arrives (temporary file, fsync, ``os.replace``). The trial id hashes everything the trial computes
 with: the resolved scenario, the resolved filter parameters, the filter, the seed and the duration. Running the same
 command again therefore skips the finished trials and runs only the rest; a killed campaign loses at most the
-trials in flight and never duplicates one. A trial that raises inside (a filter breaking down) is stored with
-status "error"; a lost worker is not, and its trial runs again next time. Each row also records a digest of the
-code that computed it. ``OUT/trials.parquet`` (one row per trial of this campaign) and ``OUT/report.md`` with
-its plots are rebuilt from the store at the end of every run.
+trials in flight and never duplicates one; Ctrl-C (exit status 130) and SIGTERM (143) stop it the same way,
+keeping every finished trial. A trial that raises inside (a filter breaking down) is stored with status "error".
+A worker that dies is reported, one line per trial it had, and the scheduler runs those trials again on another
+worker; a trial that keeps killing workers is left out and runs again next time. Each row records the trial's
+truth and filter statuses and a digest of the code that computed it. ``OUT/trials.parquet`` (one row per trial of
+this campaign) and ``OUT/report.md`` with its plots are rebuilt from the store at the end of every run.
+
+The plan is lazy (its size is arithmetic), and a campaign of more than ``MAX_TRIALS`` trials is refused before
+any work, since the store holds one file per trial.
 
 Trials always go through a ``dask.distributed`` Client: a LocalCluster of ``--workers`` single-threaded processes
 when no ``--scheduler`` is given, the scheduler at that address otherwise (``dask scheduler`` + ``dask worker``,
@@ -28,25 +33,38 @@ or dask-jobqueue). Workers need this package installed; they receive the loaded 
 
 from __future__ import annotations
 
+if __name__ == "__mp_main__":
+    # A worker process of the command's local cluster: multiprocessing's spawn imports the command's module first
+    # thing. Ctrl-C reaches the whole process group and is the command's to handle (it stops the trials and closes
+    # the cluster); ignored from here, before the heavy imports, a worker cannot print a KeyboardInterrupt
+    # traceback while it starts.
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
 import dataclasses
 import functools
 import hashlib
+import itertools
 import json
 import logging
 import os
 import re
+import signal
 import socket
 import sys
+import threading
 import time
 import uuid
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from estimators import FilterParams
-from quadsim.cli import ArgumentParser, check_writable, fail, progress_bar, reported_errors, written_atomically
+from quadsim.cli import (ArgumentParser, Terminated, check_outputs, fail, handled_signals, progress_bar,
+                         reported_errors, written_atomically)
 from quadsim.config import (CONFIG_DIR, FILTER_NAMES, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.trial import default_filter_params, run_trial
@@ -83,7 +101,8 @@ class TrialSpec:
     """One (scenario, seed, filter) with everything a worker needs to run it.
 
     ``config_path`` and ``params_path`` ("default" for ``default_filter_params``) are labels for the table; the
-    worker uses the loaded ``config`` and ``params``.
+    worker uses the loaded ``config`` and ``params``. ``config_hash`` and ``params_hash`` are computed when not
+    given; a plan passes them in, so that hashing a scenario costs once per campaign, not once per trial.
     """
 
     config: ScenarioConfig
@@ -93,11 +112,18 @@ class TrialSpec:
     params_path: str
     seed: int
     duration_s: float
+    config_hash: str = field(default="", repr=False, compare=False)
+    params_hash: str = field(default="", repr=False, compare=False)
+
+    def __post_init__(self):
+        if not self.config_hash:
+            object.__setattr__(self, "config_hash", scenario_hash(self.config))
+        if not self.params_hash:
+            object.__setattr__(self, "params_hash", params_hash(self.params))
 
     @property
     def trial_id(self) -> str:
-        key = _digest(scenario_hash(self.config), params_hash(self.params), self.filter, self.seed,
-                      repr(float(self.duration_s)))[:12]
+        key = _digest(self.config_hash, self.params_hash, self.filter, self.seed, repr(float(self.duration_s)))[:12]
         name = re.sub(r"[^A-Za-z0-9_.-]", "_", self.config.name)
         return f"{name}_{self.filter}_seed{self.seed}_{key}"
 
@@ -108,8 +134,8 @@ class TrialSpec:
         is_pf = self.filter == "pf"
         return {
             "trial_id": self.trial_id, "scenario": self.config.name, "config_path": self.config_path,
-            "config_hash": scenario_hash(self.config), "filter": self.filter, "params_path": self.params_path,
-            "params_hash": params_hash(self.params), "seed": self.seed, "duration_s": float(self.duration_s),
+            "config_hash": self.config_hash, "filter": self.filter, "params_path": self.params_path,
+            "params_hash": self.params_hash, "seed": self.seed, "duration_s": float(self.duration_s),
             "n_steps": self.config.timing.n_control_steps(self.duration_s),
             "control_step_s": self.config.timing.control_step_s, "wind_model": wind.model,
             "w20_mps": wind.w20_mps,
@@ -120,26 +146,61 @@ class TrialSpec:
         }
 
 
+#: The most trials one campaign may plan. The store keeps one file per trial in a single folder (about 1.4 KB of
+#: JSON, so one 4 KB block and one inode each), the client fsyncs each as it arrives (about 4 ms here), and every
+#: run rebuilds trials.parquet by reading every file (about 0.1 ms each). At a million trials that is 4 GB, an hour
+#: of fsyncs spread over the campaign and a minute and a half per rebuild; ten times more would take more inodes
+#: than an ordinary disk has (a default ext4 file system has one per 16 KB: 6.5 million on 100 GB), and is far
+#: beyond one cluster anyway (a 60 s trial takes seconds of CPU). Larger studies are several campaigns over
+#: disjoint seeds (--first-seed) in separate --out folders.
+MAX_TRIALS = 1_000_000
+
+
+class CampaignPlan:
+    """Every (scenario, seed, filter) of a campaign, seed-major so that a partial campaign holds whole seeds
+    (paired data). Lazy: its size is arithmetic and its trials are made one at a time as it is iterated, so
+    planning costs nothing whatever the number of seeds; each scenario and parameter set is hashed once."""
+
+    def __init__(self, configs: list[tuple[str, ScenarioConfig]], filters: list[str],
+                 params: dict[str, tuple[str, object]], seeds: range, duration_s: float | None):
+        self.configs, self.filters, self.seeds, self.duration_s = list(configs), list(filters), seeds, duration_s
+        self._resolved = {}
+        for path, config in self.configs:
+            defaults = default_filter_params(config)
+            c_hash = scenario_hash(config)
+            for name in self.filters:
+                label, preset = params.get(name, ("default", None))
+                resolved = preset.apply(defaults) if preset is not None else defaults
+                self._resolved[path, name] = label, resolved, c_hash, params_hash(resolved)
+
+    def __len__(self) -> int:
+        return len(self.seeds) * len(self.configs) * len(self.filters)
+
+    def __iter__(self):
+        for seed in self.seeds:
+            for path, config in self.configs:
+                duration = config.timing.duration_s if self.duration_s is None else self.duration_s
+                for name in self.filters:
+                    label, params, c_hash, p_hash = self._resolved[path, name]
+                    yield TrialSpec(config=config, config_path=path, filter=name, params=params, params_path=label,
+                                    seed=seed, duration_s=duration, config_hash=c_hash, params_hash=p_hash)
+
+
 def plan_trials(configs: list[tuple[str, ScenarioConfig]], filters: list[str],
-                params: dict[str, tuple[str, object]], seeds: range, duration_s: float | None) -> list[TrialSpec]:
-    """Every (scenario, seed, filter), seed-major so that a partial campaign holds whole seeds (paired data).
+                params: dict[str, tuple[str, object]], seeds: range, duration_s: float | None) -> CampaignPlan:
+    """Every (scenario, seed, filter) as a lazy ``CampaignPlan``.
 
     ``params[filter] = (label, FilterParamsFile or None)``; None means the scenario's defaults.
     """
-    resolved = {}
-    for path, config in configs:
-        defaults = default_filter_params(config)
-        for name in filters:
-            label, preset = params.get(name, ("default", None))
-            resolved[path, name] = label, preset.apply(defaults) if preset is not None else defaults
-    return [TrialSpec(config=config, config_path=path, filter=name, params=resolved[path, name][1],
-                      params_path=resolved[path, name][0], seed=seed,
-                      duration_s=config.timing.duration_s if duration_s is None else duration_s)
-            for seed in seeds for path, config in configs for name in filters]
+    return CampaignPlan(configs, filters, params, seeds, duration_s)
 
 
 def flatten_metrics(metrics: dict, name: str) -> dict:
-    """SPEC section 8 fields of one filter as flat columns."""
+    """The metrics of one filter (as ``metrics_dict`` gives them) as flat columns, with the trial's statuses.
+
+    ``status`` is the truth status (complete, unstable, crashed, nonfinite), ``crash_time_s`` the time of a crash
+    (None otherwise), ``filter_status`` ok, lost or collapsed and ``status_detail`` why; metrics written before
+    these existed read as a complete trial with filter status ok."""
     f = metrics["filters"][name]
     row = {f"rmse_{state}": v for state, v in f["rmse"].items()}
     row |= {"rmse_position": f["rmse_position"], "nees_mean": f["nees_mean"],
@@ -149,28 +210,42 @@ def flatten_metrics(metrics: dict, name: str) -> dict:
             "step_time_us_median": f["step_time_us"]["median"], "step_time_us_p95": f["step_time_us"]["p95"],
             "measurement_rmse_p_n": metrics["measurement_rmse"]["p_n"],
             "measurement_rmse_h": metrics["measurement_rmse"]["h"],
-            "degenerate_updates": f["degenerate_updates"], "underflow_updates": f["underflow_updates"],
-            "status": metrics["status"]}
+            "degenerate_updates": f["degenerate_updates"], "underflow_updates": f["underflow_updates"]}
+    status = metrics.get("status", "complete")
+    row |= {"status": _LEGACY_STATUS.get(status, status), "crash_time_s": metrics.get("crash_time_s"),
+            "filter_status": f.get("status", "ok"), "status_detail": f.get("status_detail")}
     return row
 
 
+#: Truth status names of older metrics, read as today's.
+_LEGACY_STATUS = {"non-finite state": "nonfinite"}
+
+
 #: Modules that never change a trial's numbers: editing them does not mark trials as computed by other code.
-_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/tune.py", "quadsim/record.py", "estimators/batched.py"}
+_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/statistics.py", "quadsim/tune.py", "quadsim/record.py",
+                  "estimators/batched.py"}
+
+
+def digest_of_code(root: Path, model_path: Path, *, packages=("quadsim", "estimators"),
+                   excluded=frozenset(_NOT_IN_TRIALS)) -> str:
+    """Hash of every ``.py`` file of ``packages`` under ``root`` (subpackages included) but ``excluded``
+    (paths relative to ``root``), and of the model file."""
+    files = sorted(p for package in packages for p in (root / package).rglob("*.py")
+                   if p.relative_to(root).as_posix() not in excluded)
+    digest = hashlib.sha256()
+    for path in [*files, model_path]:
+        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 @functools.cache
 def code_digest() -> str:
-    """Hash of the code a trial runs (``quadsim``, ``estimators``, the MJCF), read once per process.
+    """Hash of the code a trial runs (``quadsim``, ``estimators`` and their subpackages, the MJCF), read once
+    per process.
 
     Not part of the trial id, so that a campaign survives edits elsewhere; the report warns when the trials of a
     campaign were computed by more than one version."""
-    root = MODEL_PATH.parents[1]
-    files = sorted(p for package in ("quadsim", "estimators") for p in (root / package).glob("*.py")
-                   if p.relative_to(root).as_posix() not in _NOT_IN_TRIALS)
-    digest = hashlib.sha256()
-    for path in [*files, MODEL_PATH]:
-        digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())
-    return digest.hexdigest()[:12]
+    return digest_of_code(MODEL_PATH.parents[1], MODEL_PATH)
 
 
 def run_spec(spec: TrialSpec) -> dict:
@@ -178,8 +253,8 @@ def run_spec(spec: TrialSpec) -> dict:
 
     An exception inside the trial (a filter breaking down on this seed, say) is the trial's outcome: the row has
     status "error", the message in ``error`` and no metrics, and it is stored like any other, because the same
-    inputs would fail the same way again. Failures outside the trial (a lost worker) are not rows: they are
-    retried when the campaign is run again.
+    inputs would fail the same way again. Failures outside the trial (a lost worker) are not rows: the scheduler
+    runs the trial again, or the next run of the campaign does.
     """
     from quadsim.run import metrics_dict  # the one definition of the SPEC section 8 metrics
 
@@ -191,7 +266,8 @@ def run_spec(spec: TrialSpec) -> dict:
         outcome = flatten_metrics(metrics_dict(result, spec.duration_s), spec.filter) | {
             "error": None, "truth_digest": hashlib.sha256(data).hexdigest()[:16]}
     except Exception as err:
-        outcome = {"status": "error", "error": _one_line(err), "truth_digest": None}
+        outcome = {"status": "error", "error": _one_line(err), "truth_digest": None, "crash_time_s": None,
+                   "filter_status": None, "status_detail": None}
     wall = time.perf_counter() - t0
     return spec.describe() | outcome | {"code_digest": code_digest(), "wall_time_s": wall,
                                         "worker": f"{socket.gethostname()}:{os.getpid()}"}
@@ -229,20 +305,24 @@ class TrialStore:
     def load(self, trial_id: str) -> dict:
         return json.loads(self.path(trial_id).read_text())
 
-    def table(self, specs: list[TrialSpec]):
-        """One row per finished trial among ``specs``, in campaign order (a DataFrame)."""
+    def table(self, specs):
+        """One row per finished trial among ``specs`` (any iterable of TrialSpec), in campaign order (a DataFrame)."""
         import pandas as pd
 
         done = self.finished()
         rows = [self.load(s.trial_id) for s in specs if s.trial_id in done]
         frame = pd.DataFrame(rows)
+        for column in ("status", "filter_status", "status_detail", "crash_time_s", "error"):
+            if len(frame) and column not in frame:  # stores written before these columns existed
+                frame[column] = None
         for column in ("n_particles", "degenerate_updates", "underflow_updates"):
             if column in frame:
                 frame[column] = frame[column].astype("Int64")
         return frame
 
-    def write_table(self, specs: list[TrialSpec]) -> Path:
-        frame = self.table(specs)
+    def write_table(self, specs, frame=None) -> Path:
+        """Write ``DIR/trials.parquet`` from ``frame``, or from the store when ``frame`` is None."""
+        frame = self.table(specs) if frame is None else frame
         self.directory.mkdir(parents=True, exist_ok=True)
         path = self.directory / "trials.parquet"
         with written_atomically(path) as partial:
@@ -257,10 +337,47 @@ class SchedulerError(RuntimeError):
     """The Dask scheduler cannot be reached or lost its connection (one line)."""
 
 
-def _ignore_interrupts() -> None:
-    import signal
+def _ignore_interrupts_plugin():
+    """A worker plug-in by which a worker ignores SIGINT, as the command's workers do from their start (see the
+    top of this module): the same for a cluster started by another program, and for the workers that replace lost
+    ones. (Defined here so that importing this module does not import distributed; the class travels to the
+    workers by value.)"""
+    from distributed.diagnostics.plugin import WorkerPlugin
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    class IgnoreInterrupts(WorkerPlugin):
+        name = "quadsim-ignore-interrupts"
+        idempotent = True
+
+        def setup(self, worker):
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreInterrupts()
+
+
+@contextmanager
+def _signals_deferred():
+    """While a LocalCluster starts or stops: SIGINT and SIGTERM are held and acted on at the end of the block, so
+    that a half-started or half-closed cluster never meets an exception (it would leave tracebacks at exit).
+    Does nothing outside the main thread, where signals cannot be handled."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received = []
+    previous = {signum: signal.signal(signum, lambda number, frame: received.append(number))
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        for signum in dict.fromkeys(received):  # now, as it would have been then
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, None)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
 
 
 @contextmanager
@@ -273,32 +390,36 @@ def dask_client(scheduler: str | None, *, workers: int = 2, connect_timeout_s: f
     for name in ("distributed", "tornado", "asyncio"):
         logging.getLogger(name).setLevel(logging.CRITICAL)
     environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {})) | WORKER_ENV
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
-                          "distributed.comm.timeouts.connect": f"{connect_timeout_s}s"}):
-        if scheduler is None:
-            # No dashboard, and the scheduler's small HTTP server on a free port: no clash with another cluster.
-            cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1, host="127.0.0.1",
-                                   dashboard_address=None, silence_logs=logging.CRITICAL,
-                                   scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
-            client = Client(cluster)
-            # Ctrl-C reaches the whole process group: let this process stop the campaign and close the cluster,
-            # rather than every worker printing its own KeyboardInterrupt traceback.
-            client.run(_ignore_interrupts)
-        else:
-            cluster = None
-            try:
-                client = Client(scheduler, timeout=connect_timeout_s)
-            except (OSError, TimeoutError) as err:
-                raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within "
-                                     f"{connect_timeout_s:g} s ({_one_line(err)})") from None
-            except Exception as err:  # a bad address, or something that does not speak Dask's protocol
-                raise SchedulerError(f"cannot connect to a Dask scheduler at {scheduler} ({_one_line(err)})") from None
+    cluster = client = None
     try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
+                              "distributed.comm.timeouts.connect": f"{connect_timeout_s}s"}):
+            if scheduler is None:
+                with _signals_deferred():
+                    # No dashboard, and the scheduler's small HTTP server on a free port: no clash with another
+                    # cluster.
+                    cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,
+                                           host="127.0.0.1", dashboard_address=None, silence_logs=logging.CRITICAL,
+                                           scheduler_kwargs={"dashboard": False,
+                                                             "dashboard_address": "127.0.0.1:0"})
+                    client = Client(cluster)
+                    client.register_plugin(_ignore_interrupts_plugin())
+            else:
+                try:
+                    client = Client(scheduler, timeout=connect_timeout_s)
+                except (OSError, TimeoutError) as err:
+                    raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler} within "
+                                         f"{connect_timeout_s:g} s ({_one_line(err)})") from None
+                except Exception as err:  # a bad address, or something that does not speak Dask's protocol
+                    raise SchedulerError(f"cannot connect to a Dask scheduler at {scheduler} "
+                                         f"({_one_line(err)})") from None
         yield client
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with _signals_deferred():
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def _one_line(err: BaseException) -> str:
@@ -312,34 +433,110 @@ class CampaignOutcome:
     n_done_before: int
     n_run: int
     failures: dict[str, str]  # trial id -> one-line error
+    lost_workers: tuple[str, ...] = ()  # addresses of the workers that died during the run
+    retried: tuple[str, ...] = ()  # trial ids that were running on them and were run again
 
 
-def run_campaign(specs: list[TrialSpec], store: TrialStore, client, *, progress: bool = False) -> CampaignOutcome:
-    """Run the trials of ``specs`` not yet in ``store`` on ``client``; store each as it finishes."""
+class _WorkerLosses:
+    """Listens to the scheduler for workers that leave unexpectedly and says so: one line per trial that was
+    running or queued on one (the scheduler runs it again), or one for a lost worker that had none of ours."""
+
+    def __init__(self, client, trial_of_key: dict, *, write=None):
+        self.client, self.trial_of_key = client, trial_of_key
+        self.write = write or (lambda line: print(line, file=sys.stderr))
+        self.workers: list[str] = []
+        self.retried: list[str] = []
+        self._lock = threading.Lock()
+
+    def __enter__(self):
+        self.client.subscribe_topic("all", self.handle)
+        return self
+
+    def __exit__(self, *exc):
+        self.client.unsubscribe_topic("all")
+        return False
+
+    def handle(self, event) -> None:
+        _, message = event
+        if not isinstance(message, dict) or message.get("action") != "remove-worker" or message.get("expected"):
+            return
+        worker = str(message.get("worker", "?"))
+        trials = sorted(self.trial_of_key[k] for k in message.get("processing-tasks", ()) if k in self.trial_of_key)
+        with self._lock:
+            self.workers.append(worker)
+            self.retried += trials
+        if not trials:
+            self.write(f"{PROG}: worker {worker} was lost (it was running no trial of this campaign)")
+        for trial in trials:
+            self.write(f"{PROG}: worker {worker} was lost; trial {trial}, running or queued there, runs again")
+
+
+def _cluster_threads(client) -> int:
+    try:
+        return sum(client.nthreads().values())
+    except Exception:  # a scheduler that went away: the loop below finds out and reports it
+        return 0
+
+
+def count_finished(specs, store: TrialStore) -> int:
+    """How many trials of ``specs`` are in ``store`` (one pass over the plan)."""
+    done = store.finished()
+    return sum(1 for s in specs if s.trial_id in done) if done else 0
+
+
+def run_campaign(specs, store: TrialStore, client, *, progress: bool = False,
+                 min_in_flight: int = 64) -> CampaignOutcome:
+    """Run the trials of ``specs`` (a plan, or any re-iterable of TrialSpec) not yet in ``store`` on ``client``;
+    store each as it finishes.
+
+    Trials are submitted as the plan is walked, keeping about four per worker thread (at least
+    ``min_in_flight``) queued on the cluster: memory stays bounded whatever the campaign's size, and an
+    interrupted campaign has little to cancel. A worker that dies is reported; the scheduler runs its trial
+    again, and a trial that kills several workers ends as a failure (``failures``), retried on the next run."""
     from distributed import as_completed
 
     done = store.finished()
-    todo = [s for s in specs if s.trial_id not in done]
+    n_total = len(specs) if hasattr(specs, "__len__") else sum(1 for _ in specs)
+    n_done = sum(1 for s in specs if s.trial_id in done) if done else 0
     failures: dict[str, str] = {}
     n_run = 0
-    if todo:
-        # Keys name the trials (readable on a dashboard) plus a token: a key reused from an earlier, cancelled
-        # submission to the same scheduler could be mistaken for it.
-        token = uuid.uuid4().hex[:8]
-        futures = client.map(run_spec, todo, key=[f"{s.trial_id}-{token}" for s in todo])
-        ids = {f.key: s.trial_id for f, s in zip(futures, todo)}
-        with progress_bar(len(todo), "campaign", enabled=progress, unit="trial") as bar:
-            try:
-                for future in as_completed(futures):
-                    if future.status == "finished":
-                        store.save(future.result())
-                        n_run += 1
-                    else:
-                        failures[ids[future.key]] = _one_line(future.exception())
-                    bar.update(1)
-            finally:
-                client.cancel(futures)
-    return CampaignOutcome(n_total=len(specs), n_done_before=len(specs) - len(todo), n_run=n_run, failures=failures)
+    todo = (s for s in specs if s.trial_id not in done)
+    # Keys name the trials (readable on a dashboard) plus a token: a key reused from an earlier, cancelled
+    # submission to the same scheduler could be mistaken for it.
+    token = uuid.uuid4().hex[:8]
+    trial_of_key: dict[str, str] = {}
+    in_flight = set()
+    queue = as_completed()
+
+    def submit(n: int) -> None:
+        for spec in itertools.islice(todo, n):
+            future = client.submit(run_spec, spec, key=f"{spec.trial_id}-{token}", pure=False)
+            trial_of_key[future.key] = spec.trial_id
+            in_flight.add(future)
+            queue.add(future)
+
+    window, checked = max(min_in_flight, 4 * _cluster_threads(client)), time.monotonic()
+    with progress_bar(n_total - n_done, "campaign", enabled=progress, unit="trial") as bar, \
+            _WorkerLosses(client, trial_of_key, write=lambda line: bar.write(line, file=sys.stderr)) as losses:
+        try:
+            submit(window)
+            for future in queue:
+                in_flight.discard(future)
+                trial = trial_of_key.pop(future.key)
+                if future.status == "finished":
+                    store.save(future.result())
+                    n_run += 1
+                else:
+                    failures[trial] = _one_line(future.exception())
+                bar.update(1)
+                future.release()
+                if time.monotonic() - checked > 10:  # workers may join (an adaptive cluster) or leave
+                    window, checked = max(min_in_flight, 4 * _cluster_threads(client)), time.monotonic()
+                submit(window - len(in_flight))
+        finally:
+            client.cancel(list(in_flight))
+    return CampaignOutcome(n_total=n_total, n_done_before=n_done, n_run=n_run, failures=failures,
+                           lost_workers=tuple(losses.workers), retried=tuple(losses.retried))
 
 
 # --- the command -----------------------------------------------------------------------------------------------
@@ -386,8 +583,12 @@ def parse_args(argv: list[str] | None):
         p.error(f"--workers must be at least 1, got {args.workers}")
     if len(set(map(str, args.config))) != len(args.config):
         p.error("--config lists a file twice")
-    if args.out.exists() and not args.out.is_dir():
-        p.error(f"--out must be a directory, got the file {args.out}")
+    # Refused now, from the sizes alone: the plan is lazy, but the store is one file per trial (see MAX_TRIALS).
+    n_trials = args.seeds * len(args.config) * len(names)
+    if n_trials > MAX_TRIALS:
+        p.error(f"--seeds {args.seeds} makes {n_trials} trials ({len(args.config)} scenarios x {args.seeds} seeds x "
+                f"{len(names)} filters), more than the {MAX_TRIALS} one campaign may hold (one file per trial); "
+                "split it into campaigns over disjoint seeds (--first-seed) with separate --out folders")
     return args
 
 
@@ -424,16 +625,31 @@ def main(argv: list[str] | None = None) -> int:
         params = load_params(args.params, args.filters)
         seeds = range(args.first_seed, args.first_seed + args.seeds)
         specs = plan_trials(configs, args.filters, params, seeds, args.duration)
-    check_writable(PROG, args.out / "trials.parquet")
+    check_outputs(PROG, {"--out": (args.out, "")})
     store = TrialStore(args.out)
-    n_done = len(store.finished() & {s.trial_id for s in specs})
+    with handled_signals(PROG):
+        try:
+            return _run(args, specs, store, n_scenarios=len(configs))
+        except (KeyboardInterrupt, Terminated):
+            # Every finished trial is already its own complete file; the trials in flight are simply not there.
+            print(f"{count_finished(specs, store)} of {len(specs)} trials are in {store.trials_dir}; run the same "
+                  "command to run the rest")
+            raise
+
+
+def _run(args, specs: CampaignPlan, store: TrialStore, *, n_scenarios: int) -> int:
+    n_done = count_finished(specs, store)
     where = args.scheduler or f"{args.workers} local worker process{'es' * (args.workers > 1)}"
-    summary = (f"{len(specs)} trials ({len(configs)} scenarios x {args.seeds} seeds x {len(args.filters)} filters), "
+    summary = (f"{len(specs)} trials ({n_scenarios} scenarios x {args.seeds} seeds x {len(args.filters)} filters), "
                f"{n_done} already in {store.trials_dir}")
     try:
         if n_done < len(specs):
-            with dask_client(args.scheduler, workers=args.workers) as client:
+            # Said before a local cluster starts (seconds), but only once a remote scheduler has answered.
+            if args.scheduler is None:
                 print(f"{summary}; running {len(specs) - n_done} on {where}", file=sys.stderr)
+            with dask_client(args.scheduler, workers=args.workers) as client:
+                if args.scheduler is not None:
+                    print(f"{summary}; running {len(specs) - n_done} on {where}", file=sys.stderr)
                 outcome = run_campaign(specs, store, client, progress=not args.no_progress)
         else:
             outcome = CampaignOutcome(n_total=len(specs), n_done_before=n_done, n_run=0, failures={})
@@ -441,25 +657,29 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, str(err))
     except OSError as err:
         fail(PROG, f"{err.filename or args.out}: {err.strerror or err}")
-    except KeyboardInterrupt:
-        fail(PROG, f"interrupted; the finished trials are kept in {store.trials_dir}; run the same command to resume")
     except Exception as err:  # a lost scheduler or worker comm error: one line, the store stays consistent
         fail(PROG, f"campaign stopped ({_one_line(err)}); the finished trials are kept in {store.trials_dir}; "
                    "run the same command to resume")
 
-    from quadsim.report import write_report
+    from quadsim.report import status_text, write_report
 
     try:
-        table_path = store.write_table(specs)
         frame = store.table(specs)
-        report = write_report(frame, args.out) if len(frame) else None
+        table_path = store.write_table(specs, frame)
+        report = write_report(frame, args.out, filters=args.filters) if len(frame) else None
     except OSError as err:
         fail(PROG, f"{err.filename or args.out}: {err.strerror or err}")
     print(f"{outcome.n_total} trials: {outcome.n_done_before} done before, {outcome.n_run} run now, "
           f"{len(outcome.failures)} failed")
+    if len(frame):
+        print(status_text(frame))
     print(f"table: {table_path}")
     if report is not None:
         print(f"report: {report}")
+    if outcome.lost_workers:
+        print(f"{PROG}: note: {len(outcome.lost_workers)} worker{'s' * (len(outcome.lost_workers) > 1)} lost during "
+              f"this run; {len(outcome.retried)} trial{'s' * (len(outcome.retried) != 1)} were run again elsewhere",
+              file=sys.stderr)
     if "code_digest" in frame and frame.code_digest.nunique() > 1:
         print(f"{PROG}: note: the trials in {store.trials_dir} were computed by {frame.code_digest.nunique()} "
               "versions of the code (column code_digest); use a new --out to recompute them all", file=sys.stderr)

@@ -1,21 +1,27 @@
 """``python -m quadsim.campaign``: the cluster gives the serial results, a killed campaign resumes without losing or
-repeating a trial, and bad input or an unreachable scheduler ends in one line with exit status 2."""
+repeating a trial, Ctrl-C and SIGTERM stop it cleanly, a lost worker is reported, and bad input (a campaign too big
+to plan, among others) or an unreachable scheduler ends in one line with exit status 2."""
 
+import hashlib
+import itertools
 import json
 import os
 import re
 import signal
 import subprocess
 import sys
+import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from quadsim.campaign import (TIMING_COLUMNS, TrialStore, dask_client, flatten_metrics, load_params, plan_trials,
-                              run_campaign)
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore, code_digest, dask_client,
+                              digest_of_code, flatten_metrics, load_params, params_hash, plan_trials, run_campaign,
+                              scenario_hash)
+from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
 from quadsim.run import metrics_dict
 from quadsim.trial import run_trial
 
@@ -149,3 +155,202 @@ def test_bad_input_is_one_line_and_exit_2(args, words, tmp_path):
     assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
     assert all(w in lines[0] for w in words), lines[0]
     assert re.match(r"python -m quadsim\.campaign: error: ", lines[0])
+
+
+# --- planning ------------------------------------------------------------------------------------------------
+
+
+def test_a_plan_is_lazy_and_its_trial_ids_are_those_of_hand_built_trials():
+    config = load_scenario(CAT5)
+    t0 = time.perf_counter()
+    plan = plan_trials([(str(CAT5), config)], ["ekf", "ukf"], {}, range(10**8), 1.0)
+    assert len(plan) == 2 * 10**8
+    first = list(itertools.islice(plan, 3))
+    assert time.perf_counter() - t0 < 5  # nothing proportional to the number of seeds
+    assert [(s.seed, s.filter) for s in first] == [(0, "ekf"), (0, "ukf"), (1, "ekf")]
+    # The plan hashes each scenario and parameter set once; the ids are those a hand-built spec computes (and
+    # those of earlier versions: the formula is unchanged, so existing stores resume).
+    spec = first[2]
+    by_hand = TrialSpec(config=config, config_path=str(CAT5), filter="ekf", params=spec.params,
+                        params_path="default", seed=1, duration_s=1.0)
+    assert by_hand.trial_id == spec.trial_id and by_hand.describe() == spec.describe()
+    key = hashlib.sha256(json.dumps([scenario_hash(config), params_hash(spec.params), "ekf", 1, "1.0"],
+                                    sort_keys=True).encode()).hexdigest()[:12]
+    assert spec.trial_id == f"{config.name}_ekf_seed1_{key}"
+
+
+def test_a_huge_campaign_is_refused_at_once_naming_the_option(tmp_path):
+    t0 = time.monotonic()
+    result = campaign_cli("--filters", "ekf,ukf,pf", "--seeds", "100000000", "--out", tmp_path / "c", timeout=60)
+    assert time.monotonic() - t0 < 15  # interpreter start-up only: no planning, no cluster
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert "--seeds 100000000" in lines[0] and "300000000 trials" in lines[0] and str(MAX_TRIALS) in lines[0]
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("make_out, words", [
+    (lambda tmp: (tmp / "afile").write_text("x") and tmp / "afile", ["--out", "afile", "is a file"]),
+    (lambda tmp: CONFIG_DIR / "campaign_out", ["--out", "configs"]),
+])
+def test_out_must_be_a_directory_outside_the_shipped_configs(tmp_path, make_out, words):
+    out = make_out(tmp_path)
+    result = campaign_cli("--filters", "ekf", "--seeds", "1", "--duration", "1", "--out", out)
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and all(w in lines[0] for w in words), result.stderr
+    assert not (CONFIG_DIR / "campaign_out").exists()
+
+
+# --- rows ----------------------------------------------------------------------------------------------------
+
+
+def _metrics(**top) -> dict:
+    f = {"rmse": {"p_n": 0.1}, "rmse_position": 0.2, "nees_mean": 6.0, "nees_bounds_95": [5.0, 7.0],
+         "nis_mean": 2.0, "nis_bounds_95": [1.5, 2.5], "cost_j1": 1.0, "cost_j2": 2.0,
+         "step_time_us": {"median": 10.0, "p95": 12.0}, "degenerate_updates": 0, "underflow_updates": 0}
+    f |= top.pop("filter", {})
+    return {"measurement_rmse": {"p_n": 0.3, "h": 0.4}, "filters": {"ekf": f}} | top
+
+
+def test_flatten_metrics_reads_the_statuses_when_present_and_defaults_otherwise():
+    before = flatten_metrics(_metrics(status="complete"), "ekf")
+    assert (before["status"], before["crash_time_s"], before["filter_status"], before["status_detail"]) == (
+        "complete", None, "ok", None)
+    assert flatten_metrics(_metrics(status="non-finite state"), "ekf")["status"] == "nonfinite"
+    after = flatten_metrics(_metrics(status="crashed", crash_time_s=4.5,
+                                     filter={"status": "lost", "status_detail": "error above 37 sigma"}), "ekf")
+    assert (after["status"], after["crash_time_s"], after["filter_status"], after["status_detail"]) == (
+        "crashed", 4.5, "lost", "error above 37 sigma")
+
+
+def test_code_digest_covers_subpackages_and_skips_the_excluded_modules(tmp_path):
+    for rel in ("quadsim/__init__.py", "quadsim/sim.py", "quadsim/report.py", "quadsim/world/terrain.py",
+                "estimators/ekf.py", "model/quad.xml"):
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(f"# {rel}\n")
+    model = tmp_path / "model/quad.xml"
+
+    def digest():
+        return digest_of_code(tmp_path, model, excluded={"quadsim/report.py"})
+
+    first = digest()
+    (tmp_path / "quadsim/report.py").write_text("# edited\n")
+    assert digest() == first  # an excluded module
+    (tmp_path / "quadsim/world/terrain.py").write_text("# edited\n")
+    assert digest() != first  # a subpackage's module counts
+    second = digest()
+    (tmp_path / "quadsim/world/__pycache__").mkdir()
+    (tmp_path / "quadsim/world/__pycache__/terrain.cpython-311.pyc").write_bytes(b"\0")
+    assert digest() == second
+    assert code_digest() == digest_of_code(MODEL_PATH.parents[1], MODEL_PATH)
+
+
+# --- interruptions and lost workers --------------------------------------------------------------------------
+
+
+def _live_processes_in_group(pgid: int) -> list[int]:
+    """Processes of a process group that are still running (zombies waiting to be reaped do not count)."""
+    live = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            live.append(int(stat.parent.name))
+    return live
+
+
+def _start_campaign(out):
+    args = ["--filters", "ekf", "--seeds", "40", "--duration", "1", "--config", CAT5, "--out", out, "--no-progress"]
+    return subprocess.Popen([sys.executable, "-m", "quadsim.campaign", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+
+def _finish(proc, timeout=60):
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        raise
+
+
+def _wait_gone(pgid: int, timeout=10.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while (live := _live_processes_in_group(pgid)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return live
+
+
+def test_ctrl_c_stops_with_one_line_and_130_keeping_the_finished_trials(tmp_path):
+    out = tmp_path / "c"
+    proc = _start_campaign(out)
+    deadline = time.monotonic() + 60
+    while not list((out / "trials").glob("*.json")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C does: the command and its worker processes
+    stdout, stderr = _finish(proc)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "Error" not in stderr, stderr
+    lines = stderr.strip().splitlines()
+    assert lines[-1] == "python -m quadsim.campaign: interrupted; nothing half-written was kept", stderr
+    assert len([line for line in lines if line.strip()]) == 2  # the start-up summary and that line
+    files = sorted((out / "trials").iterdir())
+    assert files and all(f.suffix == ".json" for f in files)  # no partial file left behind
+    rows = [json.loads(f.read_text()) for f in files]
+    assert all(row["status"] == "complete" for row in rows)
+    assert f"{len(files)} of 40 trials are in {out / 'trials'}" in stdout
+    assert not _wait_gone(proc.pid)  # no worker process outlives the command
+
+
+@pytest.mark.parametrize("signum, to_group, status, word", [
+    (signal.SIGINT, True, 130, "interrupted"),  # Ctrl-C: the command and its worker processes
+    (signal.SIGTERM, False, 143, "terminated"),  # `kill`: the command only
+])
+def test_a_signal_while_the_cluster_starts_stops_cleanly(tmp_path, signum, to_group, status, word):
+    proc = _start_campaign(tmp_path / "c")
+    # The start-up line is written before the cluster starts: signal while it starts (workers being spawned).
+    assert "running 40 on 2 local worker processes" in proc.stderr.readline()
+    time.sleep(1.5)
+    (os.killpg if to_group else os.kill)(proc.pid, signum)
+    stdout, stderr = _finish(proc)
+    assert proc.returncode == status, stderr
+    assert "Traceback" not in stderr and stderr.strip().splitlines() == [
+        f"python -m quadsim.campaign: {word}; nothing half-written was kept"], stderr
+    assert not _wait_gone(proc.pid)
+
+
+def test_a_lost_worker_is_reported_and_its_trial_run_again(tmp_path, capsys):
+    config = load_scenario(CAT5)
+    specs = plan_trials([(str(CAT5), config)], ["ekf"], {}, range(4), 3.0)
+    store = TrialStore(tmp_path / "c")
+    with dask_client(None, workers=2) as client:
+        pids = client.run(os.getpid)
+
+        def kill_a_busy_worker():
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                busy = sorted(w for w, keys in client.processing().items() if keys)
+                if busy:
+                    os.kill(pids[busy[0]], signal.SIGKILL)
+                    return
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_a_busy_worker, daemon=True)
+        killer.start()
+        outcome = run_campaign(specs, store, client)
+        killer.join()
+        client.wait_for_workers(2, timeout=60)
+        # The replacement worker, too, ignores Ctrl-C (the campaign handles it).
+        masks = client.run(lambda: int(next(line for line in open(f"/proc/{os.getpid()}/status")
+                                            if line.startswith("SigIgn")).split()[1], 16))
+    assert (outcome.n_run, outcome.failures) == (4, {})
+    assert len(outcome.lost_workers) == 1 and outcome.retried
+    assert set(outcome.retried) <= store.finished()
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"python -m quadsim.campaign: worker {outcome.lost_workers[0]} was lost; trial {t}, running or "
+                     "queued there, runs again" for t in outcome.retried]
+    assert len(masks) == 2 and all(mask & (1 << (signal.SIGINT - 1)) for mask in masks.values())
