@@ -63,10 +63,11 @@ from pathlib import Path
 import numpy as np
 
 from estimators import FilterParams
-from quadsim.cli import (ArgumentParser, Terminated, check_outputs, fail, handled_signals, progress_bar,
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, written_atomically)
-from quadsim.config import (CONFIG_DIR, FILTER_NAMES, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
+from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
+from quadsim.filters import FILTERS, resolve
 from quadsim.trial import default_filter_params, run_trial
 from quadsim.wind import turbulence_params
 
@@ -257,7 +258,7 @@ def run_spec(spec: TrialSpec) -> dict:
     inputs would fail the same way again. Failures outside the trial (a lost worker) are not rows: the scheduler
     runs the trial again, or the next run of the campaign does.
     """
-    from quadsim.run import metrics_dict  # the one definition of the SPEC section 8 metrics
+    from quadsim.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)
 
     t0 = time.perf_counter()
     try:
@@ -567,10 +568,14 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.filters.split(",") if n.strip()]
-    unknown = [n for n in names if n not in FILTER_NAMES]
-    if not names or unknown:
-        p.error(f"--filters: unknown filter {', '.join(unknown) or repr(args.filters)} "
-                f"(choose from {', '.join(FILTER_NAMES)})")
+    if not names:
+        p.error(f"--filters names no filter: {args.filters!r} (choose from {', '.join(FILTERS.names())} or give "
+                "module:attribute)")
+    for name in names:
+        try:
+            resolve(name)
+        except (ValueError, TypeError) as err:
+            p.error(f"--filters: {err}")
     if len(set(names)) != len(names):
         p.error(f"--filters lists a filter twice: {args.filters}")
     args.filters = names
@@ -598,14 +603,12 @@ def load_params(entries: list[str], filters: list[str]) -> dict[str, tuple[str, 
     out: dict[str, tuple[str, object]] = {}
     for entry in entries:
         head, sep, tail = entry.partition("=")
-        named = sep and re.fullmatch(r"[A-Za-z0-9_]+", head)
+        named = sep and re.fullmatch(r"[A-Za-z0-9_.:]+", head)  # a registered name or module:attribute
         path = tail if named else entry
         preset = load_filter_params(path)
         name = head if named else preset.filter
         if name is None:
             raise ConfigError("--params", entry, "names no filter (no `filter:` key): give it as FILTER=PATH")
-        if name not in FILTER_NAMES:
-            raise ConfigError("--params", entry, f"unknown filter {name!r} (choose from {', '.join(FILTER_NAMES)})")
         if name not in filters:
             raise ConfigError("--params", entry, f"is for {name}, which --filters does not run")
         if name in out:
@@ -691,7 +694,7 @@ def _run(args, specs: CampaignPlan, store: TrialStore, *, n_scenarios: int) -> i
               f"{store.trials_dir} to run them again", file=sys.stderr)
     for trial_id, message in list(outcome.failures.items())[:5]:
         print(f"{PROG}: trial {trial_id} was lost ({message}); run the same command to retry it", file=sys.stderr)
-    return 1 if outcome.failures else 0
+    return EXIT_FAILED_RUN if outcome.failures else 0
 
 
 if __name__ == "__main__":

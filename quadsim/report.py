@@ -29,7 +29,6 @@ from quadsim import statistics
 from quadsim.cli import write_text_atomically
 from quadsim.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
 
-FILTER_ORDER = ("ekf", "ukf", "pf")
 FILTER_COLOURS = {"ekf": "#1f77b4", "ukf": "#2ca02c", "pf": "#d62728"}
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
 TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "error")
@@ -277,7 +276,10 @@ def _figure(width: float, height: float):
 
 
 def _filters(frame) -> list[str]:
-    return [f for f in FILTER_ORDER if f in set(frame["filter"])] + sorted(set(frame["filter"]) - set(FILTER_ORDER))
+    from quadsim.filters import FILTERS  # registered filters in registration order, then the others
+
+    order = FILTERS.names()
+    return [f for f in order if f in set(frame["filter"])] + sorted(set(frame["filter"]) - set(order))
 
 
 def plot_rmse(frame, scenarios: list[str], path: Path) -> Path:
