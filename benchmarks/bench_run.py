@@ -13,7 +13,7 @@ from pathlib import Path
 
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.run import write_recording
-from quadsim.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import default_filter_params, run_trial
 
 
 def best_of(fn, repeats=3):

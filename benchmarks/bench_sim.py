@@ -15,7 +15,7 @@ import numpy as np
 
 from quadsim.config import ScenarioConfig
 from quadsim.world.truth import TruthWorld
-from quadsim.trial import model_params
+from quadsim.experiment.trial import model_params
 
 
 def bare_loop(model, data, n_steps):
@@ -82,7 +82,7 @@ def main():
 def wind_against_calm(duration_s: float = 60.0):
     """Wall time of a whole truth run (simulate_truth) in the paper's hurricane against the same run in calm air."""
     from quadsim.config import CONFIG_DIR, load_scenario
-    from quadsim.trial import simulate_truth
+    from quadsim.experiment.trial import simulate_truth
 
     hurricane = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     calm = dataclasses.replace(hurricane, wind=dataclasses.replace(hurricane.wind, model="none"))

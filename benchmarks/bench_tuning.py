@@ -30,7 +30,7 @@ from estimators.batched import run_population
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.seeding import stream
 from quadsim.sensors import measure_positions
-from quadsim.trial import default_filter_params, filter_model, simulate_truth
+from quadsim.experiment.trial import default_filter_params, filter_model, simulate_truth
 
 
 def make_population(base, name, size, rng):

@@ -3,7 +3,7 @@
 R: the true measurement covariance, diag(0.01, 0.01) m^2 (position noise std 0.1 m).
 
 Q: the filters' model has no wind, so the wind's drag is an unmodelled acceleration. ``default_params`` takes its
-size and time scale as arguments; ``quadsim.trial.default_filter_params`` (what ``python -m quadsim.run`` and the
+size and time scale as arguments; ``quadsim.experiment.trial.default_filter_params`` (what ``python -m quadsim.run`` and the
 other commands use when no ``--params`` is given) computes them from the scenario. The figures below are the
 paper's case, ``configs/hurricane_cat5.yaml`` (h = 10 m, W20 = V = 70 m/s, no mean wind).
 
@@ -70,7 +70,7 @@ L_W_M = 10.0
 V_MPS = 70.0
 
 #: Drag acceleration at a nominal one-sigma gust, m/s^2: 3.568 along x, 2.001 along z. These module defaults use
-#: the nominal sigmas; the command line's Q (``quadsim.trial.default_filter_params``) uses the generated gusts'
+#: the nominal sigmas; the command line's Q (``quadsim.experiment.trial.default_filter_params``) uses the generated gusts'
 #: standard deviations instead, hence 3.457 and 1.925 in the module docstring.
 ACCEL_X_MPS2 = RHO_KGPM3 * CDA_X_M2 * SIGMA_U_MPS**2 / (2.0 * MASS_KG)
 ACCEL_Z_MPS2 = RHO_KGPM3 * CDA_Z_M2 * SIGMA_W_MPS**2 / (2.0 * MASS_KG)

@@ -68,7 +68,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.filters import FILTERS, resolve
-from quadsim.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import default_filter_params, run_trial
 from quadsim.wind import turbulence_params
 
 PROG = "python -m quadsim.campaign"
@@ -224,7 +224,7 @@ _LEGACY_STATUS = {"non-finite state": "nonfinite"}
 
 
 #: Modules that never change a trial's numbers: editing them does not mark trials as computed by other code.
-_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/statistics.py", "quadsim/tune.py", "quadsim/record.py",
+_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/experiment/statistics.py", "quadsim/tune.py", "quadsim/experiment/record.py",
                   "estimators/batched.py"}
 
 
@@ -258,7 +258,7 @@ def run_spec(spec: TrialSpec) -> dict:
     inputs would fail the same way again. Failures outside the trial (a lost worker) are not rows: the scheduler
     runs the trial again, or the next run of the campaign does.
     """
-    from quadsim.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)
+    from quadsim.experiment.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)
 
     t0 = time.perf_counter()
     try:

@@ -289,7 +289,7 @@ FILTER_NAMES = ("ekf", "ukf", "pf")
 class FilterParamsFile:
     """A ``--params`` file: diagonals of Q (6) and R (2) per filter step, and the filter-specific options.
 
-    Keys left out take the run's defaults (``quadsim.trial.default_filter_params``). ``filter`` names the filter
+    Keys left out take the run's defaults (``quadsim.experiment.trial.default_filter_params``). ``filter`` names the filter
     the values were tuned for; the run warns when it differs.
     """
 

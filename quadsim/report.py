@@ -2,7 +2,7 @@
 
     python -m quadsim.report runs/campaign          # rebuild DIR/report.md from DIR/trials.parquet
 
-The statistics are those of ``quadsim.statistics``: paired ratios per seed (geometric mean, 95% t-interval on the log
+The statistics are those of ``quadsim.experiment.statistics``: paired ratios per seed (geometric mean, 95% t-interval on the log
 ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
 ``m_A / m_B`` lies below 1, is contradicted when it lies above 1, and is not resolved otherwise.
 
@@ -13,7 +13,7 @@ every trial that ran (all but errors), since a filter's cost per step is measure
 The report counts every status per scenario and filter and lists the trials left out, with their reasons.
 
 NEES coverage: the fraction of trials whose mean NEES lies inside the chi-square 95% band of one run's mean
-(``quadsim.metrics.chi2_mean_bounds``; it treats the steps of a run as independent, which they are not, so even a
+(``quadsim.experiment.metrics.chi2_mean_bounds``; it treats the steps of a run as independent, which they are not, so even a
 consistent filter falls outside it more often than 5% of the time).
 """
 
@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim import statistics
+from quadsim.experiment import statistics
 from quadsim.cli import write_text_atomically
-from quadsim.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
+from quadsim.experiment.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
 
 FILTER_COLOURS = {"ekf": "#1f77b4", "ukf": "#2ca02c", "pf": "#d62728"}
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.

@@ -18,14 +18,14 @@ from pathlib import Path
 import numpy as np
 
 from estimators.model import STATE_NAMES
-from quadsim import record
+from quadsim.experiment import record
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.filters import filter_option
 from quadsim.registry import FILTERS
-from quadsim.metrics import FilterStatus, metrics_dict, normalised_squared
-from quadsim.trial import TrialResult, check_memory, default_filter_params, run_trial
+from quadsim.experiment.metrics import FilterStatus, metrics_dict, normalised_squared
+from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"

@@ -35,10 +35,10 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, h
 from quadsim.config import (CONFIG_DIR, ScenarioConfig, load, load_filter_params, load_scenario,
                             require)
 from quadsim.filters import FilterEntry, filter_option, resolve
-from quadsim.metrics import cost_j1, cost_j2
+from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
-from quadsim.trial import TrialResult, default_filter_params, filter_model, run_trial
+from quadsim.experiment.trial import TrialResult, default_filter_params, filter_model, run_trial
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",

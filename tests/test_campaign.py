@@ -23,7 +23,7 @@ from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore,
                               scenario_hash)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
 from quadsim.run import metrics_dict
-from quadsim.trial import run_trial
+from quadsim.experiment.trial import run_trial
 
 CAT5 = CONFIG_DIR / "hurricane_cat5.yaml"
 

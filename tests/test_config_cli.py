@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, ConfigError, load_scenario
-from quadsim.record import read_scalars
+from quadsim.experiment.record import read_scalars
 
 
 def run_cli(*args, cwd=None):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from quadsim.metrics import chi2_mean_bounds, cost_j1, cost_j2, normalised_squared, rmse
+from quadsim.experiment.metrics import chi2_mean_bounds, cost_j1, cost_j2, normalised_squared, rmse
 
 
 def test_j1_by_hand():

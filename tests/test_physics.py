@@ -9,7 +9,7 @@ import pytest
 from estimators import model
 from quadsim.config import InitialState
 from quadsim.world.truth import TruthWorld, compute_substeps
-from quadsim.trial import model_params, simulate_truth
+from quadsim.experiment.trial import model_params, simulate_truth
 from tests.conftest import with_timing
 
 PARAMS = model.QuadrotorParams()

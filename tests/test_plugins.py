@@ -6,7 +6,7 @@ import pytest
 
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
-from quadsim.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import default_filter_params, run_trial
 
 HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 

@@ -11,7 +11,7 @@ import rerun.blueprint as rrb
 from scipy import stats
 
 from estimators.model import STATE_NAMES
-from quadsim import record
+from quadsim.experiment import record
 from quadsim.filters import FILTERS
 
 BUILT_IN = ("ekf", "ukf", "pf")
@@ -85,7 +85,7 @@ def test_an_unknown_filter_name_gets_the_same_colour_in_every_process():
     # Python salts str hashes per process: a colour drawn from hash() would differ in a process with another seed.
     name = PLUG_INS[0]
     seed = "2" if os.environ.get("PYTHONHASHSEED") == "1" else "1"
-    code = f"from quadsim.record import filter_style; print(filter_style({name!r}).color)"
+    code = f"from quadsim.experiment.record import filter_style; print(filter_style({name!r}).color)"
     child = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
                            env={**os.environ, "PYTHONHASHSEED": seed}).stdout.strip()
     assert child == str(record.filter_style(name).color)

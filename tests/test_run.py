@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.metrics import metrics_dict
-from quadsim.record import read_scalars
-from quadsim.trial import default_filter_params, run_trial
+from quadsim.experiment.metrics import metrics_dict
+from quadsim.experiment.record import read_scalars
+from quadsim.experiment.trial import default_filter_params, run_trial
 
 STATES = ("p_n", "h", "u", "w", "theta", "q")
 

@@ -1,4 +1,4 @@
-"""``quadsim.statistics``: the numbers behind the report's verdicts, on cases with known answers."""
+"""``quadsim.experiment.statistics``: the numbers behind the report's verdicts, on cases with known answers."""
 
 import math
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from quadsim.statistics import (CONTRADICTED, HOLDS, NOT_RESOLVED, Ratio, bootstrap_mean, combine, log_ratios,
+from quadsim.experiment.statistics import (CONTRADICTED, HOLDS, NOT_RESOLVED, Ratio, bootstrap_mean, combine, log_ratios,
                                 negligible, pooled_log_mean, pooled_ratio, ratio, t_interval, verdict,
                                 wilson_interval)
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from quadsim import run as run_command
-from quadsim import trial
+from quadsim.experiment import trial
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
-from quadsim.trial import ExitStatus, simulate_truth
+from quadsim.experiment.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
+from quadsim.experiment.trial import ExitStatus, simulate_truth
 
 
 def strict_json(text: str):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
-from quadsim.metrics import cost_j1, cost_j2
-from quadsim.trial import default_filter_params, run_filter
+from quadsim.experiment.metrics import cost_j1, cost_j2
+from quadsim.experiment.trial import default_filter_params, run_filter
 from quadsim.tune import TuningConfig, TuningData, population_costs, tune
 
 CONFIG = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")

@@ -10,7 +10,7 @@ from estimators import model
 from quadsim.config import CONFIG_DIR, InitialState, load_scenario
 from quadsim.registry import GUST_MODELS
 from quadsim.world.truth import TruthWorld
-from quadsim.trial import model_params, simulate_truth
+from quadsim.experiment.trial import model_params, simulate_truth
 from quadsim.wind import gust_model
 from quadsim.world.aero import WindForce, drag_force, drag_xz, gust_to_world_wind
 
@@ -161,7 +161,7 @@ def test_recording_holds_wind_series(tmp_path):
     import subprocess
     import sys
 
-    from quadsim.record import read_scalars
+    from quadsim.experiment.record import read_scalars
 
     out = tmp_path / "wind.rrd"
     result = subprocess.run([sys.executable, "-m", "quadsim.run", "--filter", "none", "--duration", "2",

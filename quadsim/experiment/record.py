@@ -24,7 +24,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from estimators.model import STATE_NAMES
-from quadsim.metrics import chi2_mean_bounds
+from quadsim.experiment.metrics import chi2_mean_bounds
 
 TIMELINE = "sim_time"
 TRUTH_COLOR = (235, 235, 235)

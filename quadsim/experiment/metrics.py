@@ -204,7 +204,7 @@ def _timed(statistic, step_time_s: np.ndarray) -> float:
 
 
 def metrics_dict(result, duration_s: float) -> dict:
-    """The metrics file of one trial (``quadsim.trial.TrialResult``), with every non-finite number as None (strict
+    """The metrics file of one trial (``quadsim.experiment.trial.TrialResult``), with every non-finite number as None (strict
     JSON). The one schema of a trial's results: ``python -m quadsim.run --metrics`` writes it and the campaign's
     rows flatten it. Fields: see docs/reference.md."""
     from estimators.model import STATE_NAMES

@@ -30,7 +30,7 @@ from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.open_loop import Schedule
 from quadsim.filters import FilterEntry, resolve
-from quadsim.metrics import FilterScore, FilterStatus, filter_status, rmse, score
+from quadsim.experiment.metrics import FilterScore, FilterStatus, filter_status, rmse, score
 from quadsim.registry import CONTROLLERS
 from quadsim.seeding import stream
 from quadsim.wind import gust_model, turbulence_params
