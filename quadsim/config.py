@@ -1,19 +1,28 @@
 """Scenario configuration: frozen dataclasses read from YAML.
 
-Every key a file may hold is a dataclass field below, with its unit in its name. Unknown keys, wrong types and
-out-of-range values raise :class:`ConfigError` naming the file, the key and the value, so a typo never runs
-silently with a default. ``python -m quadsim.run`` turns a ConfigError into one line and exit status 2.
+Every key a file may hold is a dataclass field below, with its unit in its name. Unknown keys, repeated keys, wrong
+types, non-finite numbers and values outside the physical ranges of :data:`BOUNDS` raise :class:`ConfigError`, whose
+one-line message names the file, the line where known, the key and the value, so a typo never runs silently with a
+default. The commands turn a ConfigError into that line on stderr and exit status 2.
+
+Files are read by :func:`load_yaml`: UTF-8 text of at most 1 MiB, one YAML mapping, without anchors, aliases or
+merge keys (a configuration never needs them, and nested aliases expand exponentially). Numbers may be written in
+any usual form (``1e-6``, ``1.0e3``, ``1E+3``, ``-2.5E-2``, ``.5``): all are floats, and integers stay integers.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import re
+import reprlib
 import types
 import typing
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import yaml
 
@@ -21,18 +30,53 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "configs"
 MODEL_PATH = ROOT / "models" / "planar_quadrotor.xml"
 
+_NO_VALUE = object()  # a ConfigError about a file or a line rather than a value
+_MAX_VALUE_CHARS = 60
+
+
+def _make_repr() -> reprlib.Repr:
+    short = reprlib.Repr()
+    short.maxlevel, short.maxstring, short.maxother, short.maxlong = 2, 40, 40, 40
+    short.maxlist = short.maxtuple = short.maxdict = short.maxset = short.maxfrozenset = short.maxdeque = 4
+    return short
+
+
+_REPR = _make_repr()
+
+
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut to about 60 characters, in time and memory bounded whatever ``value`` holds."""
+    text = _REPR.repr(value)
+    return text if len(text) <= _MAX_VALUE_CHARS else text[: _MAX_VALUE_CHARS - 3] + "..."
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
 
 class ConfigError(ValueError):
-    """A configuration value that cannot be used; ``str()`` is one line naming file, key and value."""
+    """A configuration value that cannot be used; ``str()`` is one line naming file, line, key and value.
 
-    def __init__(self, key: str, value: Any, reason: str, source: str | None = None):
-        self.key, self.value, self.reason, self.source = key, value, reason, source
-        where = f"{source}: " if source else ""
-        super().__init__(f"{where}{key} = {value!r}: {reason}")
+    ``key`` is the dotted key (``vehicle.mass_kg``, ``q[2]``) or None for an error about the whole file, ``value``
+    the offending value, ``reason`` what is wrong, ``source`` the file and ``line`` its 1-based line, when known.
+    The message shows at most about 60 characters of the value.
+    """
 
-    def within(self, prefix: str = "", source: str | None = None) -> "ConfigError":
-        key = f"{prefix}.{self.key}" if prefix else self.key
-        return ConfigError(key, self.value, self.reason, source or self.source)
+    def __init__(self, key: str | None, value: Any, reason: str, source: str | None = None,
+                 line: int | None = None):
+        self.key, self.value, self.reason, self.source, self.line = key, value, reason, source, line
+        where = ""
+        if source:
+            where = f"{source}, line {line}: " if line else f"{source}: "
+        what = ""
+        if key is not None:
+            what = key if key.isprintable() and len(key) <= 2 * _MAX_VALUE_CHARS else short_repr(key)
+            what += ": " if value is _NO_VALUE else f" = {short_repr(value)}: "
+        super().__init__(f"{where}{what}{_one_line(reason)}")
+
+    def within(self, prefix: str = "", source: str | None = None, line: int | None = None) -> "ConfigError":
+        key = f"{prefix}.{self.key}" if prefix and self.key is not None else self.key
+        return ConfigError(key, self.value, self.reason, source or self.source, self.line or line)
 
 
 def require(ok: bool, key: str, value: Any, reason: str) -> None:
@@ -52,9 +96,96 @@ def _non_negative(obj: Any, *names: str) -> None:
         require(value >= 0 and math.isfinite(value), name, value, "must be a non-negative finite number")
 
 
+# --- physical ranges ----------------------------------------------------------------------------------------------
+
+
+class Bound(NamedTuple):
+    """``low <= value <= high`` (``low < value`` when ``low_open``), in ``unit``; ``why`` says where it comes from."""
+
+    low: float
+    high: float
+    unit: str
+    why: str
+    low_open: bool = False
+
+    def holds(self, value: float) -> bool:
+        return (value > self.low if self.low_open else value >= self.low) and value <= self.high
+
+    def describe(self) -> str:
+        low = f"above {self.low:g}" if self.low_open else f"at least {self.low:g}"
+        return f"must be {low} and at most {self.high:g} {self.unit} ({self.why})"
+
+
+#: What a small quadrotor, the air it flies in and a sensible simulation of it can be. A value outside is a typo or
+#: a unit slip (grams for kilograms), not a scenario; a vehicle that merely cannot hover (a weak thrust limit) is a
+#: scenario, and its crash is the result. The pitch inertia has its own, narrower check: see
+#: :func:`pitch_inertia_range`.
+BOUNDS: dict[str, Bound] = {
+    "vehicle.mass_kg": Bound(0.01, 50.0, "kg", "a 10 g nano quadrotor to twice the 25 kg small-UAS limit"),
+    "vehicle.gravity_mps2": Bound(1.0, 25.0, "m/s^2", "Titan's 1.35 to Jupiter's 24.8; Earth's is 9.78-9.83"),
+    "vehicle.arm_length_m": Bound(0.01, 2.0, "m", "a 1 cm nano frame to a 4 m heavy-lift span"),
+    "vehicle.max_rotor_thrust_n": Bound(0.0, 1000.0, "N", "per rotor; 100 kgf is beyond any small-UAS rotor",
+                                        low_open=True),
+    "vehicle.motor_time_constant_s": Bound(0.0, 1.0, "s", "0 is off; ten times a large, slow motor's 0.1 s"),
+    "timing.physics_step_s": Bound(1e-6, 0.01, "s", "1 us, below which RK4 only adds rounding, to 10 ms, above "
+                                   "which it no longer resolves the attitude loop and the rotor lag"),
+    "timing.control_step_s": Bound(1e-5, 1.0, "s", "a 100 kHz loop to a 1 Hz position fix"),
+    "timing.duration_s": Bound(0.0, 86400.0, "s", "up to a day; a battery lasts under an hour", low_open=True),
+    "wind.air_density_kgpm3": Bound(0.01, 10.0, "kg/m^3", "below Mars's 0.02 (where Ingenuity flew) to eight times "
+                                    "sea level's 1.225, past Titan's 5.4"),
+    "wind.cda_x_m2": Bound(0.0, 5.0, "m^2", "drag coefficient times area; a 2 m frame flat-on is about 4.8"),
+    "wind.cda_z_m2": Bound(0.0, 5.0, "m^2", "drag coefficient times area; a 2 m frame flat-on is about 4.8"),
+    "wind.mean_wind_mps": Bound(-120.0, 120.0, "m/s", "beyond the 113 m/s record surface gust"),
+    "wind.cop_offset_m": Bound(-2.0, 2.0, "m", "within the largest frame"),
+    "sensors.position_std_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
+}
+
+
+def _check_bounds(obj: Any, section: str) -> None:
+    for key, bound in BOUNDS.items():
+        head, _, name = key.partition(".")
+        if head == section:
+            value = getattr(obj, name)
+            require(bound.holds(value), name, value, bound.describe())
+
+
+# MuJoCo compiles a body only if its principal inertias (A, B, C) obey the triangle inequality A + B >= C in every
+# order and each is at least mjMINVAL (checked with models/planar_quadrotor.xml and mujoco 4.0.1: with the model's
+# roll 0.03 and yaw 0.08 kg m^2, pitch 0.05 and 0.11 compile, 0.0499999... and 0.11000...01 do not).
+_MJ_MINVAL = 1e-15
+
+
+@functools.cache
+def _model_inertia(model_path: Path = MODEL_PATH) -> tuple[float, float, float]:
+    """The ``diaginertia`` of the vehicle body in the MJCF, read as text (no MuJoCo model is built)."""
+    inertial = ElementTree.parse(model_path).getroot().find(".//body[@name='quadrotor']/inertial")
+    ixx, iyy, izz = (float(v) for v in inertial.get("diaginertia").split())
+    return ixx, iyy, izz
+
+
+def pitch_inertia_range(model_path: Path = MODEL_PATH) -> tuple[float, float]:
+    """The pitch inertias (kg m^2) MuJoCo accepts beside the model's fixed roll and yaw inertias.
+
+    The planar model never turns about roll or yaw, but MuJoCo still checks the body's three principal inertias.
+    """
+    ixx, _, izz = _model_inertia(model_path)
+    return max(abs(izz - ixx), _MJ_MINVAL), ixx + izz
+
+
+def _mujoco_accepts_pitch_inertia(iyy: float, model_path: Path = MODEL_PATH) -> bool:
+    ixx, _, izz = _model_inertia(model_path)
+    return (min(ixx, iyy, izz) >= _MJ_MINVAL and ixx + iyy >= izz and iyy + izz >= ixx and ixx + izz >= iyy)
+
+
 @dataclass(frozen=True)
 class VehicleConfig:
-    """The vehicle MuJoCo simulates (the paper's values, Sec. III-A)."""
+    """The vehicle MuJoCo simulates (the paper's values, Sec. III-A).
+
+    Checked ranges (:data:`BOUNDS`): mass 0.01 to 50 kg; gravity 1 to 25 m/s^2; arm length 0.01 to 2 m; rotor
+    thrust limit above 0 and at most 1000 N (one too weak to hover is allowed: the vehicle falls); motor time
+    constant 0 to 1 s. The pitch inertia must be one MuJoCo compiles beside the model's roll and yaw inertias (0.03
+    and 0.08 kg m^2): 0.05 to 0.11 kg m^2 (:func:`pitch_inertia_range`).
+    """
 
     mass_kg: float = 1.5
     pitch_inertia_kgm2: float = 0.057
@@ -64,23 +195,32 @@ class VehicleConfig:
     motor_time_constant_s: float = 0.0  # first-order rotor lag; 0 = off (a model-mismatch knob)
 
     def __post_init__(self):
-        _positive(self, "mass_kg", "pitch_inertia_kgm2", "gravity_mps2", "arm_length_m", "max_rotor_thrust_n")
-        _non_negative(self, "motor_time_constant_s")
+        _check_bounds(self, "vehicle")
+        if not _mujoco_accepts_pitch_inertia(self.pitch_inertia_kgm2):
+            (low, high), (ixx, _, izz) = pitch_inertia_range(), _model_inertia()
+            raise ConfigError("pitch_inertia_kgm2", self.pitch_inertia_kgm2,
+                              f"must be between {low:g} and {high:g} kg m^2: MuJoCo compiles a body only if its "
+                              f"principal inertias obey the triangle inequality, and the model's roll and yaw "
+                              f"inertias are {ixx:g} and {izz:g} kg m^2")
 
 
 @dataclass(frozen=True)
 class TimingConfig:
-    """Physics step (MuJoCo RK4) and control/filter step; the second must be an integer multiple of the first."""
+    """Physics step (MuJoCo RK4) and control/filter step; the second must be an integer multiple of the first.
+
+    Checked ranges (:data:`BOUNDS`): physics step 1e-06 to 0.01 s; control step 1e-05 to 1 s; duration above 0
+    and at most 86400 s.
+    """
 
     physics_step_s: float = 0.001
     control_step_s: float = 0.01
     duration_s: float = 60.0
 
     def __post_init__(self):
-        _positive(self, "physics_step_s", "control_step_s", "duration_s")
+        _check_bounds(self, "timing")
         ratio = self.control_step_s / self.physics_step_s
-        require(abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s", self.control_step_s,
-                 f"must be an integer multiple of physics_step_s = {self.physics_step_s}")
+        require(round(ratio) >= 1 and abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s",
+                self.control_step_s, f"must be an integer multiple of physics_step_s = {self.physics_step_s}")
 
     @property
     def substeps(self) -> int:
@@ -93,7 +233,7 @@ class TimingConfig:
 
 @dataclass(frozen=True)
 class InitialState:
-    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down."""
+    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down. All finite."""
 
     p_n: float = 0.0
     h: float = 10.0
@@ -101,6 +241,11 @@ class InitialState:
     w: float = 0.0
     theta: float = 0.0
     q: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            require(math.isfinite(value), f.name, value, "must be a finite number")
 
     def as_array(self):
         import numpy as np
@@ -114,11 +259,14 @@ _DIRECT_TURBULENCE = ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m")
 
 @dataclass(frozen=True)
 class WindConfig:
-    """Turbulence (SPEC section 2) and how it pushes the vehicle (section 3).
+    """Turbulence and how it pushes the vehicle (quadratic drag of the air speed, optionally a pitching moment).
 
     Parameters come from ``altitude_m`` and ``w20_mps`` (MIL-F-8785C low altitude) unless all four of
     ``sigma_u_mps, sigma_w_mps, length_u_m, length_w_m`` are given. ``airspeed_mps`` (V, the speed at which the
     frozen field passes) defaults to W20.
+
+    Checked ranges (:data:`BOUNDS`): air density 0.01 to 10 kg/m^3; each drag area 0 to 5 m^2; mean wind -120 to
+    120 m/s; centre-of-pressure offset -2 to 2 m.
     """
 
     model: str = "none"
@@ -137,6 +285,7 @@ class WindConfig:
     cop_offset_m: float = 0.0  # centre of pressure above the centre of mass along body z: adds a pitching moment
 
     def __post_init__(self):
+        _check_bounds(self, "wind")
         require(self.model in WIND_MODELS, "model", self.model, f"must be one of {', '.join(WIND_MODELS)}")
         _positive(self, "air_density_kgpm3")
         _non_negative(self, "cda_x_m2", "cda_z_m2")
@@ -173,12 +322,15 @@ class WindConfig:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Position measurements at the control rate (SPEC section 4)."""
+    """Position measurements at the control rate, with Gaussian noise of ``position_std_m`` on each axis.
+
+    Checked range (:data:`BOUNDS`): 0.0001 to 100 m.
+    """
 
     position_std_m: float = 0.1
 
     def __post_init__(self):
-        _positive(self, "position_std_m")
+        _check_bounds(self, "sensors")
 
 
 @dataclass(frozen=True)
@@ -197,10 +349,6 @@ class ScenarioConfig:
 # --- generic loading -------------------------------------------------------------------------------------------
 
 
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", str(tp))
-
-
 def _convert(value: Any, tp: Any, key: str) -> Any:
     """Check ``value`` against the annotation ``tp`` (float, int, str, bool, Optional, tuple, dataclass)."""
     origin = typing.get_origin(tp)
@@ -217,10 +365,16 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         require(isinstance(value, list), key, value, "must be a list")
         return tuple(_convert(v, item_tp, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is float:
-        require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value,
-                 "must be a number (write 1.0e-6, not 1e-6: YAML reads the latter as text)")
-        return float(value)
+        require(isinstance(value, (int, float)) and not isinstance(value, bool), key, value, "must be a number")
+        try:
+            number = float(value)
+        except OverflowError:  # an integer beyond 1.8e308
+            number = math.inf
+        require(math.isfinite(number), key, value, "must be a finite number")
+        return number
     if tp is int:
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)  # 1e3 particles are 1000
         require(isinstance(value, int) and not isinstance(value, bool), key, value, "must be an integer")
         return value
     if tp is bool:
@@ -236,7 +390,7 @@ def build(cls: type, data: Any, *, prefix: str = "") -> Any:
     """Make dataclass ``cls`` from a mapping, rejecting unknown keys; errors carry the dotted key."""
     if data is None:
         data = {}
-    require(isinstance(data, dict), prefix or "<top level>", data, "must be a mapping")
+    require(isinstance(data, dict), prefix or "<top level>", data, "must be a mapping of keys to values")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.name != "source"}
     for key in data:
@@ -251,27 +405,151 @@ def build(cls: type, data: Any, *, prefix: str = "") -> Any:
         raise err.within(prefix) from None
 
 
-def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; a missing or malformed file is a ConfigError naming it."""
-    path = Path(path)
+MAX_FILE_BYTES = 1 << 20  # a configuration is a few hundred bytes; this stops a wrong path (a log, a device) early
+_MAX_DEPTH = 32  # configurations nest two levels deep; deeper YAML would only exhaust Python's recursion
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+# PyYAML's YAML 1.1 floats need a '.' and a signed exponent, so `1e-6` and `1.0e3` would be read as text. These are
+# YAML 1.2's forms plus 1.1's sexagesimal and special values: whatever a person writes as a real number.
+_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
+                        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                        |[-+]?[0-9][0-9_]*(?::[0-5]?[0-9])+\.[0-9_]*
+                        |[-+]?\.(?:inf|Inf|INF)
+                        |\.(?:nan|NaN|NAN))$""", re.X)
+
+
+class ConfigLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` for configuration files.
+
+    Refuses anchors, aliases, merge keys (``<<`` is an ordinary, hence unknown, key), repeated keys and nesting
+    deeper than 32 levels, each as a ConfigError naming the key and line; reads every usual way of writing a real
+    number as a float; and records in ``lines`` the line of every dotted key (``vehicle.mass_kg``, ``q[2]``).
+    """
+
+    yaml_implicit_resolvers = {first: [(tag, rx) for tag, rx in resolvers if tag not in (_FLOAT_TAG, _MERGE_TAG)]
+                               for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+
+    def __init__(self, text: str, source: str):
+        super().__init__(text)
+        self.source = source
+        self.lines: dict[str, int] = {}
+        self._path: list[str] = []  # the key parts down to the node being composed
+        self._seen: dict[int, dict[tuple[str, str], int]] = {}  # id(mapping node) -> {key: line}
+        self._depth = 0  # nodes being composed, keys included
+
+    def _key(self) -> str | None:
+        key = ""
+        for part in self._path:
+            key += part if part.startswith("[") or not key else f".{part}"
+        return key or None
+
+    def _refuse(self, reason: str, mark, value: Any = _NO_VALUE) -> "NoReturn":  # noqa: F821
+        raise ConfigError(self._key() or "<top level>", value, reason, self.source, mark.line + 1)
+
+    def compose_node(self, parent, index):
+        # ``index`` is the key node for a mapping value, the position for a sequence item, None otherwise.
+        event = self.peek_event()
+        part = None
+        if isinstance(index, yaml.Node):
+            part, line = (str(index.value) if isinstance(index, yaml.ScalarNode) else "?"), index.start_mark.line + 1
+        elif isinstance(index, int):
+            part, line = f"[{index}]", event.start_mark.line + 1
+        if part is not None:
+            self._path.append(part)
+        self._depth += 1
+        try:
+            if isinstance(index, yaml.ScalarNode):
+                seen = self._seen.setdefault(id(parent), {})
+                if (index.tag, index.value) in seen:
+                    self._refuse(f"is given twice (first on line {seen[index.tag, index.value]}); give each key "
+                                 "once", index.start_mark)
+                seen[index.tag, index.value] = line
+            if part is not None:
+                self.lines[self._key()] = line
+            if isinstance(event, yaml.AliasEvent):
+                self._refuse(f"is an alias (*{event.anchor}): configuration files may not use anchors or aliases; "
+                             "write the value out", event.start_mark)
+            if event.anchor is not None:
+                self._refuse(f"has an anchor (&{event.anchor}): configuration files may not use anchors or "
+                             "aliases; write the value out", event.start_mark)
+            if self._depth > _MAX_DEPTH:
+                self._refuse(f"nests deeper than {_MAX_DEPTH} levels", event.start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+            if part is not None:
+                self._path.pop()
+
+
+ConfigLoader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+0123456789."))
+
+
+def _read_text(path: Path) -> str:
     try:
-        text = path.read_text()
+        with path.open("rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as err:
-        raise ConfigError("file", str(path), f"cannot be read ({err.strerror or err})", str(path)) from None
+        raise ConfigError(None, _NO_VALUE, f"cannot be read ({err.strerror or err})", str(path)) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ConfigError(None, _NO_VALUE, f"is larger than {MAX_FILE_BYTES >> 20} MiB: not a configuration file",
+                          str(path))
     try:
-        return yaml.safe_load(text)
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = raw.count(b"\n", 0, err.start) + 1
+        raise ConfigError(None, _NO_VALUE, f"is not UTF-8 text (byte 0x{raw[err.start]:02x}); save it as UTF-8",
+                          str(path), line) from None
+
+
+def _parse(path: Path) -> tuple[Any, dict[str, int]]:
+    """The data in ``path`` and the line of each dotted key in it."""
+    text = _read_text(path)
+    loader = None
+    try:
+        loader = ConfigLoader(text, str(path))
+        data = loader.get_single_data()
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        raise ConfigError(None, _NO_VALUE, f"is not valid YAML ({err.problem or err.context})", str(path),
+                          mark.line + 1 if mark else None) from None
+    except yaml.reader.ReaderError as err:  # a character YAML does not allow (a control character, say)
+        line = text.count("\n", 0, err.position) + 1
+        char = chr(err.character) if isinstance(err.character, int) else err.character
+        raise ConfigError(None, _NO_VALUE, f"is not valid YAML (character {char!r} (U+{ord(char):04X}) is not "
+                          "allowed)", str(path), line) from None
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "file"
-        raise ConfigError(where, "", f"is not valid YAML ({getattr(err, 'problem', err)})", str(path)) from None
+        raise ConfigError(None, _NO_VALUE, f"is not valid YAML ({err})", str(path)) from None
+    finally:
+        if loader is not None:
+            loader.dispose()
+    if data is None:
+        raise ConfigError(None, _NO_VALUE, "is empty: give at least one key (or {} to take every default)",
+                          str(path))
+    return data, loader.lines
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a configuration file with :class:`ConfigLoader`; an unreadable, non-UTF-8, malformed or empty file,
+    an anchor, alias or repeated key is a ConfigError naming the file (and the line and key where known)."""
+    return _parse(Path(path))[0]
+
+
+def _line_of(key: str | None, lines: dict[str, int]) -> int | None:
+    while key:
+        if key in lines:
+            return lines[key]
+        key = re.sub(r"\[\d+\]$", "", key) if key.endswith("]") else None
+    return None
 
 
 def load(cls: type, path: str | Path) -> Any:
-    """Read dataclass ``cls`` from a YAML file; every error names the file. Sets ``source`` when ``cls`` has it."""
+    """Read dataclass ``cls`` from a YAML file; every error names the file (and line). Sets ``source`` when
+    ``cls`` has it."""
+    data, lines = _parse(Path(path))
     try:
-        value = build(cls, load_yaml(path))
+        value = build(cls, data)
     except ConfigError as err:
-        raise err.within(source=str(path)) from None
+        raise err.within(source=str(path), line=_line_of(err.key, lines)) from None
     if "source" in {f.name for f in dataclasses.fields(cls)}:
         value = dataclasses.replace(value, source=str(path))
     return value
@@ -287,12 +565,21 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
 FILTER_NAMES = ("ekf", "ukf", "pf")
 
 
+#: (file key, ``estimators.FilterParams`` field). Each field's check there depends only on that field and the state
+#: size, so applying them one at a time tells which key a rejected value came from.
+_FILTER_FIELDS = (("q", "Q"), ("r", "R"), ("x0", "x0"), ("p0", "P0"), ("alpha", "alpha"), ("beta", "beta"),
+                  ("kappa", "kappa"), ("n_particles", "n_particles"), ("resampling", "resampling"),
+                  ("resample_threshold", "resample_threshold"))
+MAX_PARTICLES = 10**7  # 480 MB for each copy of the particle states (6 float64 each)
+
+
 @dataclass(frozen=True)
 class FilterParamsFile:
     """A ``--params`` file: diagonals of Q (6) and R (2) per filter step, and the filter-specific options.
 
     Keys left out take the run's defaults (``quadsim.trial.default_filter_params``). ``filter`` names the filter
-    the values were tuned for; the run warns when it differs.
+    the values were tuned for; the run warns when it differs. Every value is checked when the file is read, as
+    ``estimators.FilterParams`` would check it, and ``n_particles`` is at most 10^7.
     """
 
     filter: str | None = None
@@ -314,34 +601,38 @@ class FilterParamsFile:
         for key, n in (("q", 6), ("r", 2), ("x0", 6), ("p0", 6)):
             value = getattr(self, key)
             require(value is None or len(value) == n, key, value, f"must list {n} numbers")
+        require(self.n_particles is None or self.n_particles <= MAX_PARTICLES, "n_particles", self.n_particles,
+                f"must be at most {MAX_PARTICLES:.0e} (each copy of the particles would take "
+                f"{48 * (self.n_particles or 0) / 1e9:.3g} GB)")
+        # Check now, before any work, rather than when a run applies the file to its defaults.
+        from estimators import FilterParams
+
+        self.apply(FilterParams(Q=[[1.0 if i == j else 0.0 for j in range(6)] for i in range(6)],
+                                R=[[1.0, 0.0], [0.0, 1.0]]))
 
     def apply(self, defaults):
-        """``defaults`` (an ``estimators.FilterParams``) with this file's values in place; errors name the key."""
+        """``defaults`` (an ``estimators.FilterParams``) with this file's values in place; a ConfigError names the
+        key of a value FilterParams rejects."""
         import numpy as np
 
-        changes = {k: getattr(self, k) for k in ("x0", "alpha", "beta", "kappa", "n_particles", "resampling",
-                                                  "resample_threshold") if getattr(self, k) is not None}
-        try:
-            if self.q is not None:
-                changes["Q"] = np.diag(_positive_list(self.q, "q"))
-            if self.r is not None:
-                changes["R"] = np.diag(_positive_list(self.r, "r"))
-            if self.p0 is not None:
-                changes["P0"] = np.diag(_positive_list(self.p0, "p0"))
-            return defaults.replace(**changes)
-        except ConfigError as err:
-            raise err.within(source=self.source) from None
-        except ValueError as err:
-            # estimators.FilterParams names the field first (Q, R, P0, x0, alpha ...); the file's key is lower case.
-            field_name = str(err).split()[0].lower()
-            key = field_name if field_name in FilterParamsFile.__dataclass_fields__ else "file"
-            raise ConfigError(key, getattr(self, key, None), str(err), self.source) from None
-
-
-def _positive_list(values: tuple[float, ...], key: str):
-    require(all(v > 0 and math.isfinite(v) for v in values), key, list(values),
-             "must hold positive finite variances (Q and R must be positive definite)")
-    return list(values)
+        params = defaults
+        for key, name in _FILTER_FIELDS:
+            value = getattr(self, key)
+            if value is None:
+                continue
+            if key in ("q", "r", "p0"):
+                if not all(v > 0 for v in value):
+                    raise ConfigError(key, list(value), "must hold positive variances (the covariance must be "
+                                      "positive definite)", self.source)
+                value = np.diag(value)
+            try:
+                params = params.replace(**{name: value})
+            except ValueError as err:
+                reason = str(err)
+                if reason.startswith(f"{name} "):  # FilterParams starts with the field name, given here already
+                    reason = reason[len(name) + 1:]
+                raise ConfigError(key, getattr(self, key), reason, self.source) from None
+        return params
 
 
 def load_filter_params(path: str | Path) -> FilterParamsFile:

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, ConfigError, load_scenario
+from quadsim.config import CONFIG_DIR, ConfigError, load_filter_params, load_scenario
 from quadsim.record import read_scalars
 
 
@@ -27,7 +27,7 @@ def write(tmp_path, text, name="bad.yaml"):
     ("timing:\n  control_step_s: 0.0105\n", "timing.control_step_s", "0.0105"),
     ("timing:\n  duration_s: 0.0\n", "timing.duration_s", "0.0"),
     ("vehicle:\n  mass_kg: heavy\n", "vehicle.mass_kg", "heavy"),
-    ("vehicle:\n  mass_kg: 1e-3\n", "vehicle.mass_kg", "1e-3"),
+    ("vehicle:\n  mass_kg: 1e-3\n", "vehicle.mass_kg", "0.001"),  # a number now; 1 g is below the range
     ("vehicle: [1, 2]\n", "vehicle", "[1, 2]"),
     ("colour: red\n", "colour", "red"),
 ])
@@ -40,8 +40,12 @@ def test_bad_config_names_key_value_and_file(tmp_path, text, key, value):
 
 
 def test_shipped_configs_load():
-    for path in CONFIG_DIR.glob("*.yaml"):
+    scenarios, presets = sorted(CONFIG_DIR.glob("*.yaml")), sorted((CONFIG_DIR / "filters").glob("*.yaml"))
+    assert len(scenarios) >= 5 and len(presets) >= 4
+    for path in scenarios:
         assert load_scenario(path).source == str(path)
+    for path in presets:
+        assert load_filter_params(path).source == str(path)
 
 
 @pytest.mark.parametrize("args, fragment", [

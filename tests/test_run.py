@@ -116,7 +116,7 @@ def test_bad_filter_input_exits_2(args, fragment):
     ("q: [1.0, 1.0, -1.0, 1.0, 1.0, 1.0]\nr: [0.01, 0.01]\n", "q"),
     ("q: [1.0, 1.0, 1.0]\n", "q"),
     ("r: [0.01, 0.0]\n", "r"),
-    ("q: [1e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]\n", "q[0]"),
+    ("q: [.nan, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3, 1.0e-3]\n", "q[0]"),
     ("alpha: -0.4\n", "alpha"),
     ("resampling: roulette\n", "resampling"),
     ("q: [1.0, 1.0\n", "line"),

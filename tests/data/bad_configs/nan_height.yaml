@@ -1,0 +1,3 @@
+# YAML reads .nan as a float; a NaN initial height would poison every state.
+initial_state:
+  h: .nan
