@@ -117,17 +117,17 @@ def test_short_repr_is_bounded():
     assert short_repr(0.25) == "0.25" and short_repr("heavy") == "'heavy'" and short_repr([1, 2]) == "[1, 2]"
 
 
-@pytest.mark.parametrize("text, key, line", [
-    ("a: &x 1\nb: *x\n", "a", 1),
-    ("vehicle:\n  mass_kg: 1.5\ninitial_state: &s {h: 10.0}\n", "initial_state", 3),
-    ("q: [1.0, *y]\n", "q[1]", 1),
-    ("&top {name: x}\n", "<top level>", 1),
-    ("<<: {name: x}\n", "<<", 1),  # merge keys are ordinary keys here, so unknown
+@pytest.mark.parametrize("text, key, line, fragment", [
+    ("a: &x 1\nb: *x\n", "a", 1, "has an anchor (&x)"),
+    ("vehicle:\n  mass_kg: 1.5\ninitial_state: &s {h: 10.0}\n", "initial_state", 3, "has an anchor (&s)"),
+    ("q: [1.0, *y]\n", "q[1]", 1, "is an alias (*y)"),  # an alias without its anchor
+    ("&top {name: x}\n", "<top level>", 1, "has an anchor (&top)"),
+    ("<<: {name: x}\n", "<<", 1, "unknown key"),  # merge keys are ordinary keys here, so unknown
 ])
-def test_anchors_aliases_and_merge_keys_are_refused(tmp_path, text, key, line):
+def test_anchors_aliases_and_merge_keys_are_refused(tmp_path, text, key, line, fragment):
     with pytest.raises(ConfigError) as err:
         load_scenario(write(tmp_path, text))
-    assert err.value.key == key and err.value.line == line
+    assert err.value.key == key and err.value.line == line and fragment in err.value.reason
 
 
 def test_repeated_keys_are_refused_with_both_lines(tmp_path):
