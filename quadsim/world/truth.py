@@ -53,7 +53,11 @@ def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Pa
     spec.option.gravity = [0.0, 0.0, -vehicle.gravity_mps2]
     body = spec.body(BODY)
     body.mass = vehicle.mass_kg
-    body.inertia = [body.inertia[0], vehicle.pitch_inertia_kgm2, body.inertia[2]]
+    # MuJoCo compiles a body only if its principal inertias obey the triangle inequality (A + B >= C in every order).
+    # The planar vehicle never turns about roll or yaw, so those two keep the MJCF's ratio to pitch: any pitch
+    # inertia compiles, and the MJCF's own value leaves them exactly as written.
+    scale = vehicle.pitch_inertia_kgm2 / body.inertia[1]
+    body.inertia = [body.inertia[0] * scale, vehicle.pitch_inertia_kgm2, body.inertia[2] * scale]
     arm = vehicle.arm_length_m
     for name, sign in zip(ROTORS, (1.0, -1.0)):
         spec.site(name).pos = [sign * arm, 0.0, 0.0]
