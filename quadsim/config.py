@@ -169,6 +169,17 @@ class VehicleConfig:
         _check_bounds(self, "vehicle")
 
 
+def compute_substeps(control_step_s: float, physics_step_s: float) -> int:
+    """Physics steps per control step; ValueError unless the ratio is a whole number (as dm_control's
+    ``compute_n_steps``). The one place this is decided: the config checks it, the truth world steps by it."""
+    ratio = control_step_s / physics_step_s
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"control step {control_step_s} s is not an integer multiple of the physics step "
+                         f"{physics_step_s} s")
+    return n
+
+
 @dataclass(frozen=True)
 class TimingConfig:
     """Physics step (MuJoCo RK4) and control/filter step; the second must be an integer multiple of the first.
@@ -183,14 +194,16 @@ class TimingConfig:
 
     def __post_init__(self):
         _check_bounds(self, "timing")
-        ratio = self.control_step_s / self.physics_step_s
-        require(round(ratio) >= 1 and abs(ratio - round(ratio)) < 1e-9 * max(1.0, ratio), "control_step_s",
-                self.control_step_s, f"must be an integer multiple of physics_step_s = {self.physics_step_s}")
+        try:
+            compute_substeps(self.control_step_s, self.physics_step_s)
+        except ValueError:
+            raise ConfigError("control_step_s", self.control_step_s,
+                              f"must be an integer multiple of physics_step_s = {self.physics_step_s}") from None
 
     @property
     def substeps(self) -> int:
         """Physics steps per control step."""
-        return int(round(self.control_step_s / self.physics_step_s))
+        return compute_substeps(self.control_step_s, self.physics_step_s)
 
     def n_control_steps(self, duration_s: float | None = None) -> int:
         return int(round((self.duration_s if duration_s is None else duration_s) / self.control_step_s))

@@ -38,7 +38,7 @@ from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
-from quadsim.experiment.trial import TrialResult, default_filter_params, filter_model, run_trial
+from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, filter_model, run_trial
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",
@@ -319,6 +319,10 @@ def _main(args) -> int:
                          "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
     if config.timing.n_control_steps(args.duration) < 1:
         fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
+    with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
+        check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
+                     duration_option="--duration", copies=tuning.population,
+                     params_source="--particles" if args.particles else None)
 
     seeds = list(range(args.seed, args.seed + args.seeds))
     holdout = list(range(args.seed + args.seeds, args.seed + args.seeds + tuning.holdout_seeds))

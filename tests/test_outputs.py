@@ -57,7 +57,24 @@ def test_too_many_particles_names_the_key_and_the_file(tmp_path):
     params = tmp_path / "big.yaml"
     params.write_text("n_particles: 1000000000\n")
     one_line_error(run_cli("--filter", "pf", "--params", str(params), "--out", str(tmp_path / "x.rrd")),
-                   "n_particles", str(params), "memory")
+                   "n_particles", str(params))
+
+
+def test_the_memory_estimate_names_what_makes_a_run_too_big():
+    from quadsim.config import ConfigError, load_scenario
+    from quadsim.experiment.trial import check_memory, default_filter_params
+
+    config = load_scenario(PACKAGE_CONFIGS / "hurricane_cat5.yaml")
+    params = default_filter_params(config)
+    need = check_memory(config, 6000, {"ekf": params, "pf": params}, available_bytes=2**40)
+    assert 5000 * 800 < need < 10 * (6000 * 10 * 160 + 2 * 6000 * 1000 + 5000 * 800)
+    with pytest.raises(ConfigError) as err:  # long: the steps dominate
+        check_memory(config, 10**8, {"ekf": params}, available_bytes=2**30, duration_option="--duration")
+    assert err.value.key == "--duration" and "memory" in str(err.value)
+    with pytest.raises(ConfigError) as err:  # short but a huge cloud: the particles dominate
+        check_memory(config, 100, {"pf": params.replace(n_particles=10**7)}, available_bytes=2**30,
+                     params_source="p.yaml")
+    assert err.value.key == "n_particles" and str(err.value).startswith("p.yaml")
 
 
 def test_a_rerun_over_an_earlier_output_replaces_it(tmp_path):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from estimators import model
-from quadsim.config import InitialState
-from quadsim.world.truth import TruthWorld, compute_substeps
+from quadsim.config import InitialState, compute_substeps
+from quadsim.world.truth import TruthWorld
 from quadsim.experiment.trial import model_params, simulate_truth
 from tests.conftest import with_timing
 

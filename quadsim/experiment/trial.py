@@ -101,12 +101,15 @@ def available_memory_bytes() -> int:
 
 def check_memory(config: ScenarioConfig, n_steps: int, filters: dict[str, FilterParams], *,
                  duration_option: str = "timing.duration_s", params_source: str | None = None,
-                 available_bytes: int | None = None) -> int:
-    """Estimated bytes of a trial; ConfigError naming the option that makes it too big for this machine, before
-    any work, rather than a MemoryError (or swapping) half-way through."""
+                 available_bytes: int | None = None, copies: int = 1) -> int:
+    """Estimated bytes of a trial (``copies`` filters of each kind at once, as a tuning population);
+    ConfigError naming the option that makes it too big for this machine, before any work, rather than a
+    MemoryError (or swapping) half-way through."""
     available = available_memory_bytes() if available_bytes is None else available_bytes
-    steps = n_steps * (config.timing.substeps * BYTES_PER_PHYSICS_STEP + len(filters) * BYTES_PER_FILTER_STEP)
-    particles = max((p.n_particles * BYTES_PER_PARTICLE for name, p in filters.items() if name == "pf"), default=0)
+    steps = n_steps * (config.timing.substeps * BYTES_PER_PHYSICS_STEP
+                       + copies * len(filters) * BYTES_PER_FILTER_STEP)
+    particles = copies * max((p.n_particles * BYTES_PER_PARTICLE for name, p in filters.items()
+                              if resolve(name).particles), default=0)
     need = steps + particles
     if need > 0.8 * available:
         gb = lambda b: f"{b / 2**30:.3g} GB"  # noqa: E731

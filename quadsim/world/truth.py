@@ -19,7 +19,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
-from quadsim.config import MODEL_PATH, TimingConfig, VehicleConfig
+from quadsim.config import MODEL_PATH, TimingConfig, VehicleConfig, compute_substeps
 
 BODY = "quadrotor"
 ROTORS = ("front_rotor", "rear_rotor")
@@ -34,16 +34,6 @@ class PhysicsHook(Protocol):
     """Called before every physics step with the step index since reset; writes ``data.xfrc_applied``."""
 
     def __call__(self, data: mujoco.MjData, step: int) -> None: ...
-
-
-def compute_substeps(control_step_s: float, physics_step_s: float) -> int:
-    """Physics steps per control step; raises ValueError unless the ratio is an integer (as dm_control does)."""
-    ratio = control_step_s / physics_step_s
-    n = int(round(ratio))
-    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
-        raise ValueError(f"control step {control_step_s} s is not an integer multiple of the physics step "
-                         f"{physics_step_s} s")
-    return n
 
 
 def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Path = MODEL_PATH) -> mujoco.MjModel:
