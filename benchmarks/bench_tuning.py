@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 import estimators.batched as batched
+import estimators.resampling as resampling
 from estimators import EKF, UKF, ParticleFilter
 from estimators.batched import run_population
 from quadsim.config import CONFIG_DIR, load_scenario
@@ -78,15 +79,15 @@ def pf_breakdown(population, model, commands, measurements):
     """Seconds of one instrumented batched PF run, by part."""
     timed_model = TimedModel(model)
     parts = {"resampling indices": 0.0}
-    resample_rows = batched._resample_rows
+    resample_rows = resampling.resample_rows
 
-    def timed_resample(*args):
+    def timed_resample(*args, **kwargs):
         t0 = time.perf_counter()
-        out = resample_rows(*args)
+        out = resample_rows(*args, **kwargs)
         parts["resampling indices"] += time.perf_counter() - t0
         return out
 
-    batched._resample_rows = timed_resample
+    resampling.resample_rows = timed_resample
     try:
         f = batched.BatchedPF(population, timed_model, np.random.default_rng(0))
         t_predict = t_update = 0.0
@@ -98,7 +99,7 @@ def pf_breakdown(population, model, commands, measurements):
             t_predict += t1 - t0
             t_update += time.perf_counter() - t1
     finally:
-        batched._resample_rows = resample_rows
+        resampling.resample_rows = resample_rows
     parts = {"model.propagate": timed_model.seconds,
              "process noise (draw, scale, add)": t_predict - timed_model.seconds,
              "weights, ESS, means, gather": t_update - parts["resampling indices"],

@@ -20,7 +20,7 @@ import numpy as np
 from .base import RESAMPLING_SCHEMES, Filter, FilterParams, ProcessModel
 from .defaults import default_params, default_q_diagonal
 from .ekf import EKF
-from .pf import ParticleFilter
+from .pf import ParticleFilter, ParticlePopulation
 from .ukf import UKF
 
 #: Filter name -> class. Every class takes ``(params, model)``; the particle filter also ``rng``.
@@ -43,5 +43,5 @@ def make_filter(name: str, params: FilterParams, model: ProcessModel, *,
     return FILTERS[key](params, model)
 
 
-__all__ = ["EKF", "FILTERS", "Filter", "FilterParams", "ParticleFilter", "ProcessModel", "RESAMPLING_SCHEMES",
-           "UKF", "default_params", "default_q_diagonal", "make_filter"]
+__all__ = ["EKF", "FILTERS", "Filter", "FilterParams", "ParticleFilter", "ParticlePopulation", "ProcessModel",
+           "RESAMPLING_SCHEMES", "UKF", "default_params", "default_q_diagonal", "make_filter"]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -211,6 +211,35 @@ def measurement_matrix(model: ProcessModel, params: FilterParams) -> np.ndarray:
     return H
 
 
+def check_population(population: Sequence[FilterParams]) -> list[FilterParams]:
+    """``population`` as a list, after checking that it is non-empty FilterParams of one size (n, m)."""
+    population = list(population)
+    if not population:
+        raise ValueError("the population is empty")
+    for p in population:
+        if not isinstance(p, FilterParams):
+            raise TypeError(f"population members must be FilterParams, got {type(p).__name__}")
+    for i, p in enumerate(population):
+        if (p.n_x, p.n_z) != (population[0].n_x, population[0].n_z):
+            raise ValueError(f"candidate {i} has n_x, n_z = {p.n_x}, {p.n_z}; candidate 0 has "
+                             f"{population[0].n_x}, {population[0].n_z}")
+    return population
+
+
+def selected_rows(H: np.ndarray) -> np.ndarray | None:
+    """Indices of the states that ``H`` picks when every row is a unit vector (the quadrotor's [p_n, h]), so
+    that ``H @ X`` is ``X[rows]``; None for any other H."""
+    picks = (H == 1.0).sum(axis=1) == 1
+    return np.argmax(H, axis=1) if np.all(picks) and np.count_nonzero(H) == H.shape[0] else None
+
+
+def row_index(rows: np.ndarray | None):
+    """``rows`` as a slice when they are consecutive (indexing gives a view instead of a copy), else as they are."""
+    if rows is not None and np.array_equal(rows, np.arange(rows[0], rows[0] + len(rows))):
+        return slice(int(rows[0]), int(rows[0]) + len(rows))
+    return rows
+
+
 class FilterpyFilter:
     """What the EKF and UKF share: a filterpy filter in ``kf`` behind the ``Filter`` interface."""
 
@@ -229,7 +258,8 @@ class FilterpyFilter:
         self.kf, self.model, self.params = kf, model, params
 
     def predict(self, u: np.ndarray) -> None:
-        self.kf.predict(u=np.asarray(u, dtype=float))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged filter reports inf/NaN, silently
+            self.kf.predict(u=np.asarray(u, dtype=float))
 
     x = property(lambda self: self.kf.x, doc="State estimate (n,).")
     P = property(lambda self: self.kf.P, doc="State covariance (n, n).")

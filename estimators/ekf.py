@@ -47,4 +47,5 @@ class EKF(FilterpyFilter):
         self._hx = lambda x: H @ x
 
     def update(self, z: np.ndarray) -> None:
-        self.kf.update(np.asarray(z, dtype=float), HJacobian=self._hjacobian, Hx=self._hx)
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged filter reports inf/NaN, silently
+            self.kf.update(np.asarray(z, dtype=float), HJacobian=self._hjacobian, Hx=self._hx)

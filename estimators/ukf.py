@@ -48,4 +48,5 @@ class UKF(FilterpyFilter):
         self._start(kf, params, model, H)
 
     def update(self, z: np.ndarray) -> None:
-        self.kf.update(np.asarray(z, dtype=float))
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverged filter reports inf/NaN, silently
+            self.kf.update(np.asarray(z, dtype=float))

@@ -7,12 +7,14 @@ with a small pitching torque, measured with the true 0.1 m noise. Fixed seeds th
 from __future__ import annotations
 
 import copy
+import warnings
 
 import numpy as np
 import pytest
 
 from estimators import EKF, UKF, ParticleFilter, default_params
-from estimators.batched import run_population
+from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.pf import ParticlePopulation
 from estimators.model import QuadrotorModel
 
 MODEL = QuadrotorModel(dt_s=0.01)
@@ -203,3 +205,59 @@ def test_errors(data):
         run_population("ekf", [], MODEL, commands, z)
     with pytest.raises(ValueError, match="one length"):
         run_population("ekf", [base], MODEL, commands, z[:4])
+
+
+def test_pf_population_with_covariance_equals_its_members_bit_for_bit(data):
+    """The single filter's extra outputs (P, the predicted moments, y, S) formed for several candidates at once
+    are each member's own, bit for bit: one core, whatever the population size."""
+    commands, z = data[0][:80], data[1][:80]
+    pop = pf_population("systematic", 0.5, n_particles=600)
+    Q = pop[2].Q.copy()
+    Q[2, 3] = Q[3, 2] = 0.5 * np.sqrt(Q[2, 2] * Q[3, 3])
+    pop[2] = pop[2].replace(Q=Q)  # a full Q among diagonal ones
+    together = ParticlePopulation(pop, MODEL, np.random.default_rng(9), covariance=True)
+    alone = [ParticleFilter(p, MODEL, np.random.default_rng(9)) for p in pop]
+    for u, zk in zip(commands, z):
+        together.predict(u)
+        for f in alone:
+            f.predict(u)
+        for i, f in enumerate(alone):
+            np.testing.assert_array_equal(together.x[i], f.x)
+            np.testing.assert_array_equal(together.P[i], f.P)
+        together.update(zk)
+        for i, f in enumerate(alone):
+            f.update(zk)
+            for name in ("x", "P", "x_prior", "P_prior", "y", "S", "weights"):
+                np.testing.assert_array_equal(getattr(together, name)[i], getattr(f, name), err_msg=name)
+            np.testing.assert_array_equal(together.particles(i), f.particles)
+            assert (together.ess[i], together.resampled[i], together.n_resamples[i]) == (f.ess, f.resampled,
+                                                                                          f.n_resamples)
+    assert len(set(together.n_resamples.tolist())) > 1  # the candidates resampled at different steps
+
+
+def test_diverging_filters_raise_no_numpy_warnings(data):
+    """A measurement far beyond float range makes every filter diverge (overflow, then inf - inf): the filters
+    handle or report it (NaN estimates, failed candidates, kept priors), never as numpy RuntimeWarnings. The
+    single Kalman filters may raise instead, as filterpy does once the covariance is no longer finite or
+    positive definite (scipy's finite check, Cholesky)."""
+    commands, z = data[0][:30].copy(), data[1][:30].copy()
+    z[10] = [1e300, -1e300]
+    base = default_params(MODEL.dt_s, n_particles=200)
+    pop = [base, base.replace(Q=base.Q * 10)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for name in ("ekf", "ukf", "pf"):
+            run_population(name, pop, MODEL, commands, z, seed=0)
+        wild = base.replace(Q=np.eye(6) * 1e300)  # particles overflow in the model at the first step
+        run_population("pf", [base, wild], MODEL, commands, z, seed=0)
+        f = ParticleFilter(wild, MODEL, np.random.default_rng(0))
+        run_single(f, commands, z)
+        assert not np.all(np.isfinite(f.particles)) and f.n_degenerate_updates > 0
+        for f in (EKF(base, MODEL), UKF(base, MODEL), ParticleFilter(base, MODEL, np.random.default_rng(0))):
+            try:
+                run_single(f, commands, z)
+            except (np.linalg.LinAlgError, ValueError):
+                assert f.name in ("ekf", "ukf")
+        for f in (BatchedEKF(pop, MODEL), BatchedUKF(pop, MODEL)):
+            run_population_steps = [(f.predict(u), f.update(zk)) for u, zk in zip(commands, z)]
+            assert len(run_population_steps) == len(z) and f.failed.all()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from filterpy.monte_carlo import resampling as filterpy_resampling
 
-from estimators.resampling import RESAMPLERS, effective_sample_size, multinomial, residual
+from estimators.resampling import RESAMPLERS, effective_sample_size, multinomial, resample_rows, residual
 
 SCHEMES = sorted(RESAMPLERS)
 
@@ -113,3 +113,35 @@ def test_effective_sample_size():
 def test_rejects_invalid_weights(bad):
     with pytest.raises(ValueError):
         RESAMPLERS["systematic"](np.array(bad), np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("name", SCHEMES)
+def test_rows_are_the_single_scheme_row_by_row(name):
+    """resample_rows over k rows (each its own generator) gives row j exactly what the one-row function gives
+    for weights[j] and a generator in the same state, shifted by offsets[j], and consumes the same draws."""
+    rng = np.random.default_rng(7)
+    k, n = 5, 300
+    W = rng.random((k, n)) ** 3
+    W[1] = 0.0
+    W[1, 17] = 1.0  # one row collapsed onto a single particle
+    W[2] = 1.0  # one row of equal weights
+    W /= W.sum(axis=1, keepdims=True)
+    offsets = np.arange(k) * n + 3
+    gens = [np.random.default_rng(100 + j) for j in range(k)]
+    rows = resample_rows(name, W, gens, offsets=offsets)
+    assert rows.shape == (k, n) and rows.dtype == np.intp
+    for j in range(k):
+        single_rng = np.random.default_rng(100 + j)
+        np.testing.assert_array_equal(rows[j], RESAMPLERS[name](W[j], single_rng) + offsets[j], err_msg=f"row {j}")
+        assert gens[j].bit_generator.state == single_rng.bit_generator.state
+    np.testing.assert_array_equal(resample_rows(name, W[:1], [np.random.default_rng(100)])[0],
+                                  RESAMPLERS[name](W[0], np.random.default_rng(100)))
+
+
+def test_rows_reject_bad_input():
+    with pytest.raises(ValueError, match="one generator per row"):
+        resample_rows("systematic", np.full((2, 3), 1 / 3), [np.random.default_rng(0)])
+    with pytest.raises(ValueError, match="unknown resampling scheme"):
+        resample_rows("bogus", np.full((1, 3), 1 / 3), [np.random.default_rng(0)])
+    with pytest.raises(ValueError, match="non-negative"):
+        resample_rows("stratified", np.array([[0.5, 0.5], [0.0, 0.0]]), [np.random.default_rng(0)] * 2)
