@@ -1,11 +1,16 @@
-"""What a filter is in this package: its parameters (``FilterParams``) and its interface (``Filter``).
+"""What a filter is in this package: its parameters (``FilterParams``), its interface (``Filter``) and what every
+filter shares (its state layout, the measurement models it fuses).
 
 Notation (per filter step, as in filterpy): ``x`` state estimate ``(n,)``, ``P`` its covariance ``(n, n)``,
-``Q`` process-noise covariance ``(n, n)``, ``R`` measurement-noise covariance ``(m, m)``, ``H`` measurement
-matrix ``(m, n)``, ``y = z - H x_prior`` the innovation ``(m,)`` and ``S = H P_prior H^T + R`` its covariance
-``(m, m)``, from which NIS = y^T S^-1 y. Every vector is 1-D: ``(n,)``, never filterpy's ``(n, 1)`` column.
+``Q`` process-noise covariance ``(n, n)``; for one update, a measurement ``z`` ``(m,)`` of a sensor with
+model ``h`` (``estimators.measurement``), its noise covariance ``R`` ``(m, m)`` and Jacobian ``H = dh/dx``
+``(m, n)``, the innovation ``y = z - h(x_prior)`` ``(m,)`` and its covariance ``S`` ``(m, m)``
+(``H P_prior H^T + R`` for the EKF), from which NIS = y^T S^-1 y. Every vector is 1-D: ``(n,)``, never
+filterpy's ``(n, 1)`` column.
 
-For the quadrotor, n = 6 (``x = [p_n, h, u, w, theta, q]``) and m = 2 (``z = [p_n, h]``), ``u = [F, tau]``.
+For the quadrotor, the vehicle state is ``x = [p_n, h, u, w, theta, q]`` (``estimators.model.STATE_NAMES``),
+``u = [F, tau]``, and the default measurement is the position ``z = [p_n, h]``. A filter's own state may hold
+more (gusts, biases): ``state_names`` gives its layout, ``vehicle_index`` where the vehicle's six states are.
 Filters know only a process model, the commanded input and the measurements; never the truth.
 """
 
@@ -16,6 +21,9 @@ from dataclasses import dataclass
 from typing import Protocol, Sequence, runtime_checkable
 
 import numpy as np
+
+from .measurement import LinearMeasurement, Measurement, MeasurementModel, _as_spd, position_measurement
+from .model import STATE_NAMES
 
 RESAMPLING_SCHEMES = ("systematic", "stratified", "residual", "multinomial")
 
@@ -31,13 +39,11 @@ class ProcessModel(Protocol):
     """What the filters need from a model (``estimators.model.QuadrotorModel`` is one).
 
     ``propagate(x, u)`` maps states ``(..., n)`` one filter step ahead under input ``u`` (batched over the
-    leading axes); ``transition_matrix(x, u)`` is its Jacobian ``(n, n)`` (EKF); ``H`` is ``(m, n)``.
+    leading axes); ``transition_matrix(x, u)`` is its Jacobian ``(n, n)`` (EKF). ``state_names`` (optional)
+    names the n states; a model without it has the vehicle's six, ``STATE_NAMES``.
     """
 
     dt_s: float
-
-    @property
-    def H(self) -> np.ndarray: ...
 
     def propagate(self, x: np.ndarray, u: np.ndarray) -> np.ndarray: ...
 
@@ -48,12 +54,24 @@ class ProcessModel(Protocol):
 class Filter(Protocol):
     """The interface of every filter (EKF, UKF, PF).
 
-    One step is ``predict(u)`` then ``update(z)``. After ``predict``, ``x``/``P`` hold the prior; after
-    ``update``, the posterior, and ``x_prior``/``P_prior``, ``y`` and ``S`` describe that update.
-    Before the first update ``y`` is zero and ``S = H P0 H^T + R``.
+    One step is ``predict(u)`` then one or more ``update(measurement)``, one per sensor reading. After
+    ``predict``, ``x``/``P`` hold the prior; after ``update``, the posterior, and ``x_prior``/``P_prior``,
+    ``y`` and ``S`` describe that update (its sensor's innovation, so NIS is per sensor). Before the first
+    update ``y`` is zero and ``S`` is the default measurement's innovation covariance at ``x0``, ``P0``.
+
+    ``update`` takes an ``estimators.measurement.Measurement`` and fuses it with its own model (h, jacobian,
+    R), of any size m; or, as before measurement models existed, a bare ``z`` ``(m,)``, meaning
+    ``Measurement(t, z, default_measurement)``, with ``default_measurement = position_measurement(params.R)``.
+    Measurement models act on the vehicle sub-state ``x[..., vehicle_index]``.
     """
 
     name: str
+    #: names of the filter's own states, in order (the vehicle's are ``estimators.model.STATE_NAMES``)
+    state_names: tuple[str, ...]
+    #: (6,) positions of ``[p_n, h, u, w, theta, q]`` in the filter's state
+    vehicle_index: np.ndarray
+    #: what a bare ``z`` given to ``update`` is a reading of: the position, with ``params.R``
+    default_measurement: MeasurementModel
 
     @property
     def x(self) -> np.ndarray:
@@ -73,34 +91,17 @@ class Filter(Protocol):
 
     @property
     def y(self) -> np.ndarray:
-        """Innovation ``z - H x_prior`` ``(m,)`` of the last update."""
+        """Innovation ``z - h(x_prior)`` ``(m,)`` of the last update."""
 
     @property
     def S(self) -> np.ndarray:
-        """Innovation covariance ``H P_prior H^T + R`` ``(m, m)`` of the last update."""
+        """Innovation covariance ``(m, m)`` of the last update (``H P_prior H^T + R`` to first order)."""
 
     def predict(self, u: np.ndarray) -> None:
         """Advance one filter step under the commanded input ``u`` (for the quadrotor ``[F, tau]``, N, N m)."""
 
-    def update(self, z: np.ndarray) -> None:
-        """Condition on the measurement ``z`` ``(m,)`` (for the quadrotor ``[p_n, h]``, m)."""
-
-
-def _as_spd(name: str, value, shape: tuple[int, int]) -> np.ndarray:
-    """``value`` as a read-only float ``shape`` array, or ValueError if it is not symmetric positive definite."""
-    M = np.array(value, dtype=float)
-    if M.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {M.shape}")
-    if not np.all(np.isfinite(M)):
-        raise ValueError(f"{name} must be finite, got {M.tolist()}")
-    if not np.allclose(M, M.T, rtol=0.0, atol=1e-12 * np.abs(M).max()):
-        raise ValueError(f"{name} must be symmetric, got {M.tolist()}")
-    try:
-        np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
-        raise ValueError(f"{name} must be positive definite; eigenvalues {np.linalg.eigvalsh(M).tolist()}") from None
-    M.setflags(write=False)
-    return M
+    def update(self, measurement: Measurement | np.ndarray) -> None:
+        """Condition on one ``Measurement`` (or a bare position ``z`` ``(2,)``, m)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -108,8 +109,9 @@ class FilterParams:
     """Tuning of one filter, per filter step (the time step is the process model's ``dt_s``).
 
     Q : (n, n) process-noise covariance, added once per step (for the quadrotor n = 6, units of x squared).
-    R : (m, m) measurement-noise covariance (m^2 for the quadrotor's [p_n, h]).
-    x0 : (n,) initial state; default ``DEFAULT_X0`` (hover at 10 m) when n = 6.
+    R : (m, m) noise covariance of the default measurement, the position [p_n, h] (m^2): what a bare ``z``
+        given to a filter's ``update`` is assumed to carry (other sensors bring their own R).
+    x0 : (n,) initial state in the filter's own layout; default ``DEFAULT_X0`` (hover at 10 m) when n = 6.
     P0 : (n, n) initial covariance; default ``diag(DEFAULT_P0_DIAG)`` when n = 6.
     alpha, beta, kappa : UKF scaled sigma points (van der Merwe). The default alpha = 1, beta = 2, kappa = 0
         puts the sigma points at +-sqrt(n) sigma with non-negative covariance weights (W_c0 = 2), which keeps
@@ -203,12 +205,119 @@ def _diagonal(name: str, values) -> np.ndarray:
     return v
 
 
-def measurement_matrix(model: ProcessModel, params: FilterParams) -> np.ndarray:
-    """``model.H`` as a float array, checked against the sizes of Q and R."""
-    H = np.asarray(model.H, dtype=float)
-    if H.shape != (params.n_z, params.n_x):
-        raise ValueError(f"model.H has shape {H.shape}, but Q and R imply ({params.n_z}, {params.n_x})")
-    return H
+def state_names_of(model: ProcessModel, n_x: int) -> tuple[str, ...]:
+    """The state layout of a filter on ``model`` with n_x states: ``model.state_names``, or the vehicle's six."""
+    names = getattr(model, "state_names", None)
+    if names is None:
+        if n_x != len(STATE_NAMES):
+            raise ValueError(f"the filter has {n_x} states but the process model names none (state_names); "
+                             f"only the {len(STATE_NAMES)} vehicle states {STATE_NAMES} are implied")
+        return STATE_NAMES
+    names = tuple(str(v) for v in names)
+    if len(names) != n_x:
+        raise ValueError(f"the process model names {len(names)} states {names}, but Q has {n_x}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"the process model's state_names repeat a name: {names}")
+    return names
+
+
+def vehicle_index_of(state_names: tuple[str, ...]) -> np.ndarray:
+    """(6,) read-only positions of the vehicle states ``STATE_NAMES`` in ``state_names``."""
+    missing = [v for v in STATE_NAMES if v not in state_names]
+    if missing:
+        raise ValueError(f"state_names {state_names} lack the vehicle state(s) {missing}")
+    index = np.array([state_names.index(v) for v in STATE_NAMES], dtype=np.intp)
+    index.setflags(write=False)
+    return index
+
+
+class EmbeddedMeasurement:
+    """A measurement model on a filter's own state: ``h`` and ``jacobian`` of the vehicle sub-state
+    ``x[..., vehicle_index]``, the jacobian's six columns scattered into the filter's n_x.
+
+    For a ``LinearMeasurement`` also ``H`` ``(m, n_x)`` (the scattered matrix) and, when it picks states,
+    ``rows``: their positions in the filter's state (so that ``H @ x`` is ``x[rows]``), and ``row_index``, the
+    same as a slice when they are consecutive; all None otherwise.
+    """
+
+    def __init__(self, model: MeasurementModel, vehicle_index: np.ndarray, n_x: int):
+        R = np.asarray(model.R, dtype=float)
+        if R.ndim != 2 or R.shape[0] != R.shape[1] or R.shape[0] == 0:
+            raise ValueError(f"measurement {model.name!r}: R must be a square matrix, got shape {R.shape}")
+        self.model, self.R, self.m, self.n_x = model, R, R.shape[0], n_x
+        self.vehicle_index = vehicle_index
+        self._identity = n_x == len(vehicle_index) and np.array_equal(vehicle_index, np.arange(n_x))
+        self.H = self.rows = self.row_index = None
+        if isinstance(model, LinearMeasurement):
+            H = np.zeros((self.m, n_x))
+            H[:, vehicle_index] = model.H
+            H.setflags(write=False)
+            self.H = model.H if self._identity else H
+            if model.rows is not None:
+                rows = vehicle_index[model.rows]
+                rows.setflags(write=False)
+                self.rows = rows
+                self.row_index = row_index(rows)  # a slice when consecutive: indexing gives a view
+
+    def h(self, x: np.ndarray) -> np.ndarray:
+        """Expected readings ``(..., m)`` of the filter states ``x`` ``(..., n_x)``."""
+        x = x if type(x) is np.ndarray else np.asarray(x, dtype=float)
+        if self.rows is not None:
+            return x.take(self.rows, axis=-1)  # a copy, as H @ x would be (the UKF calls this per sigma point)
+        return self.model.h(x if self._identity else x[..., self.vehicle_index])
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``dh/dx`` ``(m, n_x)`` at one filter state ``x`` ``(n_x,)``."""
+        if self.H is not None:
+            return self.H
+        x = np.asarray(x, dtype=float)
+        if self._identity:
+            return np.asarray(self.model.jacobian(x), dtype=float)
+        J = np.zeros((self.m, self.n_x))
+        J[:, self.vehicle_index] = self.model.jacobian(x[self.vehicle_index])
+        return J
+
+
+def embed_measurement(model: MeasurementModel, vehicle_index: np.ndarray, n_x: int) -> EmbeddedMeasurement:
+    """``model`` (on the vehicle state) acting on a filter state of n_x entries whose vehicle states sit at
+    ``vehicle_index``: ``h(x) = model.h(x[..., vehicle_index])``, the jacobian's columns scattered."""
+    return EmbeddedMeasurement(model, np.asarray(vehicle_index, dtype=np.intp), int(n_x))
+
+
+class FilterLayout:
+    """What every filter (single or population) shares: its state layout and how it reads a measurement.
+
+    Sets ``state_names``, ``vehicle_index`` and the embedded measurement models, one per sensor model seen
+    (kept by identity, its R read once: models are immutable; build a sensor's model once and reuse it).
+    """
+
+    _CACHE = 16  # sensor models remembered; a caller building a new model per reading only costs rebuilds
+
+    def _init_layout(self, model: ProcessModel, n_x: int) -> None:
+        self.state_names = state_names_of(model, n_x)
+        self.vehicle_index = vehicle_index_of(self.state_names)
+        self._embedded: dict[int, EmbeddedMeasurement] = {}
+
+    def embedded(self, model: MeasurementModel) -> EmbeddedMeasurement:
+        """``model`` acting on this filter's state (``embed_measurement``), built once per model."""
+        hit = self._embedded.get(id(model))
+        if hit is None or hit.model is not model:
+            if len(self._embedded) >= self._CACHE:
+                self._embedded.clear()
+            hit = self._embedded[id(model)] = embed_measurement(model, self.vehicle_index, len(self.state_names))
+        return hit
+
+    def _reading(self, measurement, default: MeasurementModel) -> tuple[np.ndarray, EmbeddedMeasurement, bool]:
+        """``(z, embedded model, bare)`` of a ``Measurement`` (bare False), or of a bare ``z`` (bare True) read by
+        ``default``."""
+        if isinstance(measurement, Measurement):
+            return measurement.z, self.embedded(measurement.model), False
+        z = np.asarray(measurement, dtype=float)
+        m = default.R.shape[0]
+        if z.shape != (m,):
+            raise ValueError(f"a bare measurement is a reading of {default.name!r} and must have shape ({m},), "
+                             f"got {z.shape}; pass an estimators.measurement.Measurement for other sensors")
+        return z, self.embedded(default), True
 
 
 def check_population(population: Sequence[FilterParams]) -> list[FilterParams]:
@@ -226,13 +335,6 @@ def check_population(population: Sequence[FilterParams]) -> list[FilterParams]:
     return population
 
 
-def selected_rows(H: np.ndarray) -> np.ndarray | None:
-    """Indices of the states that ``H`` picks when every row is a unit vector (the quadrotor's [p_n, h]), so
-    that ``H @ X`` is ``X[rows]``; None for any other H."""
-    picks = (H == 1.0).sum(axis=1) == 1
-    return np.argmax(H, axis=1) if np.all(picks) and np.count_nonzero(H) == H.shape[0] else None
-
-
 def row_index(rows: np.ndarray | None):
     """``rows`` as a slice when they are consecutive (indexing gives a view instead of a copy), else as they are."""
     if rows is not None and np.array_equal(rows, np.arange(rows[0], rows[0] + len(rows))):
@@ -240,13 +342,20 @@ def row_index(rows: np.ndarray | None):
     return rows
 
 
-class FilterpyFilter:
+class FilterpyFilter(FilterLayout):
     """What the EKF and UKF share: a filterpy filter in ``kf`` behind the ``Filter`` interface."""
 
     name = "filterpy"
 
-    def _start(self, kf, params: FilterParams, model: ProcessModel, H: np.ndarray) -> None:
-        """Load x0, P0, Q, R into ``kf``; before the first update y = 0 and S = H P0 H^T + R."""
+    def _setup(self, params: FilterParams, model: ProcessModel) -> None:
+        """State layout and the default (position) measurement; call before building ``kf``."""
+        self._init_layout(model, params.n_x)
+        self.default_measurement = position_measurement(params.R)
+        self.model, self.params = model, params
+
+    def _start(self, kf) -> None:
+        """Load x0, P0, Q, R into ``kf``; before the first update y = 0 and S = H P0 H^T + R (default sensor)."""
+        params = self.params
         kf.x = params.x0.copy()
         kf.P = params.P0.copy()
         kf.Q = params.Q.copy()
@@ -254,17 +363,27 @@ class FilterpyFilter:
         kf.x_prior, kf.P_prior = kf.x.copy(), kf.P.copy()
         kf.x_post, kf.P_post = kf.x.copy(), kf.P.copy()
         kf.y = np.zeros(params.n_z)
+        H = self.embedded(self.default_measurement).jacobian(kf.x)
         kf.S = H @ kf.P @ H.T + kf.R
-        self.kf, self.model, self.params = kf, model, params
+        self.kf = kf
+        self._updates_since_predict = 0
 
     def predict(self, u: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverged filter reports inf/NaN, silently
+        with np.errstate(all="ignore"):  # a diverged filter reports inf/NaN, silently
             self.kf.predict(u=np.asarray(u, dtype=float))
+        self._updates_since_predict = 0
+
+    def _next_update(self) -> None:
+        """Before a second (third ...) update in one step: the last posterior is this update's prior."""
+        if self._updates_since_predict:
+            self.kf.x_prior, self.kf.P_prior = self.kf.x.copy(), self.kf.P.copy()
+        self._updates_since_predict += 1
 
     x = property(lambda self: self.kf.x, doc="State estimate (n,).")
     P = property(lambda self: self.kf.P, doc="State covariance (n, n).")
-    x_prior = property(lambda self: self.kf.x_prior, doc="Predicted state (n,) of the last step.")
-    P_prior = property(lambda self: self.kf.P_prior, doc="Predicted covariance (n, n) of the last step.")
-    y = property(lambda self: self.kf.y, doc="Innovation z - H x_prior (m,).")
-    S = property(lambda self: self.kf.S, doc="Innovation covariance H P_prior H^T + R (m, m).")
+    x_prior = property(lambda self: self.kf.x_prior, doc="Prior state (n,) of the last update: the prediction, "
+                       "or for a later update in the same step the posterior of the one before.")
+    P_prior = property(lambda self: self.kf.P_prior, doc="Prior covariance (n, n) of the last update.")
+    y = property(lambda self: self.kf.y, doc="Innovation z - h(x_prior) (m,) of the last update.")
+    S = property(lambda self: self.kf.S, doc="Innovation covariance (m, m) of the last update.")
     K = property(lambda self: self.kf.K, doc="Kalman gain (n, m) of the last update.")

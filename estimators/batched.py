@@ -39,7 +39,8 @@ from typing import Sequence
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints
 
-from .base import FilterParams, ProcessModel, check_population, measurement_matrix, row_index, selected_rows
+from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
+from .measurement import Measurement
 from .pf import ParticlePopulation, _stack
 
 NAMES = ("ekf", "ukf", "pf")
@@ -53,7 +54,9 @@ def run_population(name: str, population: Sequence[FilterParams], model: Process
     name : "ekf", "ukf" or "pf".
     population : P ``FilterParams`` for the same model (same n and m).
     commands : (n_steps, 2) inputs ``[F, tau]`` (N, N m), held over each step.
-    measurements : (n_steps, 2) ``[p_n, h]`` (m); step k is predict(commands[k]) then update(measurements[k]).
+    measurements : (n_steps, 2) positions ``[p_n, h]`` (m), read with each candidate's own R, or a sequence of
+        n_steps ``estimators.measurement.Measurement`` (any sensor, its model's R for every candidate); step k
+        is predict(commands[k]) then update(measurements[k]).
     seed : required for "pf", ignored otherwise. Anything ``np.random.default_rng`` takes; a Generator is not
         advanced (the population starts from copies of its state). Candidate i then equals, bit for bit,
         ``ParticleFilter(population[i], model, np.random.default_rng(seed))`` (for a Generator, one in the
@@ -63,10 +66,18 @@ def run_population(name: str, population: Sequence[FilterParams], model: Process
     if key not in NAMES:
         raise ValueError(f"unknown filter {name!r}; choose one of {list(NAMES)}")
     commands = np.asarray(commands, dtype=float)
-    measurements = np.asarray(measurements, dtype=float)
-    if commands.ndim != 2 or measurements.ndim != 2 or len(commands) != len(measurements):
+    if not isinstance(measurements, np.ndarray) and len(measurements) and isinstance(measurements[0], Measurement):
+        measurements = list(measurements)
+        if not all(isinstance(m, Measurement) for m in measurements):
+            raise TypeError("measurements must be all Measurement objects or one (n_steps, 2) array")
+        shape = (len(measurements),)
+    else:
+        measurements = np.asarray(measurements, dtype=float)
+        shape = measurements.shape
+    if commands.ndim != 2 or len(shape) not in (1, 2) or len(shape) == 1 and isinstance(measurements, np.ndarray) \
+            or len(commands) != len(measurements):
         raise ValueError(f"commands and measurements must be (n_steps, k) arrays of one length, got shapes "
-                         f"{commands.shape} and {measurements.shape}")
+                         f"{commands.shape} and {shape}")
     if key == "pf":
         if seed is None:
             raise ValueError("the particle filter needs seed (common random numbers for the population)")
@@ -94,13 +105,18 @@ def _mT(A: np.ndarray) -> np.ndarray:
     return np.swapaxes(A, -1, -2)
 
 
-class _BatchedKalman:
-    """What the batched EKF and UKF share: stacked x (P, n), P (P, n, n), Q, R and the failures."""
+class _BatchedKalman(FilterLayout):
+    """What the batched EKF and UKF share: stacked x (P, n), P (P, n, n), Q, R and the failures.
+
+    ``update`` takes a bare ``z`` (m,), a reading of the position with each candidate's own R
+    (``default_measurements[i]``), or a ``Measurement``, fused with its model's h, jacobian and R for every
+    candidate (the single filters' state layout and measurement handling, ``base.FilterLayout``).
+    """
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel):
         population = check_population(population)
-        self._H = measurement_matrix(model, population[0])
-        self._rows = row_index(selected_rows(self._H))  # H @ v is v[rows] (exactly) when H picks states
+        self._init_layout(model, population[0].n_x)
+        self.default_measurements = [position_measurement(p.R) for p in population]
         self.model = model
         self.population = population
         self._x0, self._P0 = _stack(population, "x0"), _stack(population, "P0")
@@ -110,6 +126,7 @@ class _BatchedKalman:
         #: step (0-based) at which each candidate's filter broke down, -1 while it has not
         self.failed_at = np.full(self.n_candidates, -1)
         self._k = 0  # predicts so far: step k (0-based) is predict k + 1
+        self._updates_since_predict = 0
 
     @property
     def failed(self) -> np.ndarray:
@@ -127,13 +144,16 @@ class _BatchedKalman:
 
     def predict(self, u: np.ndarray) -> None:
         self._k += 1
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverging candidate is failed by _check
+        with np.errstate(all="ignore"):  # a diverging candidate is failed by _check
             self._predict(np.asarray(u, dtype=float))
+        self._updates_since_predict = 0
 
-    def update(self, z: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            self._update(np.asarray(z, dtype=float))
+    def update(self, measurement) -> None:
+        z, sensor, bare = self._reading(measurement, self.default_measurements[0])
+        with np.errstate(all="ignore"):
+            self._update(z, sensor, self.R if bare else sensor.R)
             self._check()
+        self._updates_since_predict += 1
 
     def _solve_each(self, fn, A: np.ndarray) -> np.ndarray:
         """``fn(A)`` batched; if LAPACK refuses one matrix, candidate by candidate, failing the refused ones."""
@@ -151,9 +171,10 @@ class _BatchedKalman:
             self._fail(bad)
             return out
 
-    def _measure(self, v: np.ndarray) -> np.ndarray:
-        """``H v`` for states ``v`` (..., n): filterpy's ``Hx`` / ``hx``."""
-        return v[..., self._rows] if self._rows is not None else v @ self._H.T
+    @staticmethod
+    def _measure(sensor, v: np.ndarray) -> np.ndarray:
+        """``h(v)`` for states ``v`` (..., n): filterpy's ``Hx`` / ``hx``; a selection when H picks states."""
+        return v[..., sensor.row_index] if sensor.row_index is not None else sensor.h(v)
 
 
 class BatchedEKF(_BatchedKalman):
@@ -170,19 +191,23 @@ class BatchedEKF(_BatchedKalman):
         self.x = np.array(self.model.propagate(self.x, u), dtype=float)
         self.P = (F @ self.P) @ _mT(F) + self.Q
 
-    def _update(self, z: np.ndarray) -> None:
-        P, R, r = self.P, self.R, self._rows
-        # with a state-picking H, the products with H are selections: the same numbers as filterpy's dot
-        PHT = P[:, :, r] if r is not None else P @ self._H.T
-        S = (PHT[:, r] if r is not None else self._H @ PHT) + R
+    def _update(self, z: np.ndarray, sensor, R: np.ndarray) -> None:
+        P, r = self.P, sensor.row_index
+        if r is not None:  # the products with a state-picking H are selections: the same numbers as filterpy's dot
+            PHT = P[:, :, r]
+            S = PHT[:, r] + R
+        else:  # a linear sensor's H, or a nonlinear one's jacobian at each candidate's prior (P, m, n)
+            H = sensor.H if sensor.H is not None else np.stack([sensor.jacobian(x) for x in self.x])
+            PHT = P @ _mT(H)
+            S = H @ PHT + R
         K = PHT @ self._solve_each(np.linalg.inv, S)
-        y = z - self._measure(self.x)
+        y = z - self._measure(sensor, self.x)
         self.x = self.x + (K @ y[:, :, None])[:, :, 0]
         if r is not None:
             I_KH = np.repeat(self._I[None], len(P), axis=0)
             I_KH[:, :, r] -= K
         else:
-            I_KH = self._I - K @ self._H
+            I_KH = self._I - K @ H
         self.P = (I_KH @ P) @ _mT(I_KH) + (K @ R) @ _mT(K)
 
 
@@ -226,9 +251,11 @@ class BatchedUKF(_BatchedKalman):
         self.x, self.P = self._unscented_transform(sigmas_f, self.Q)
         self.sigmas_f = self._sigma_points(self.x, self.P)  # filterpy re-draws them from the prior
 
-    def _update(self, z: np.ndarray) -> None:
-        sigmas_h = self._measure(self.sigmas_f)
-        zp, S = self._unscented_transform(sigmas_h, self.R)
+    def _update(self, z: np.ndarray, sensor, R: np.ndarray) -> None:
+        if self._updates_since_predict:  # a later update in the step: sigma points of the last posterior
+            self.sigmas_f = self._sigma_points(self.x, self.P)
+        sigmas_h = self._measure(sensor, self.sigmas_f)
+        zp, S = self._unscented_transform(sigmas_h, R)
         SI = self._solve_each(np.linalg.inv, S)
         Pxz = (_mT(self.sigmas_f - self.x[:, None, :]) * self.Wc[:, None, :]) @ (sigmas_h - zp[:, None, :])
         K = Pxz @ SI

@@ -1,4 +1,4 @@
-"""Extended Kalman filter on filterpy's ``ExtendedKalmanFilter`` (SPEC section 5; paper Sec. III-C).
+"""Extended Kalman filter on filterpy's ``ExtendedKalmanFilter`` (paper Sec. III-C).
 
 filterpy's ``predict`` is linear (``x = F x + B u``). Here the prediction is the model's nonlinear step and F
 its discrete Jacobian at the previous posterior::
@@ -7,7 +7,8 @@ its discrete Jacobian at the previous posterior::
     x_{k|k-1} = propagate(x_{k-1|k-1}, u)       (RK4 of the analytic model)
     P_{k|k-1} = F P F^T + Q
 
-and the update is filterpy's, with the linear measurement ``z = H x`` (Joseph form for P).
+and the update is filterpy's (Joseph form for P) with each measurement's own model: ``Hx`` its ``h`` and
+``HJacobian`` its jacobian on the filter's state (``base.embed_measurement``), ``R`` its noise covariance.
 x is ``(n,)`` throughout (filterpy's EKF starts with an ``(n, 1)`` column; it is replaced here).
 """
 
@@ -16,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 
-from .base import FilterParams, FilterpyFilter, ProcessModel, measurement_matrix
+from .base import FilterParams, FilterpyFilter, ProcessModel
 
 
 class _NonlinearPredictEKF(ExtendedKalmanFilter):
@@ -41,11 +42,12 @@ class EKF(FilterpyFilter):
     name = "ekf"
 
     def __init__(self, params: FilterParams, model: ProcessModel):
-        H = measurement_matrix(model, params)
-        self._start(_NonlinearPredictEKF(model, params.n_x, params.n_z), params, model, H)
-        self._hjacobian = lambda x: H
-        self._hx = lambda x: H @ x
+        self._setup(params, model)
+        self._start(_NonlinearPredictEKF(model, params.n_x, params.n_z))
 
-    def update(self, z: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore"):  # a diverged filter reports inf/NaN, silently
-            self.kf.update(np.asarray(z, dtype=float), HJacobian=self._hjacobian, Hx=self._hx)
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (or a bare position ``z``, read by ``default_measurement``)."""
+        z, sensor, _ = self._reading(measurement, self.default_measurement)
+        self._next_update()
+        with np.errstate(all="ignore"):  # a diverged filter reports inf/NaN, silently
+            self.kf.update(z, HJacobian=sensor.jacobian, Hx=sensor.h, R=sensor.R)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -314,9 +315,12 @@ class QuadrotorModel:
     """The analytic model bound to a filter step: what every filter in ``estimators`` propagates.
 
     A process model is anything with ``propagate(x, u)`` (batched), ``transition_matrix(x, u)`` (the discrete
-    Jacobian, for the EKF), the linear measurement matrix ``H`` and the step ``dt_s``; tests swap in a linear one.
+    Jacobian, for the EKF), the step ``dt_s`` and optionally ``state_names``; tests swap in a linear one. ``H``
+    is the position sensor's matrix (what ``estimators.measurement.position_measurement`` reads); the filters
+    take their sensors from the measurements, not from the model.
     """
 
+    state_names: ClassVar[tuple[str, ...]] = STATE_NAMES
     params: QuadrotorParams = QuadrotorParams()
     dt_s: float = 0.01
     substeps: int = 1

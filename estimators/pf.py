@@ -3,14 +3,16 @@
 Particles ``X^i`` (N of them) with normalised weights ``w^i``; per step:
 
 * predict: ``X^i <- propagate(X^i, u) + v^i``, ``v^i ~ N(0, Q)`` (the process model as the proposal);
-* update: ``log w^i <- log w^i - 1/2 (z - H X^i)^T R^-1 (z - H X^i)``, normalised by log-sum-exp so that no
-  likelihood underflows; ESS = 1 / sum (w^i)^2; resample (``estimators.resampling``) when
-  ESS < resample_threshold * N;
+* update, for a measurement ``z`` of a sensor with model ``h`` and noise covariance ``R``:
+  ``log w^i <- log w^i - 1/2 (z - h(X^i))^T R^-1 (z - h(X^i))`` (for a linear sensor ``h(X) = H X``, an index
+  when H picks states), normalised by log-sum-exp so that no likelihood underflows; ESS = 1 / sum (w^i)^2;
+  resample (``estimators.resampling``) when ESS < resample_threshold * N;
 * estimate: ``x = sum w^i X^i`` and ``P = sum w^i (X^i - x)(X^i - x)^T`` from the weighted cloud before
   resampling (resampling only adds noise to these moments).
 
-The innovation ``y = z - H x_prior`` and ``S = H P_prior H^T + R`` come from the predicted cloud, so NIS is
-defined as for the Kalman filters.
+The innovation ``y`` and ``S`` come from the predicted cloud, so NIS is defined as for the Kalman filters: for a
+linear sensor ``y = z - H x_prior`` and ``S = H P_prior H^T + R``; for any other, the predicted readings'
+weighted mean ``z_hat = sum w^i h(X^i)``, ``y = z - z_hat`` and ``S = sum w^i (h(X^i) - z_hat)(...)^T + R``.
 
 One implementation, batch-first: ``ParticlePopulation`` runs P filters (candidate tunings, e.g. a GA
 population) on a ``(n, P, N)`` cloud, each state one contiguous row for the batched model, and
@@ -42,7 +44,7 @@ from typing import Sequence
 import numpy as np
 
 from . import resampling
-from .base import FilterParams, ProcessModel, check_population, measurement_matrix, row_index, selected_rows
+from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
 
 #: log of the smallest normal double: a likelihood below exp(_LOG_TINY) underflows in linear arithmetic
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
@@ -94,7 +96,7 @@ def _stack(population: Sequence[FilterParams], field: str) -> np.ndarray:
     return np.stack([np.asarray(getattr(p, field), dtype=float) for p in population])
 
 
-class ParticlePopulation:
+class ParticlePopulation(FilterLayout):
     """P bootstrap particle filters (candidate tunings) run at once with common random numbers.
 
     population : P ``FilterParams`` for one model; they may differ in Q, R, x0, P0 and resample_threshold and
@@ -103,6 +105,10 @@ class ParticlePopulation:
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
+
+    ``update`` takes a bare ``z`` (m,), a reading of the position with each candidate's own R
+    (``default_measurements[i]``, what tuning varies), or a ``Measurement``, fused with its model's h and R for
+    every candidate.
 
     Attributes, per candidate along the first axis: ``x`` (P, n); with ``covariance`` also ``P`` (P, n, n),
     ``x_prior``, ``P_prior``, ``y`` (P, m), ``S`` (P, m, m); ``weights`` (P, N), ``ess`` (P,) of the last
@@ -123,29 +129,30 @@ class ParticlePopulation:
             if len(values) > 1:
                 raise ValueError(f"the candidates of one particle-filter population must share {field}, got {values}")
         p0 = population[0]
-        H = measurement_matrix(model, p0)
         n, m, N, Pn = p0.n_x, p0.n_z, p0.n_particles, len(population)
+        self._init_layout(model, n)
         self.model, self.population, self.rng = model, population, rng
         self.n_candidates, self.n_x, self.n_particles = Pn, n, N
         self.covariance = bool(covariance)
-        self._H = H
-        self._rows = row_index(selected_rows(H))  # H that picks states: index rows instead of multiplying
+        #: what a bare z is a reading of, per candidate: the position with that candidate's R
+        self.default_measurements = [position_measurement(p.R) for p in population]
         self._scheme = p0.resampling
         self._threshold_ess = np.array([p.resample_threshold * N for p in population])
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
         q_std = [_diagonal_std(p.Q) for p in population]
         self._diag = np.array([s is not None for s in q_std])
+        self._all_diag = bool(self._diag.all())
         self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
         self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
         self._R = _stack(population, "R")
         # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
         self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
+        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
         # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
         self._noise = np.empty((n, N))
         self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
-        self._D = np.empty((m, Pn, N))
-        self._e = np.empty((Pn, m, N))
+        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
         self._logw = np.empty((Pn, N))
         self._logw_prior = np.empty((Pn, N))
         self._picked = np.empty(n * Pn * N)
@@ -170,7 +177,8 @@ class ParticlePopulation:
         if self.covariance:
             self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
             self.y = np.zeros((Pn, m))
-            self.S = self._innovation_covariance(self.P)
+            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
+                                                        self._R)
 
     def particles(self, i: int = 0) -> np.ndarray:
         """Candidate ``i``'s particles as an ``(N, n)`` read-only view (state axis last)."""
@@ -186,23 +194,42 @@ class ParticlePopulation:
             D = np.subtract(X, mean.T[:, :, None], out=self._Dx)
             Dw = np.multiply(D, W, out=self._Dxw)
             P = _matmul(Dw.transpose(1, 0, 2), D.transpose(1, 2, 0))
-            P += np.swapaxes(P, -1, -2)  # exact symmetry
+            P += P.transpose(0, 2, 1)  # exact symmetry
             P *= 0.5
             self.P = P
 
-    def _innovation_covariance(self, P: np.ndarray) -> np.ndarray:
-        """``H P H^T + R`` per candidate (P, m, m)."""
-        r = self._rows
-        HPHT = P[:, r][:, :, r] if r is not None else self._H @ P @ self._H.T
-        return HPHT + self._R
+    @staticmethod
+    def _linear_innovation_covariance(sensor, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """``H P H^T + R`` per candidate (P, m, m) for a linear sensor."""
+        r = sensor.row_index
+        HPHT = P[:, r][:, :, r] if r is not None else sensor.H @ P @ sensor.H.T
+        return HPHT + R
+
+    def _buffers(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals (m, P, N), whitened (P, m, N)) buffers for readings of size m."""
+        hit = self._residuals.get(m)
+        if hit is None:
+            hit = self._residuals[m] = (np.empty((m, self.n_candidates, self.n_particles)),
+                                        np.empty((self.n_candidates, m, self.n_particles)))
+        return hit
+
+    def _whitening(self, sensor) -> np.ndarray:
+        """``L_R^-1`` (m, m) of a sensor's R, so that e = L_R^-1 r has e^T e = r^T R^-1 r."""
+        hit = self._sensor_whiten.get(id(sensor.model))
+        if hit is None or hit[0] is not sensor.model:
+            if len(self._sensor_whiten) >= self._CACHE:
+                self._sensor_whiten.clear()
+            hit = self._sensor_whiten[id(sensor.model)] = (sensor.model,
+                                                          np.linalg.inv(np.linalg.cholesky(sensor.R)))
+        return hit[1]
 
     def predict(self, u: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore"):  # diverging particles are the update's business
-            X = np.moveaxis(self.model.propagate(self._X.transpose(1, 2, 0), np.asarray(u, dtype=float)), -1, 0)
+        with np.errstate(all="ignore"):  # diverging particles are the update's business
+            X = self.model.propagate(self._X.transpose(1, 2, 0), np.asarray(u, dtype=float)).transpose(2, 0, 1)
             if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
                 X = np.array(X, order="C")
             noise = self.rng.standard_normal(out=self._noise)  # the one draw each single filter makes
-            if self._diag.all():
+            if self._all_diag:
                 # one candidate scales the normals in place (as the single filter always has); several share them
                 scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
                 X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
@@ -216,40 +243,51 @@ class ParticlePopulation:
             if self.covariance:
                 self._moments(X, self.weights)
 
-    def update(self, z: np.ndarray) -> None:
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # inf and NaN are handled here
-            self._update(np.asarray(z, dtype=float))
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
+        z, sensor, bare = self._reading(measurement, self.default_measurements[0])
+        R, whiten = (self._R, self._r_whiten) if bare else (sensor.R, self._whitening(sensor))
+        with np.errstate(all="ignore"):  # inf and NaN are handled here
+            self._update(z, sensor, R, whiten)
 
-    def _update(self, z: np.ndarray) -> None:
+    def _update(self, z: np.ndarray, sensor, R: np.ndarray, whiten: np.ndarray) -> None:
         X, W = self._X, self.weights
         self.n_updates += 1
+        D_out, e_out = self._buffers(z.size)
+        r = sensor.row_index
+        Z = None
+        if r is not None:  # residuals (P, m, N)
+            D = np.subtract(z[:, None, None], X[r], out=D_out).transpose(1, 0, 2)
+        elif sensor.H is not None:
+            D = z[:, None] - _apply(sensor.H, X.transpose(1, 0, 2))
+        else:
+            Z = np.moveaxis(sensor.h(np.moveaxis(X, 0, -1)), -1, 1)  # predicted readings (P, m, N)
+            D = z[:, None] - Z
         if self.covariance:  # moments of the predicted cloud (formed by predict)
             self.x_prior, self.P_prior = self.x, self.P
-            r = self._rows
-            self.y = z - (self.x_prior[:, r] if r is not None else (self._H @ self.x_prior[:, :, None])[:, :, 0])
-            self.S = self._innovation_covariance(self.P_prior)
-        if self._rows is not None:
-            D = np.subtract(z[:, None, None], X[self._rows], out=self._D).transpose(1, 0, 2)  # residuals (P, m, N)
-        else:
-            D = z[:, None] - _apply(self._H, X.transpose(1, 0, 2))
-        e = _apply(self._r_whiten, D, out=self._e)  # whitened residuals
+            self._innovation(z, sensor, R, Z, W)
+        e = _apply(whiten, D, out=e_out)  # whitened residuals
         e *= e
         logw = np.sum(e, axis=1, out=self._logw)
         logw *= -0.5  # log-likelihood (P, N) up to a constant: -1/2 Mahalanobis^2
+        Pn = self.n_candidates
         best = logw.max(axis=1)
-        for i in np.flatnonzero(np.isnan(best)):
-            logw[i, np.isnan(logw[i])] = -np.inf
-            best[i] = logw[i].max()
+        nan = np.isnan(best)
+        if np.count_nonzero(nan):
+            for i in nan.nonzero()[0]:
+                logw[i, np.isnan(logw[i])] = -np.inf
+                best[i] = logw[i].max()
         weighted = ~self._uniform
-        if weighted.any():
-            if weighted.all():
-                logw += np.log(W, out=self._logw_prior)
-            else:
-                logw[weighted] += np.log(W[weighted])
+        n_weighted = np.count_nonzero(weighted)
+        if n_weighted == Pn:
+            logw += np.log(W, out=self._logw_prior)
+        elif n_weighted:
+            logw[weighted] += np.log(W[weighted])
         top = logw.max(axis=1)
         ok = np.isfinite(top)
         self.n_underflow_updates += ok & (best < _LOG_TINY)
-        if ok.all():
+        all_ok = np.count_nonzero(ok) == Pn
+        if all_ok:
             logw -= top[:, None]  # log-sum-exp: the largest weight becomes exp(0) = 1
             Wn = np.exp(logw, out=logw)
             Wn /= Wn.sum(axis=1, keepdims=True)
@@ -263,14 +301,31 @@ class ParticlePopulation:
         self._logw, self.weights = self.weights, Wn  # the old weights' memory holds the next log-weights
         self._uniform &= ~ok
         ess = 1.0 / _matmul(Wn[:, None, :], Wn[:, :, None])[:, 0, 0]
-        self.ess = np.where(ok, ess, self.ess)
+        self.ess = ess if all_ok else np.where(ok, ess, self.ess)
         self._moments(X, Wn)
-        if self.covariance and not ok.all():
+        if self.covariance and not all_ok:
             self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
         self.resampled = ok & (ess < self._threshold_ess)
-        resample = np.flatnonzero(self.resampled)
-        if resample.size:
-            self._resample(X, Wn, resample)
+        if np.count_nonzero(self.resampled):
+            self._resample(X, Wn, self.resampled.nonzero()[0])
+
+    def _innovation(self, z: np.ndarray, sensor, R: np.ndarray, Z: np.ndarray | None, W: np.ndarray) -> None:
+        """``y`` (P, m) and ``S`` (P, m, m) of this update from the predicted cloud (see the module docstring);
+        ``Z`` holds the predicted readings (P, m, N) of a nonlinear sensor."""
+        r = sensor.row_index
+        if Z is None:
+            if r is not None:
+                self.y = z - self.x_prior[:, r]
+            else:
+                self.y = z - (sensor.H @ self.x_prior[:, :, None])[:, :, 0]
+            self.S = self._linear_innovation_covariance(sensor, self.P_prior, R)
+            return
+        z_hat = _matmul(Z, W[:, :, None])[:, :, 0]
+        Dz = Z - z_hat[:, :, None]
+        S = _matmul(Dz * W[:, None, :], np.swapaxes(Dz, -1, -2))
+        S += np.swapaxes(S, -1, -2)  # exact symmetry
+        S *= 0.5
+        self.y, self.S = z - z_hat, S + R
 
     def _resample(self, X: np.ndarray, W: np.ndarray, rows: np.ndarray) -> None:
         """Resample the candidates ``rows`` of the cloud ``X`` (n, P, N) in place of their weights ``W``."""
@@ -306,19 +361,22 @@ class ParticleFilter:
         self._pop = ParticlePopulation([params], model, rng, covariance=True)
         self.model, self.params, self.rng = model, params, rng
         self.resample_rng = self._pop.resample_rngs[0]
+        self.state_names, self.vehicle_index = self._pop.state_names, self._pop.vehicle_index
+        self.default_measurement = self._pop.default_measurements[0]
 
     def predict(self, u: np.ndarray) -> None:
         self._pop.predict(u)
 
-    def update(self, z: np.ndarray) -> None:
-        self._pop.update(z)
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (or a bare position ``z``, read by ``default_measurement``)."""
+        self._pop.update(measurement)
 
     x = property(lambda self: self._pop.x[0], doc="State estimate (n,).")
     P = property(lambda self: self._pop.P[0], doc="State covariance (n, n) of the weighted cloud.")
     x_prior = property(lambda self: self._pop.x_prior[0], doc="Mean (n,) of the predicted cloud of the last update.")
     P_prior = property(lambda self: self._pop.P_prior[0], doc="Covariance (n, n) of that predicted cloud.")
-    y = property(lambda self: self._pop.y[0], doc="Innovation z - H x_prior (m,) of the last update.")
-    S = property(lambda self: self._pop.S[0], doc="Innovation covariance H P_prior H^T + R (m, m).")
+    y = property(lambda self: self._pop.y[0], doc="Innovation (m,) of the last update.")
+    S = property(lambda self: self._pop.S[0], doc="Innovation covariance (m, m) of the last update.")
     ess = property(lambda self: float(self._pop.ess[0]), doc="Effective sample size of the last update.")
     resampled = property(lambda self: bool(self._pop.resampled[0]), doc="Whether the last update resampled.")
     n_updates = property(lambda self: int(self._pop.n_updates))

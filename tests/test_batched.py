@@ -14,6 +14,7 @@ import pytest
 
 from estimators import EKF, UKF, ParticleFilter, default_params
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.measurement import LinearMeasurement, Measurement
 from estimators.pf import ParticlePopulation
 from estimators.model import QuadrotorModel
 
@@ -128,36 +129,32 @@ def test_pf_batched_equals_single_bit_for_bit(data, scheme, threshold):
         assert all(0 < len(s) < len(commands) for s in resample_steps)
 
 
-class TiltedMeasurementModel:
-    """The quadrotor model with an H that is not a row selector (the general measurement path)."""
-
-    dt_s = MODEL.dt_s
-    H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0.0]])
-    propagate = staticmethod(MODEL.propagate)
-    transition_matrix = staticmethod(MODEL.transition_matrix)
+#: A measurement matrix that is not a row selector (the general linear measurement path).
+TILTED_H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0.0]])
 
 
 @pytest.mark.parametrize("case", ["chunked reductions", "full Q and R, tilted H", "degenerate updates"])
 def test_pf_bit_for_bit_on_the_other_paths(data, case):
     commands, z = data[0][:60].copy(), data[1][:60].copy()
-    model = MODEL
     if case == "chunked reductions":  # more particles than one BLAS chunk (4096)
         pop = pf_population("systematic", 0.5, n_particles=4500)
     else:
         pop = pf_population("systematic", 0.5, n_particles=300)
+    readings = z
     if case == "full Q and R, tilted H":
         Q, R = pop[1].Q.copy(), pop[1].R.copy()
         Q[2, 3] = Q[3, 2] = 0.5 * np.sqrt(Q[2, 2] * Q[3, 3])
         R[0, 1] = R[1, 0] = 0.3 * np.sqrt(R[0, 0] * R[1, 1])
-        pop[1] = pop[1].replace(Q=Q, R=R)  # mixed with diagonal candidates
-        model = TiltedMeasurementModel()
+        pop[1] = pop[1].replace(Q=Q)  # mixed with diagonal candidates
+        sensor = LinearMeasurement("tilted", TILTED_H, R)  # one sensor (its R) for every candidate
+        readings = [Measurement(k * MODEL.dt_s, zk, sensor) for k, zk in enumerate(z)]
     if case == "degenerate updates":
         z[20] = [np.nan, 10.0]  # no particle explains it: every candidate keeps its prior
         z[40] = [1000.0, 1010.0]  # every likelihood underflows
-    batched = run_population("pf", pop, model, commands, z, seed=4)
+    batched = run_population("pf", pop, MODEL, commands, readings, seed=4)
     for i, params in enumerate(pop):
-        f = ParticleFilter(params, model, np.random.default_rng(4))
-        np.testing.assert_array_equal(batched[i], run_single(f, commands, z), err_msg=f"candidate {i}")
+        f = ParticleFilter(params, MODEL, np.random.default_rng(4))
+        np.testing.assert_array_equal(batched[i], run_single(f, commands, readings), err_msg=f"candidate {i}")
         if case == "degenerate updates":
             assert f.n_degenerate_updates == 1 and f.n_underflow_updates == 1
 
@@ -261,3 +258,47 @@ def test_diverging_filters_raise_no_numpy_warnings(data):
         for f in (BatchedEKF(pop, MODEL), BatchedUKF(pop, MODEL)):
             run_population_steps = [(f.predict(u), f.update(zk)) for u, zk in zip(commands, z)]
             assert len(run_population_steps) == len(z) and f.failed.all()
+
+
+class Range:
+    """A nonlinear sensor of another size: the distance sqrt(p_n^2 + h^2) (m = 1), std 0.05 m."""
+
+    name = "range"
+    R = np.array([[0.05**2]])
+
+    def h(self, x):
+        return np.hypot(x[..., 0], x[..., 1])[..., None]
+
+    def jacobian(self, x):
+        r = np.hypot(x[0], x[1])
+        return np.array([[x[0] / r, x[1] / r, 0.0, 0.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("name, cls", [("ekf", EKF), ("ukf", UKF), ("pf", ParticleFilter)])
+def test_populations_fuse_other_sensors_as_their_members_do(data, name, cls):
+    """Two updates in some steps (the position as a bare z with each candidate's R, then a range reading with
+    the sensor's R): every candidate of the population follows its own single filter, bit for bit for the
+    particle filter, to the batched products' rounding for the Kalman filters."""
+    commands, z = data[0][:150], data[1][:150]
+    sensor = Range()
+    ranges = [Measurement(k * MODEL.dt_s, [np.hypot(*zk) + 0.01], sensor) for k, zk in enumerate(z)]
+    if name == "pf":
+        pop = pf_population("systematic", 0.5, n_particles=400)
+        together = ParticlePopulation(pop, MODEL, np.random.default_rng(2))
+    else:
+        pop = population(3, ukf=name == "ukf")
+        together = (BatchedEKF if name == "ekf" else BatchedUKF)(pop, MODEL)
+    alone = [cls(p, MODEL, np.random.default_rng(2)) if name == "pf" else cls(p, MODEL) for p in pop]
+    for k, (u, zk) in enumerate(zip(commands, z)):
+        for f in [together, *alone]:
+            f.predict(u)
+            f.update(zk)
+            if k % 4 == 0:
+                f.update(ranges[k])
+        for i, f in enumerate(alone):
+            if name == "pf":
+                np.testing.assert_array_equal(together.x[i], f.x, err_msg=f"step {k}, candidate {i}")
+            else:
+                np.testing.assert_allclose(together.x[i], f.x, rtol=1e-9, atol=1e-9, err_msg=f"step {k}, candidate {i}")
+    if name != "pf":
+        assert not together.failed.any()

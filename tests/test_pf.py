@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from estimators import ParticleFilter, default_params, make_filter
+from estimators.measurement import LinearMeasurement, Measurement
 from estimators.model import QuadrotorModel
 
 MODEL = QuadrotorModel(dt_s=0.01)
@@ -82,40 +83,36 @@ def test_resample_threshold(threshold, expect):
         assert 0 < f.n_resamples < 40
 
 
-class TiltedMeasurementModel:
-    """The quadrotor model with a measurement matrix that is not a row selector (exercises the general path)."""
-
-    dt_s = MODEL.dt_s
-    H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0.0]])
-    propagate = staticmethod(MODEL.propagate)
-    transition_matrix = staticmethod(MODEL.transition_matrix)
+#: A measurement matrix that is not a row selector (exercises the general linear path).
+TILTED_H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0.0]])
 
 
-@pytest.mark.parametrize("n_particles, full_q, model", [
-    (500, False, MODEL),
-    (500, True, TiltedMeasurementModel()),
-    (9000, True, MODEL),  # longer than one BLAS chunk (4096)
+@pytest.mark.parametrize("n_particles, full_q, tilted", [
+    (500, False, False),
+    (500, True, True),
+    (9000, True, False),  # longer than one BLAS chunk (4096)
 ])
-def test_vectorised_step_equals_per_particle_loop(n_particles, full_q, model):
+def test_vectorised_step_equals_per_particle_loop(n_particles, full_q, tilted):
     """One predict + update against a plain loop over particles with the same noise draws."""
     params = default_params(0.01, pitch_accel_radps2=1.0, n_particles=n_particles, resample_threshold=0.0)
     if full_q:
         Q = params.Q.copy()
         Q[2, 3] = Q[3, 2] = 0.5 * np.sqrt(Q[2, 2] * Q[3, 3])  # correlated u and w noise
         params = params.replace(Q=Q)
-    f = make_filter("pf", params, model, rng=np.random.default_rng(3))
+    f = make_filter("pf", params, MODEL, rng=np.random.default_rng(3))
     run(f, measurements(3))
+    H = TILTED_H if tilted else MODEL.H
     X0, w0 = f.particles.copy(), f.weights.copy()
     state = f.rng.bit_generator.state
     z = np.array([0.05, 9.97])
     f.predict(U_HOVER)
-    f.update(z)
+    f.update(Measurement(0.0, z, LinearMeasurement("tilted", H, params.R)) if tilted else z)
 
     rng = np.random.default_rng()
     rng.bit_generator.state = state
     normals = rng.standard_normal((6, n_particles)).T  # the PF draws state-major (6, N)
     L = np.linalg.cholesky(params.Q)
-    R_inv, H = np.linalg.inv(params.R), model.H
+    R_inv = np.linalg.inv(params.R)
     X1 = np.empty_like(X0)
     logw = np.empty(n_particles)
     for i in range(n_particles):
