@@ -1,38 +1,50 @@
-"""Bootstrap (sampling-importance-resampling) particle filter, vectorised over particles (SPEC section 5).
+"""Bootstrap (sampling-importance-resampling) particle filter, vectorised over particles and over candidates.
 
 Particles ``X^i`` (N of them) with normalised weights ``w^i``; per step:
 
 * predict: ``X^i <- propagate(X^i, u) + v^i``, ``v^i ~ N(0, Q)`` (the process model as the proposal);
-* update: ``log w^i <- log w^i - 1/2 (z - H X^i)^T R^-1 (z - H X^i)``, normalised by log-sum-exp so that no
-  likelihood underflows; ESS = 1 / sum (w^i)^2; resample (``estimators.resampling``) when
-  ESS < resample_threshold * N;
+* update, for a measurement ``z`` of a sensor with model ``h`` and noise covariance ``R``:
+  ``log w^i <- log w^i - 1/2 (z - h(X^i))^T R^-1 (z - h(X^i))`` (for a linear sensor ``h(X) = H X``, an index
+  when H picks states), normalised by log-sum-exp so that no likelihood underflows; ESS = 1 / sum (w^i)^2;
+  resample (``estimators.resampling``) when ESS < resample_threshold * N;
 * estimate: ``x = sum w^i X^i`` and ``P = sum w^i (X^i - x)(X^i - x)^T`` from the weighted cloud before
   resampling (resampling only adds noise to these moments).
 
-The innovation ``y = z - H x_prior`` and ``S = H P_prior H^T + R`` come from the predicted cloud, so NIS is
-defined as for the Kalman filters. All randomness comes from the ``numpy.random.Generator`` given at
-construction: the initial cloud ``N(x0, P0)`` and the process noise are drawn from it, the resampling draws
-from ``resample_rng``, a second stream derived from its state at construction (``resampling_stream``). Two
-streams, so that the process noise does not depend on when the filter resampled: filters built from equally
-seeded generators see the same noise at every step whatever their tuning (common random numbers, what
-``estimators.batched`` uses to score a GA population).
+The innovation ``y`` and ``S`` come from the predicted cloud, so NIS is defined as for the Kalman filters: for a
+linear sensor ``y = z - H x_prior`` and ``S = H P_prior H^T + R``; for any other, the predicted readings'
+weighted mean ``z_hat = sum w^i h(X^i)``, ``y = z - z_hat`` and ``S = sum w^i (h(X^i) - z_hat)(...)^T + R``.
+
+One implementation, batch-first: ``ParticlePopulation`` runs P filters (candidate tunings, e.g. a GA
+population) on a ``(n, P, N)`` cloud, each state one contiguous row for the batched model, and
+``ParticleFilter`` is a population of one. Every reduction over particles (weighted mean, covariance, ESS,
+whitened residuals) is one BLAS call per candidate on a slice of the same shape whatever P is, so a candidate's
+numbers do not depend on the population it runs in (tested bit for bit).
+
+Randomness: all of it comes from the ``numpy.random.Generator`` given at construction. The initial cloud
+``N(x0, P0)`` and the process noise are drawn from it, the resampling draws from ``resampling_stream(rng)``, a
+second stream derived from its state at construction. Two streams, so that the process noise does not depend
+on when the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
+step, scaled by each candidate's Q: common random numbers) and has its own copy of the resampling stream,
+which advances only when that candidate resamples: candidate i of a population built from ``rng`` equals,
+bit for bit, ``ParticleFilter(population[i], model, rng')`` with ``rng'`` in the same state as ``rng``.
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
 square overflows), the update keeps the prior weights instead of producing NaN and counts the event in
 ``n_degenerate_updates``. When every particle is more than ~37.6 sigma from the measurement (each likelihood
 below the smallest normal float, so a linear-domain filter would divide 0 by 0) the log-domain update is still
-well defined but the filter has lost track: ``n_underflow_updates`` counts these.
-
-Layout: particles are stored state-major, ``(n, N)`` C-contiguous (``particles`` is the ``(N, n)`` view), so
-each state is a contiguous row for the batched model.
+well defined but the filter has lost track: ``n_underflow_updates`` counts these. Overflow and NaN in
+particles that diverge are expected and handled, so they raise no numpy warnings.
 """
 
 from __future__ import annotations
 
+import copy
+from typing import Sequence
+
 import numpy as np
 
-from .base import FilterParams, ProcessModel, measurement_matrix
-from .resampling import RESAMPLERS
+from . import resampling
+from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
 
 #: log of the smallest normal double: a likelihood below exp(_LOG_TINY) underflows in linear arithmetic
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
@@ -45,24 +57,25 @@ _CHUNK = 4096
 
 
 def _matmul(A: np.ndarray, B: np.ndarray) -> np.ndarray:
-    """``A @ B`` for ``A`` (n, N), ``B`` (N, k), summed over chunks of the long axis N."""
-    N = A.shape[1]
+    """``A @ B`` per candidate, A (P, n, N) @ B (P, N, k), summed over chunks of the long axis N."""
+    N = A.shape[-1]
     if N <= _CHUNK:
         return A @ B
-    out = A[:, :_CHUNK] @ B[:_CHUNK]
+    out = A[..., :_CHUNK] @ B[..., :_CHUNK, :]
     for i in range(_CHUNK, N, _CHUNK):
-        out += A[:, i:i + _CHUNK] @ B[i:i + _CHUNK]
+        out += A[..., i:i + _CHUNK] @ B[..., i:i + _CHUNK, :]
     return out
 
 
-def _apply(M: np.ndarray, X: np.ndarray) -> np.ndarray:
-    """``M @ X`` for a small ``M`` (k, n) and ``X`` (n, N), in column chunks of the long axis N."""
-    N = X.shape[1]
+def _apply(M: np.ndarray, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``M @ X`` for small matrices M (P, k, n) or (k, n) and X (P, n, N) or (n, N), in column chunks of N."""
+    N = X.shape[-1]
+    if out is None:
+        out = np.empty(np.broadcast_shapes(M.shape[:-2], X.shape[:-2]) + (M.shape[-2], N))
     if N <= _CHUNK:
-        return M @ X
-    out = np.empty((M.shape[0], N))
+        return np.matmul(M, X, out=out)
     for i in range(0, N, _CHUNK):
-        np.matmul(M, X[:, i:i + _CHUNK], out=out[:, i:i + _CHUNK])
+        np.matmul(M, X[..., i:i + _CHUNK], out=out[..., i:i + _CHUNK])
     return out
 
 
@@ -74,135 +87,311 @@ def resampling_stream(rng: np.random.Generator) -> np.random.Generator:
     return np.random.Generator(jumped()) if jumped is not None else rng.spawn(1)[0]
 
 
-def selected_rows(H: np.ndarray) -> np.ndarray | None:
-    """Indices of the states that ``H`` picks when every row is a unit vector (the quadrotor's [p_n, h]), so
-    that ``H @ X`` is ``X[rows]``; None for any other H."""
-    picks = (H == 1.0).sum(axis=1) == 1
-    return np.argmax(H, axis=1) if np.all(picks) and np.count_nonzero(H) == H.shape[0] else None
+def _diagonal_std(Q: np.ndarray) -> np.ndarray | None:
+    """sqrt(diag Q) for a diagonal Q (scale the normals row by row instead of a matrix product), else None."""
+    return np.sqrt(np.diag(Q)).copy() if np.count_nonzero(Q - np.diag(np.diag(Q))) == 0 else None
+
+
+def _stack(population: Sequence[FilterParams], field: str) -> np.ndarray:
+    return np.stack([np.asarray(getattr(p, field), dtype=float) for p in population])
+
+
+class ParticlePopulation(FilterLayout):
+    """P bootstrap particle filters (candidate tunings) run at once with common random numbers.
+
+    population : P ``FilterParams`` for one model; they may differ in Q, R, x0, P0 and resample_threshold and
+        must share n_particles and the resampling scheme.
+    rng : consumed as one ``ParticleFilter`` built from it would consume it (see the module docstring).
+    covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
+        ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
+        the posterior mean ``x`` is formed, after each update.
+
+    ``update`` takes a bare ``z`` (m,), a reading of the position with each candidate's own R
+    (``default_measurements[i]``, what tuning varies), or a ``Measurement``, fused with its model's h and R for
+    every candidate.
+
+    Attributes, per candidate along the first axis: ``x`` (P, n); with ``covariance`` also ``P`` (P, n, n),
+    ``x_prior``, ``P_prior``, ``y`` (P, m), ``S`` (P, m, m); ``weights`` (P, N), ``ess`` (P,) of the last
+    update (before resampling), ``resampled`` (P,) bool, counters ``n_resamples``, ``n_degenerate_updates``,
+    ``n_underflow_updates`` (P,) and ``n_updates``; ``resample_rngs``, each candidate's resampling stream;
+    ``particles(i)``, candidate i's cloud (N, n).
+    """
+
+    name = "pf"
+
+    def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
+                 covariance: bool = False):
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+        population = check_population(population)
+        for field in ("n_particles", "resampling"):
+            values = sorted({getattr(p, field) for p in population})
+            if len(values) > 1:
+                raise ValueError(f"the candidates of one particle-filter population must share {field}, got {values}")
+        p0 = population[0]
+        n, m, N, Pn = p0.n_x, p0.n_z, p0.n_particles, len(population)
+        self._init_layout(model, n)
+        self.model, self.population, self.rng = model, population, rng
+        self.n_candidates, self.n_x, self.n_particles = Pn, n, N
+        self.covariance = bool(covariance)
+        #: what a bare z is a reading of, per candidate: the position with that candidate's R
+        self.default_measurements = [position_measurement(p.R) for p in population]
+        self._scheme = p0.resampling
+        self._threshold_ess = np.array([p.resample_threshold * N for p in population])
+        first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
+        self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
+        q_std = [_diagonal_std(p.Q) for p in population]
+        self._diag = np.array([s is not None for s in q_std])
+        self._all_diag = bool(self._diag.all())
+        self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
+        self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
+        self._R = _stack(population, "R")
+        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
+        self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
+        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
+        # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
+        self._noise = np.empty((n, N))
+        self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
+        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
+        self._logw = np.empty((Pn, N))
+        self._logw_prior = np.empty((Pn, N))
+        self._picked = np.empty(n * Pn * N)
+        self._spare = None  # a cloud's memory for the next gather when every candidate resamples
+        if self.covariance:
+            self._Dx = np.empty((n, Pn, N))
+            self._Dxw = np.empty((n, Pn, N))
+
+        Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
+        X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
+        X += _stack(population, "x0")[:, :, None]
+        self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
+        self.weights = np.full((Pn, N), 1.0 / N)
+        self._uniform = np.ones(Pn, dtype=bool)  # weights known to be equal: skip their log in the update
+        self.ess = np.full(Pn, float(N))
+        self.resampled = np.zeros(Pn, dtype=bool)
+        self.n_updates = 0
+        self.n_resamples = np.zeros(Pn, dtype=int)
+        self.n_degenerate_updates = np.zeros(Pn, dtype=int)
+        self.n_underflow_updates = np.zeros(Pn, dtype=int)
+        self._moments(self._X, self.weights)
+        if self.covariance:
+            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+            self.y = np.zeros((Pn, m))
+            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
+                                                        self._R)
+
+    def particles(self, i: int = 0) -> np.ndarray:
+        """Candidate ``i``'s particles as an ``(N, n)`` read-only view (state axis last)."""
+        v = self._X[:, i].T.view()
+        v.setflags(write=False)
+        return v
+
+    def _moments(self, X: np.ndarray, W: np.ndarray) -> None:
+        """``x`` (P, n), and with ``covariance`` ``P`` (P, n, n), of the (n, P, N) cloud ``X`` weighted by ``W``."""
+        mean = _matmul(X.transpose(1, 0, 2), W[:, :, None])[:, :, 0]
+        self.x = mean
+        if self.covariance:
+            D = np.subtract(X, mean.T[:, :, None], out=self._Dx)
+            Dw = np.multiply(D, W, out=self._Dxw)
+            P = _matmul(Dw.transpose(1, 0, 2), D.transpose(1, 2, 0))
+            P += P.transpose(0, 2, 1)  # exact symmetry
+            P *= 0.5
+            self.P = P
+
+    @staticmethod
+    def _linear_innovation_covariance(sensor, P: np.ndarray, R: np.ndarray) -> np.ndarray:
+        """``H P H^T + R`` per candidate (P, m, m) for a linear sensor."""
+        r = sensor.row_index
+        HPHT = P[:, r][:, :, r] if r is not None else sensor.H @ P @ sensor.H.T
+        return HPHT + R
+
+    def _buffers(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """(residuals (m, P, N), whitened (P, m, N)) buffers for readings of size m."""
+        hit = self._residuals.get(m)
+        if hit is None:
+            hit = self._residuals[m] = (np.empty((m, self.n_candidates, self.n_particles)),
+                                        np.empty((self.n_candidates, m, self.n_particles)))
+        return hit
+
+    def _whitening(self, sensor) -> np.ndarray:
+        """``L_R^-1`` (m, m) of a sensor's R, so that e = L_R^-1 r has e^T e = r^T R^-1 r."""
+        hit = self._sensor_whiten.get(id(sensor.model))
+        if hit is None or hit[0] is not sensor.model:
+            if len(self._sensor_whiten) >= self._CACHE:
+                self._sensor_whiten.clear()
+            hit = self._sensor_whiten[id(sensor.model)] = (sensor.model,
+                                                          np.linalg.inv(np.linalg.cholesky(sensor.R)))
+        return hit[1]
+
+    def predict(self, u: np.ndarray) -> None:
+        with np.errstate(all="ignore"):  # diverging particles are the update's business
+            X = self.model.propagate(self._X.transpose(1, 2, 0), np.asarray(u, dtype=float)).transpose(2, 0, 1)
+            if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
+                X = np.array(X, order="C")
+            noise = self.rng.standard_normal(out=self._noise)  # the one draw each single filter makes
+            if self._all_diag:
+                # one candidate scales the normals in place (as the single filter always has); several share them
+                scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
+                X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
+            else:
+                d = self._diag
+                if d.any():
+                    X[:, d] += noise[:, None, :] * self._q_std[:, d]
+                X[:, ~d] += _apply(self._q_chol[~d], noise).transpose(1, 0, 2)
+            self._spare = self._X if self._spare is None else self._spare
+            self._X = X
+            if self.covariance:
+                self._moments(X, self.weights)
+
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
+        z, sensor, bare = self._reading(measurement, self.default_measurements[0])
+        R, whiten = (self._R, self._r_whiten) if bare else (sensor.R, self._whitening(sensor))
+        with np.errstate(all="ignore"):  # inf and NaN are handled here
+            self._update(z, sensor, R, whiten)
+
+    def _update(self, z: np.ndarray, sensor, R: np.ndarray, whiten: np.ndarray) -> None:
+        X, W = self._X, self.weights
+        self.n_updates += 1
+        D_out, e_out = self._buffers(z.size)
+        r = sensor.row_index
+        Z = None
+        if r is not None:  # residuals (P, m, N)
+            D = np.subtract(z[:, None, None], X[r], out=D_out).transpose(1, 0, 2)
+        elif sensor.H is not None:
+            D = z[:, None] - _apply(sensor.H, X.transpose(1, 0, 2))
+        else:
+            Z = np.moveaxis(sensor.h(np.moveaxis(X, 0, -1)), -1, 1)  # predicted readings (P, m, N)
+            D = z[:, None] - Z
+        if self.covariance:  # moments of the predicted cloud (formed by predict)
+            self.x_prior, self.P_prior = self.x, self.P
+            self._innovation(z, sensor, R, Z, W)
+        e = _apply(whiten, D, out=e_out)  # whitened residuals
+        e *= e
+        logw = np.sum(e, axis=1, out=self._logw)
+        logw *= -0.5  # log-likelihood (P, N) up to a constant: -1/2 Mahalanobis^2
+        Pn = self.n_candidates
+        best = logw.max(axis=1)
+        nan = np.isnan(best)
+        if np.count_nonzero(nan):
+            for i in nan.nonzero()[0]:
+                logw[i, np.isnan(logw[i])] = -np.inf
+                best[i] = logw[i].max()
+        weighted = ~self._uniform
+        n_weighted = np.count_nonzero(weighted)
+        if n_weighted == Pn:
+            logw += np.log(W, out=self._logw_prior)
+        elif n_weighted:
+            logw[weighted] += np.log(W[weighted])
+        top = logw.max(axis=1)
+        ok = np.isfinite(top)
+        self.n_underflow_updates += ok & (best < _LOG_TINY)
+        all_ok = np.count_nonzero(ok) == Pn
+        if all_ok:
+            logw -= top[:, None]  # log-sum-exp: the largest weight becomes exp(0) = 1
+            Wn = np.exp(logw, out=logw)
+            Wn /= Wn.sum(axis=1, keepdims=True)
+        else:  # no particle explains z: that candidate keeps its prior weights (and moments)
+            self.n_degenerate_updates += ~ok
+            Wn = W.copy()
+            lw = logw[ok] - top[ok, None]
+            w = np.exp(lw, out=lw)
+            w /= w.sum(axis=1, keepdims=True)
+            Wn[ok] = w
+        self._logw, self.weights = self.weights, Wn  # the old weights' memory holds the next log-weights
+        self._uniform &= ~ok
+        ess = 1.0 / _matmul(Wn[:, None, :], Wn[:, :, None])[:, 0, 0]
+        self.ess = ess if all_ok else np.where(ok, ess, self.ess)
+        self._moments(X, Wn)
+        if self.covariance and not all_ok:
+            self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
+        self.resampled = ok & (ess < self._threshold_ess)
+        if np.count_nonzero(self.resampled):
+            self._resample(X, Wn, self.resampled.nonzero()[0])
+
+    def _innovation(self, z: np.ndarray, sensor, R: np.ndarray, Z: np.ndarray | None, W: np.ndarray) -> None:
+        """``y`` (P, m) and ``S`` (P, m, m) of this update from the predicted cloud (see the module docstring);
+        ``Z`` holds the predicted readings (P, m, N) of a nonlinear sensor."""
+        r = sensor.row_index
+        if Z is None:
+            if r is not None:
+                self.y = z - self.x_prior[:, r]
+            else:
+                self.y = z - (sensor.H @ self.x_prior[:, :, None])[:, :, 0]
+            self.S = self._linear_innovation_covariance(sensor, self.P_prior, R)
+            return
+        z_hat = _matmul(Z, W[:, :, None])[:, :, 0]
+        Dz = Z - z_hat[:, :, None]
+        S = _matmul(Dz * W[:, None, :], np.swapaxes(Dz, -1, -2))
+        S += np.swapaxes(S, -1, -2)  # exact symmetry
+        S *= 0.5
+        self.y, self.S = z - z_hat, S + R
+
+    def _resample(self, X: np.ndarray, W: np.ndarray, rows: np.ndarray) -> None:
+        """Resample the candidates ``rows`` of the cloud ``X`` (n, P, N) in place of their weights ``W``."""
+        n, N, k = self.n_x, self.n_particles, rows.size
+        # looked up at call time (not imported by name) so that a benchmark can time it
+        src = resampling.resample_rows(self._scheme, W[rows], [self.resample_rngs[i] for i in rows],
+                                       offsets=rows * N).ravel()
+        if k == self.n_candidates and self._spare is not None and self._spare.shape == X.shape:
+            out = self._spare  # every candidate: gather straight into the spare cloud and swap
+            np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
+            self._spare, self._X = X, out
+        else:
+            picked = self._picked[:n * k * N].reshape(n, k * N)
+            np.take(X.reshape(n, -1), src, axis=1, out=picked, mode="clip")
+            X[:, rows] = picked.reshape(n, k, N)
+        W[rows] = 1.0 / N
+        self._uniform[rows] = True
+        self.n_resamples[rows] += 1
 
 
 class ParticleFilter:
-    """Bootstrap particle filter (see the module docstring).
+    """Bootstrap particle filter (see the module docstring): a ``ParticlePopulation`` of one.
 
-    Attributes besides the ``Filter`` interface: ``weights`` (N,), ``particles`` (N, n) view, ``ess`` of the
-    last update (before resampling), ``resampled`` (whether the last update resampled), counters
-    ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and ``n_underflow_updates``; ``rng`` (initial
-    cloud, process noise) and ``resample_rng`` (resampling draws).
+    Attributes besides the ``Filter`` interface: ``weights`` (N,) and ``particles`` (N, n), read-only views
+    valid until the next step; ``ess`` of the last update (before resampling), ``resampled`` (whether the last
+    update resampled), counters ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and
+    ``n_underflow_updates``; ``rng`` (initial cloud, process noise) and ``resample_rng`` (resampling draws).
     """
 
     name = "pf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator):
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-        H = measurement_matrix(model, params)
-        n, m, N = params.n_x, params.n_z, params.n_particles
-        self.model = model
-        self.params = params
-        self.rng = rng
-        self.resample_rng = resampling_stream(rng)
-        self._H = H
-        self._h_rows = selected_rows(H)  # H that picks states: index rows instead of multiplying
-        self._resample = RESAMPLERS[params.resampling]
-        self._threshold_ess = params.resample_threshold * N
-        Q = params.Q
-        # diagonal Q (the usual case): scale the normals row by row instead of a matrix product
-        self._q_std = np.sqrt(np.diag(Q)).copy() if np.count_nonzero(Q - np.diag(np.diag(Q))) == 0 else None
-        self._q_chol = np.linalg.cholesky(Q)
-        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
-        self._r_whiten = np.linalg.inv(np.linalg.cholesky(params.R))
-        self._noise = np.empty((n, N))
-        self._D = np.empty((n, N))
-        self._Dw = np.empty((n, N))
+        self._pop = ParticlePopulation([params], model, rng, covariance=True)
+        self.model, self.params, self.rng = model, params, rng
+        self.resample_rng = self._pop.resample_rngs[0]
+        self.state_names, self.vehicle_index = self._pop.state_names, self._pop.vehicle_index
+        self.default_measurement = self._pop.default_measurements[0]
 
-        X = rng.standard_normal((n, N))
-        X = _apply(np.linalg.cholesky(params.P0), X)
-        X += params.x0[:, None]
-        self._X = X
-        self.weights = np.full(N, 1.0 / N)
-        self._uniform = True  # weights known to be equal: skip their log in the update
-        self.ess = float(N)
-        self.resampled = False
-        self.n_updates = 0
-        self.n_resamples = 0
-        self.n_degenerate_updates = 0
-        self.n_underflow_updates = 0
-        self.x, self.P = self._moments(X, self.weights)
-        self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-        self.y = np.zeros(m)
-        self.S = H @ self.P @ H.T + params.R
+    def predict(self, u: np.ndarray) -> None:
+        self._pop.predict(u)
+
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (or a bare position ``z``, read by ``default_measurement``)."""
+        self._pop.update(measurement)
+
+    x = property(lambda self: self._pop.x[0], doc="State estimate (n,).")
+    P = property(lambda self: self._pop.P[0], doc="State covariance (n, n) of the weighted cloud.")
+    x_prior = property(lambda self: self._pop.x_prior[0], doc="Mean (n,) of the predicted cloud of the last update.")
+    P_prior = property(lambda self: self._pop.P_prior[0], doc="Covariance (n, n) of that predicted cloud.")
+    y = property(lambda self: self._pop.y[0], doc="Innovation (m,) of the last update.")
+    S = property(lambda self: self._pop.S[0], doc="Innovation covariance (m, m) of the last update.")
+    ess = property(lambda self: float(self._pop.ess[0]), doc="Effective sample size of the last update.")
+    resampled = property(lambda self: bool(self._pop.resampled[0]), doc="Whether the last update resampled.")
+    n_updates = property(lambda self: int(self._pop.n_updates))
+    n_resamples = property(lambda self: int(self._pop.n_resamples[0]))
+    n_degenerate_updates = property(lambda self: int(self._pop.n_degenerate_updates[0]))
+    n_underflow_updates = property(lambda self: int(self._pop.n_underflow_updates[0]))
+
+    @property
+    def weights(self) -> np.ndarray:
+        """Normalised particle weights (N,), read-only."""
+        v = self._pop.weights[0].view()
+        v.setflags(write=False)
+        return v
 
     @property
     def particles(self) -> np.ndarray:
         """Particles as an ``(N, n)`` view (state axis last), read-only."""
-        v = self._X.T.view()
-        v.setflags(write=False)
-        return v
-
-    def _moments(self, X: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Weighted mean (n,) and covariance (n, n) of the state-major cloud ``X`` (n, N)."""
-        mean = _matmul(X, w[:, None])[:, 0]
-        D = np.subtract(X, mean[:, None], out=self._D)
-        Dw = np.multiply(D, w, out=self._Dw)
-        P = _matmul(Dw, D.T)
-        P += P.T  # exact symmetry
-        P *= 0.5
-        return mean, P
-
-    def predict(self, u: np.ndarray) -> None:
-        X = self.model.propagate(self._X.T, np.asarray(u, dtype=float)).T
-        if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
-            X = np.array(X, order="C")
-        noise = self.rng.standard_normal(out=self._noise)
-        if self._q_std is not None:
-            noise *= self._q_std[:, None]
-            X += noise
-        else:
-            X += _apply(self._q_chol, noise)
-        self._X = X
-        self.x, self.P = self._moments(X, self.weights)
-
-    def update(self, z: np.ndarray) -> None:
-        z = np.asarray(z, dtype=float)
-        X, w = self._X, self.weights
-        H = self._H
-        self.n_updates += 1
-        self.x_prior, self.P_prior = self.x, self.P  # moments of the predicted cloud (set by predict)
-        self.y = z - H @ self.x_prior
-        self.S = H @ self.P_prior @ H.T + self.params.R
-        Z = X[self._h_rows] if self._h_rows is not None else _apply(H, X)  # predicted measurements (m, N)
-        with np.errstate(over="ignore", invalid="ignore"):  # inf and NaN are handled below
-            e = _apply(self._r_whiten, z[:, None] - Z)  # whitened residual of every particle (m, N)
-            e *= e
-            logw = e.sum(axis=0)
-        logw *= -0.5  # log-likelihood up to a constant: -1/2 Mahalanobis^2
-        best = logw.max()
-        if np.isnan(best):
-            logw[np.isnan(logw)] = -np.inf
-            best = logw.max()
-        if not self._uniform:
-            with np.errstate(divide="ignore"):
-                logw += np.log(w)
-        top = logw.max()
-        if not np.isfinite(top):
-            # no particle can explain z (non-finite z or overflowing distances): keep the prior, never NaN
-            self.n_degenerate_updates += 1
-            self.x, self.P = self.x_prior.copy(), self.P_prior.copy()
-            self.resampled = False
-            return
-        if best < _LOG_TINY:
-            self.n_underflow_updates += 1
-        logw -= top  # log-sum-exp: the largest weight becomes exp(0) = 1
-        w = np.exp(logw, out=logw)
-        w /= w.sum()
-        self.weights = w
-        self._uniform = False
-        self.ess = float(1.0 / _matmul(w[None, :], w[:, None])[0, 0])
-        self.x, self.P = self._moments(X, w)
-        self.resampled = self.ess < self._threshold_ess
-        if self.resampled:
-            idx = self._resample(w, self.resample_rng)
-            self._X = np.take(X, idx, axis=1)
-            self.weights = np.full(w.size, 1.0 / w.size)
-            self._uniform = True
-            self.n_resamples += 1
+        return self._pop.particles(0)
