@@ -18,14 +18,18 @@ import time
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estimators import default_params, make_filter
+from estimators import EKF, UKF, ParticleFilter
 from estimators.model import QuadrotorModel
+from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.experiment.trial import default_filter_params
 
 MODEL = QuadrotorModel(dt_s=0.01)
+#: the paper's Category 5 scenario's default tuning, as the commands build it
+PARAMS = default_filter_params(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"))
 
 
 def synthetic_data(n_steps, rng):
-    params = default_params(MODEL.dt_s)
+    params = PARAMS
     t = np.arange(n_steps) * MODEL.dt_s
     f0 = MODEL.params.hover_input()[0]
     us = np.column_stack([f0 * (1 + 0.02 * np.sin(3 * t)), 0.003 * np.sin(5 * t)])
@@ -95,19 +99,19 @@ def main(argv=None):
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     us, zs = synthetic_data(args.steps, rng)
-    params = default_params(MODEL.dt_s)
+    params = PARAMS
 
     cases = [
-        ("ekf", lambda: make_filter("ekf", params, MODEL)),
+        ("ekf", lambda: EKF(params, MODEL)),
         ("ekf (plain filterpy)", lambda: PlainEKF(params)),
-        ("ukf (batched sigma points)", lambda: make_filter("ukf", params, MODEL)),
+        ("ukf (batched sigma points)", lambda: UKF(params, MODEL)),
         ("ukf (plain filterpy)", lambda: PlainUKF(params)),
     ]
     for n in (1000, 5000, 20000):
         for threshold in (1.0, 0.5):
             p = params.replace(n_particles=n, resample_threshold=threshold)
             cases.append((f"pf N={n} resample {'every step' if threshold == 1.0 else 'ESS<N/2'}",
-                          lambda p=p: make_filter("pf", p, MODEL, rng=np.random.default_rng(args.seed))))
+                          lambda p=p: ParticleFilter(p, MODEL, np.random.default_rng(args.seed))))
 
     print(f"{args.steps} steps per case, best of {args.repeat}, dt = {MODEL.dt_s} s; "
           "wall time of predict + update in microseconds")

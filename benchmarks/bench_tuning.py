@@ -27,10 +27,13 @@ import numpy as np
 import estimators.batched as batched
 import estimators.resampling as resampling
 from estimators import EKF, UKF, ParticleFilter
-from estimators.batched import run_population
+from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.pf import ParticlePopulation
+
+KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.seeding import stream
-from quadsim.sensors import measure_positions
+from quadsim.world.sensors import measure_positions
 from quadsim.experiment.trial import default_filter_params, filter_model, simulate_truth
 
 
@@ -131,13 +134,13 @@ def main(argv=None):
         if name == "pf":
             base_pf = base.replace(n_particles=args.particles, resample_threshold=args.threshold)
             pop = make_population(base_pf, name, P, rng)
-            t_b, c_b, est = timed(lambda: run_population("pf", pop, model, commands, measurements, seed=0))
+            t_b, c_b, est = timed(lambda: run_population(ParticlePopulation, pop, model, commands, measurements, seed=0))
             sample = pop[:args.sample]
             t_s, c_s, single = timed(lambda: [run_single(ParticleFilter(p, model, np.random.default_rng(0)), commands,
                                                          measurements) for p in sample])
         else:
             pop = make_population(base, name, P, rng)
-            t_b, c_b, est = timed(lambda: run_population(name, pop, model, commands, measurements))
+            t_b, c_b, est = timed(lambda: run_population(KINDS[name], pop, model, commands, measurements))
             cls = EKF if name == "ekf" else UKF
             sample = pop[:args.sample]
             t_s, c_s, single = timed(lambda: [run_single(cls(p, model), commands, measurements) for p in sample])

@@ -4,11 +4,12 @@ Stands on its own: imports neither ``quadsim`` nor MuJoCo. A filter sees the pro
 input ``u = [F, tau]`` and the measurements (``estimators.measurement``), never the truth.
 
     import numpy as np
-    from estimators import Measurement, default_params, make_filter, position_measurement
+    from estimators import Measurement, ParticleFilter, default_params, position_measurement
     from estimators.model import QuadrotorModel
 
-    params = default_params(0.01)
-    f = make_filter("pf", params, QuadrotorModel(dt_s=0.01), rng=np.random.default_rng(seed))
+    params = default_params(0.01, accel_x_mps2=3.5, accel_z_mps2=1.9, tau_x_s=0.96, tau_z_s=0.14,
+                            measurement_var_m2=0.01)  # Q sized to the unmodelled wind's drag, R to the sensor
+    f = ParticleFilter(params, QuadrotorModel(dt_s=0.01), np.random.default_rng(seed))
     gps = position_measurement(params.R)  # build a sensor's model once, reuse it for its readings
     for t, u, z in zip(times, commands, positions):
         f.predict(u)
@@ -22,8 +23,6 @@ state layout and ``f.vehicle_index`` where the vehicle's ``[p_n, h, u, w, theta,
 
 from __future__ import annotations
 
-import numpy as np
-
 from .base import RESAMPLING_SCHEMES, Filter, FilterParams, ProcessModel
 from .defaults import default_params, default_q_diagonal
 from .ekf import EKF
@@ -31,26 +30,6 @@ from .measurement import LinearMeasurement, Measurement, MeasurementModel, posit
 from .pf import ParticleFilter, ParticlePopulation
 from .ukf import UKF
 
-#: Filter name -> class. Every class takes ``(params, model)``; the particle filter also ``rng``.
-FILTERS = {"ekf": EKF, "ukf": UKF, "pf": ParticleFilter}
-
-
-def make_filter(name: str, params: FilterParams, model: ProcessModel, *,
-                rng: np.random.Generator | None = None) -> Filter:
-    """A filter by name (``"ekf"``, ``"ukf"`` or ``"pf"``), initialised at ``params.x0``, ``params.P0``.
-
-    ``rng`` is required for ``"pf"`` (its only source of randomness) and ignored by the Kalman filters.
-    """
-    key = name.lower()
-    if key not in FILTERS:
-        raise ValueError(f"unknown filter {name!r}; choose one of {sorted(FILTERS)}")
-    if key == "pf":
-        if rng is None:
-            raise ValueError("the particle filter needs rng (a numpy.random.Generator)")
-        return ParticleFilter(params, model, rng)
-    return FILTERS[key](params, model)
-
-
-__all__ = ["EKF", "FILTERS", "Filter", "FilterParams", "LinearMeasurement", "Measurement", "MeasurementModel",
+__all__ = ["EKF", "Filter", "FilterParams", "LinearMeasurement", "Measurement", "MeasurementModel",
            "ParticleFilter", "ParticlePopulation", "ProcessModel", "RESAMPLING_SCHEMES", "UKF", "default_params",
-           "default_q_diagonal", "make_filter", "position_measurement"]
+           "default_q_diagonal", "position_measurement"]

@@ -1,6 +1,6 @@
 """A population of filter tunings run at once, the population as a batch axis (for GA tuning).
 
-``run_population(name, population, model, commands, measurements)`` gives the posterior estimate of every
+``run_population(kind, population, model, commands, measurements)`` gives the posterior estimate of every
 candidate at every step, ``(P, n_steps, n)``, from one vectorised pass over fixed data: step k is
 ``predict(commands[k])`` then ``update(measurements[k])``, as the single filters (``EKF``, ``UKF``,
 ``ParticleFilter``) are run one at a time. Candidates may differ in everything a ``FilterParams`` holds (Q, R,
@@ -43,15 +43,13 @@ from .base import FilterLayout, FilterParams, ProcessModel, check_population, po
 from .measurement import Measurement
 from .pf import ParticlePopulation, _stack
 
-NAMES = ("ekf", "ukf", "pf")
-
-
-def run_population(name: str, population: Sequence[FilterParams], model: ProcessModel, commands: np.ndarray,
+def run_population(kind: type, population: Sequence[FilterParams], model: ProcessModel, commands: np.ndarray,
                    measurements: np.ndarray, *,
                    seed: int | np.random.SeedSequence | np.random.Generator | None = None) -> np.ndarray:
     """Posterior state estimates of every candidate: ``(P, n_steps, n)``.
 
-    name : "ekf", "ukf" or "pf".
+    kind : the population class, ``BatchedEKF``, ``BatchedUKF`` or ``ParticlePopulation`` (the filter registry
+        of ``quadsim.filters`` says which filter has which).
     population : P ``FilterParams`` for the same model (same n and m).
     commands : (n_steps, 2) inputs ``[F, tau]`` (N, N m), held over each step.
     measurements : (n_steps, 2) positions ``[p_n, h]`` (m), read with each candidate's own R, or a sequence of
@@ -62,9 +60,8 @@ def run_population(name: str, population: Sequence[FilterParams], model: Process
         ``ParticleFilter(population[i], model, np.random.default_rng(seed))`` (for a Generator, one in the
         same state) run over the same data.
     """
-    key = name.lower()
-    if key not in NAMES:
-        raise ValueError(f"unknown filter {name!r}; choose one of {list(NAMES)}")
+    if kind not in (BatchedEKF, BatchedUKF, ParticlePopulation):
+        raise ValueError(f"kind must be BatchedEKF, BatchedUKF or ParticlePopulation, got {kind!r}")
     commands = np.asarray(commands, dtype=float)
     if not isinstance(measurements, np.ndarray) and len(measurements) and isinstance(measurements[0], Measurement):
         measurements = list(measurements)
@@ -78,12 +75,12 @@ def run_population(name: str, population: Sequence[FilterParams], model: Process
             or len(commands) != len(measurements):
         raise ValueError(f"commands and measurements must be (n_steps, k) arrays of one length, got shapes "
                          f"{commands.shape} and {shape}")
-    if key == "pf":
+    if kind is ParticlePopulation:
         if seed is None:
             raise ValueError("the particle filter needs seed (common random numbers for the population)")
         f = ParticlePopulation(population, model, _generator_copy(seed))
     else:
-        f = (BatchedEKF if key == "ekf" else BatchedUKF)(population, model)
+        f = kind(population, model)
     out = np.empty((f.n_candidates, len(commands), f.n_x))
     for k in range(len(commands)):
         f.predict(commands[k])

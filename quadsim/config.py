@@ -299,15 +299,27 @@ class WindConfig:
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Position measurements at the control rate, with Gaussian noise of ``position_std_m`` on each axis.
+    """The sensors the vehicle carries: ``names`` of registered sensors (``quadsim.registry.SENSORS``; each is
+    built from the scenario by its entry's ``from_config``), by default the paper's ``position`` fix at the control
+    rate, with Gaussian noise of ``position_std_m`` on each axis.
 
     Checked range (:data:`BOUNDS`): 0.0001 to 100 m.
     """
 
     position_std_m: float = 0.1
+    names: tuple[str, ...] = ("position",)
 
     def __post_init__(self):
         _check_bounds(self, "sensors")
+        from quadsim.world import sensors  # noqa: F401  (registers the package's sensors)
+        from quadsim.registry import SENSORS
+
+        for name in self.names:
+            require(name in SENSORS, "names", list(self.names),
+                    f"{name!r} is not a registered sensor (known: {', '.join(SENSORS.names())})")
+        require(len(set(self.names)) == len(self.names), "names", list(self.names), "lists a sensor twice")
+        require("position" in self.names, "names", list(self.names),
+                "must include position (every filter is scored on the position fix and its NIS)")
 
 
 @dataclass(frozen=True)

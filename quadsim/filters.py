@@ -17,8 +17,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from estimators import EKF, UKF, FilterParams, ParticleFilter
-from estimators.batched import run_population
+from estimators import EKF, UKF, FilterParams, ParticleFilter, ParticlePopulation
+from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.model import STATE_NAMES
 from quadsim.registry import FILTERS
 
@@ -126,9 +126,9 @@ def _copy(rng: np.random.Generator) -> np.random.Generator:
     return g
 
 
-def _batched(name: str):
+def _batched(kind: type):
     def population(candidates, model, commands, measurements, rng):
-        return run_population(name, candidates, model, commands, measurements, seed=rng)
+        return run_population(kind, candidates, model, commands, measurements, seed=rng)
     return population
 
 
@@ -149,11 +149,11 @@ def filter_option(value: str) -> str:
 
 
 FILTERS.register("ekf", FilterEntry(
-    "ekf", lambda p, m, rng: EKF(p, m), _batched("ekf"), colour=(230, 159, 0),
+    "ekf", lambda p, m, rng: EKF(p, m), _batched(BatchedEKF), colour=(230, 159, 0),
     description="extended Kalman filter (filterpy; RK4 mean, 4th-order Taylor transition)"))
 FILTERS.register("ukf", FilterEntry(
-    "ukf", lambda p, m, rng: UKF(p, m), _batched("ukf"), tunable=NOISE + SIGMA_POINTS, colour=(86, 180, 233),
+    "ukf", lambda p, m, rng: UKF(p, m), _batched(BatchedUKF), tunable=NOISE + SIGMA_POINTS, colour=(86, 180, 233),
     description="unscented Kalman filter (filterpy; Merwe sigma points)"))
 FILTERS.register("pf", FilterEntry(
-    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched("pf"), colour=(204, 121, 167), particles=True,
+    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched(ParticlePopulation), colour=(204, 121, 167), particles=True,
     description="bootstrap particle filter (vectorised over particles)"))

@@ -12,11 +12,14 @@ import warnings
 import numpy as np
 import pytest
 
-from estimators import EKF, UKF, ParticleFilter, default_params
+from tests.conftest import paper_params
+from estimators import EKF, UKF, ParticleFilter
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.measurement import LinearMeasurement, Measurement
 from estimators.pf import ParticlePopulation
 from estimators.model import QuadrotorModel
+
+KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
 
 MODEL = QuadrotorModel(dt_s=0.01)
 
@@ -40,7 +43,7 @@ def hover_data(n_steps, seed=0):
 
 def population(n, *, ukf=False, seed=5, **options):
     """The default tuning and n - 1 others with Q and R scaled by up to 10x (UKF: alpha, beta, kappa too)."""
-    base = default_params(MODEL.dt_s, **options)
+    base = paper_params(MODEL.dt_s, **options)
     rng = np.random.default_rng(seed)
     out = [base]
     for i in range(n - 1):
@@ -72,7 +75,7 @@ def data():
 def test_kalman_batched_equals_single(data, name, cls):
     commands, z = data
     pop = population(5, ukf=name == "ukf")
-    batched = run_population(name, pop, MODEL, commands, z)
+    batched = run_population(KINDS[name], pop, MODEL, commands, z)
     assert batched.shape == (5, len(commands), 6)
     for i, params in enumerate(pop):
         single = run_single(cls(params, MODEL), commands, z)
@@ -87,7 +90,7 @@ def test_failing_ukf_candidate_gets_nan_and_leaves_the_others_alone(data):
     commands, z = data[0][:100], data[1][:100]
     good = population(2, ukf=True)
     bad = good[0].replace(Q=np.eye(6) * 1e8)
-    batched = run_population("ukf", [good[0], bad, good[1]], MODEL, commands, z)
+    batched = run_population(BatchedUKF, [good[0], bad, good[1]], MODEL, commands, z)
     f = UKF(bad, MODEL)
     with pytest.raises(np.linalg.LinAlgError):
         for k, (u, zk) in enumerate(zip(commands, z)):
@@ -109,7 +112,7 @@ def pf_population(scheme, threshold, n_particles=1000):
 def test_pf_batched_equals_single_bit_for_bit(data, scheme, threshold):
     commands, z = data[0][:300], data[1][:300]
     pop = pf_population(scheme, threshold)
-    batched = run_population("pf", pop, MODEL, commands, z, seed=11)
+    batched = run_population(ParticlePopulation, pop, MODEL, commands, z, seed=11)
     resample_steps = []
     for i, params in enumerate(pop):
         f = ParticleFilter(params, MODEL, np.random.default_rng(11))
@@ -151,7 +154,7 @@ def test_pf_bit_for_bit_on_the_other_paths(data, case):
     if case == "degenerate updates":
         z[20] = [np.nan, 10.0]  # no particle explains it: every candidate keeps its prior
         z[40] = [1000.0, 1010.0]  # every likelihood underflows
-    batched = run_population("pf", pop, MODEL, commands, readings, seed=4)
+    batched = run_population(ParticlePopulation, pop, MODEL, commands, readings, seed=4)
     for i, params in enumerate(pop):
         f = ParticleFilter(params, MODEL, np.random.default_rng(4))
         np.testing.assert_array_equal(batched[i], run_single(f, commands, readings), err_msg=f"candidate {i}")
@@ -164,13 +167,13 @@ def test_pf_seed_may_be_a_generator_which_is_not_advanced(data):
     pop = pf_population("systematic", 0.5, n_particles=200)
     rng = np.random.default_rng(np.random.SeedSequence(3, spawn_key=(7,)))
     state = copy.deepcopy(rng.bit_generator.state)
-    batched = run_population("pf", pop, MODEL, commands, z, seed=rng)
+    batched = run_population(ParticlePopulation, pop, MODEL, commands, z, seed=rng)
     assert rng.bit_generator.state == state
     f = ParticleFilter(pop[2], MODEL, np.random.default_rng(np.random.SeedSequence(3, spawn_key=(7,))))
     np.testing.assert_array_equal(batched[2], run_single(f, commands, z))
-    again = run_population("pf", pop, MODEL, commands, z, seed=rng)
+    again = run_population(ParticlePopulation, pop, MODEL, commands, z, seed=rng)
     np.testing.assert_array_equal(again, batched)
-    other = run_population("pf", pop, MODEL, commands, z, seed=4)
+    other = run_population(ParticlePopulation, pop, MODEL, commands, z, seed=4)
     assert not np.array_equal(other, batched)
 
 
@@ -178,7 +181,7 @@ def test_pf_process_noise_does_not_depend_on_resampling(data):
     """Common random numbers: the process-noise stream advances the same whether a filter resamples or not,
     so two tunings of one seed see the same noise at every step."""
     commands, z = data[0][:30], data[1][:30]
-    base = default_params(MODEL.dt_s, n_particles=200)
+    base = paper_params(MODEL.dt_s, n_particles=200)
     always = ParticleFilter(base.replace(resample_threshold=1.0), MODEL, np.random.default_rng(1))
     never = ParticleFilter(base.replace(resample_threshold=0.0), MODEL, np.random.default_rng(1))
     run_single(always, commands, z)
@@ -189,19 +192,19 @@ def test_pf_process_noise_does_not_depend_on_resampling(data):
 
 def test_errors(data):
     commands, z = data[0][:5], data[1][:5]
-    base = default_params(MODEL.dt_s, n_particles=100)
+    base = paper_params(MODEL.dt_s, n_particles=100)
     with pytest.raises(ValueError, match="n_particles"):
-        run_population("pf", [base, base.replace(n_particles=200)], MODEL, commands, z, seed=0)
+        run_population(ParticlePopulation, [base, base.replace(n_particles=200)], MODEL, commands, z, seed=0)
     with pytest.raises(ValueError, match="resampling"):
-        run_population("pf", [base, base.replace(resampling="residual")], MODEL, commands, z, seed=0)
+        run_population(ParticlePopulation, [base, base.replace(resampling="residual")], MODEL, commands, z, seed=0)
     with pytest.raises(ValueError, match="seed"):
-        run_population("pf", [base], MODEL, commands, z)
-    with pytest.raises(ValueError, match="unknown filter"):
-        run_population("kf", [base], MODEL, commands, z)
+        run_population(ParticlePopulation, [base], MODEL, commands, z)
+    with pytest.raises(ValueError, match="kind must be"):
+        run_population(dict, [base], MODEL, commands, z)
     with pytest.raises(ValueError, match="empty"):
-        run_population("ekf", [], MODEL, commands, z)
+        run_population(BatchedEKF, [], MODEL, commands, z)
     with pytest.raises(ValueError, match="one length"):
-        run_population("ekf", [base], MODEL, commands, z[:4])
+        run_population(BatchedEKF, [base], MODEL, commands, z[:4])
 
 
 def test_pf_population_with_covariance_equals_its_members_bit_for_bit(data):
@@ -239,14 +242,14 @@ def test_diverging_filters_raise_no_numpy_warnings(data):
     positive definite (scipy's finite check, Cholesky)."""
     commands, z = data[0][:30].copy(), data[1][:30].copy()
     z[10] = [1e300, -1e300]
-    base = default_params(MODEL.dt_s, n_particles=200)
+    base = paper_params(MODEL.dt_s, n_particles=200)
     pop = [base, base.replace(Q=base.Q * 10)]
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         for name in ("ekf", "ukf", "pf"):
-            run_population(name, pop, MODEL, commands, z, seed=0)
+            run_population(KINDS[name], pop, MODEL, commands, z, seed=0)
         wild = base.replace(Q=np.eye(6) * 1e300)  # particles overflow in the model at the first step
-        run_population("pf", [base, wild], MODEL, commands, z, seed=0)
+        run_population(ParticlePopulation, [base, wild], MODEL, commands, z, seed=0)
         f = ParticleFilter(wild, MODEL, np.random.default_rng(0))
         run_single(f, commands, z)
         assert not np.all(np.isfinite(f.particles)) and f.n_degenerate_updates > 0

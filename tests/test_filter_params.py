@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from estimators import EKF, UKF, FilterParams, ParticleFilter, default_params, default_q_diagonal, make_filter
+from tests.conftest import build_filter, paper_params
+from estimators import EKF, UKF, FilterParams, ParticleFilter, default_q_diagonal
 from estimators.model import QuadrotorModel
 from quadsim.config import load_filter_params
 
@@ -71,22 +72,23 @@ def test_default_q_follows_the_drag_reasoning():
     dt = 0.01
     a_x, a_z = 1.225 * 0.05 * 13.22**2 / 3.0, 1.225 * 0.1 * 7.0**2 / 3.0
     assert a_x == pytest.approx(3.568, abs=1e-3) and a_z == pytest.approx(2.001, abs=1e-3)
+    WIND = dict(accel_x_mps2=a_x, accel_z_mps2=a_z, tau_x_s=67.4 / 70, tau_z_s=10 / 70)
     qc_x, qc_z = 2 * a_x**2 * 67.4 / 70, 2 * a_z**2 * 10 / 70
     assert qc_x == pytest.approx(24.5, abs=0.05) and qc_z == pytest.approx(1.144, abs=1e-3)
-    q = default_q_diagonal(dt)
+    q = default_q_diagonal(dt, **WIND)
     np.testing.assert_allclose(q, [qc_x * dt**3 / 3, qc_z * dt**3 / 3, qc_x * dt, qc_z * dt, 2.5e-11, 1e-6])
-    q_step = default_q_diagonal(dt, kind="per_step")
+    q_step = default_q_diagonal(dt, **WIND, kind="per_step")
     np.testing.assert_allclose(q_step[:4], [(a_x * dt**2 / 2) ** 2, (a_z * dt**2 / 2) ** 2, (a_x * dt) ** 2,
                                             (a_z * dt) ** 2])
-    assert default_q_diagonal(0.02)[2] == pytest.approx(2 * q[2])  # white noise: velocity variance ~ dt
-    assert default_q_diagonal(0.02, kind="per_step")[2] == pytest.approx(4 * q_step[2])  # per step: ~ dt^2
-    p = default_params(dt)
+    assert default_q_diagonal(0.02, **WIND)[2] == pytest.approx(2 * q[2])  # white noise: velocity variance ~ dt
+    assert default_q_diagonal(0.02, **WIND, kind="per_step")[2] == pytest.approx(4 * q_step[2])  # per step: ~ dt^2
+    p = paper_params(dt, **WIND)
     np.testing.assert_array_equal(p.R, np.diag([0.01, 0.01]))  # the true measurement noise
     np.testing.assert_array_equal(np.diag(p.Q), q)
     with pytest.raises(ValueError):
-        default_q_diagonal(0.0)
+        default_q_diagonal(0.0, **WIND)
     with pytest.raises(ValueError, match="kind"):
-        default_q_diagonal(dt, kind="dwna")
+        default_q_diagonal(dt, **WIND, kind="dwna")
 
 
 PAPER_PRESETS = {
@@ -116,21 +118,19 @@ def test_presets_hold_the_papers_values(file):
         assert (params.alpha, params.beta, params.kappa) == (0.4, 2.0, 0.0)
     if name == "pf":
         assert params.n_particles == 5000
-    f = make_filter(name, params, QuadrotorModel(), rng=np.random.default_rng(0))
+    f = build_filter(name, params, QuadrotorModel(), rng=np.random.default_rng(0))
     f.predict(QuadrotorModel().params.hover_input())
     f.update(np.array([0.0, 10.0]))
     assert np.all(np.isfinite(f.x))
 
 
-def test_make_filter():
-    p, model = default_params(0.01, n_particles=100), QuadrotorModel()
-    assert type(make_filter("EKF", p, model)) is EKF
-    assert type(make_filter("ukf", p, model, rng=np.random.default_rng(0))) is UKF  # rng ignored
-    assert type(make_filter("pf", p, model, rng=np.random.default_rng(0))) is ParticleFilter
+def test_the_registry_builds_each_filter_class():
+    p, model = paper_params(0.01, n_particles=100), QuadrotorModel()
+    assert type(build_filter("EKF", p, model)) is EKF
+    assert type(build_filter("ukf", p, model, rng=np.random.default_rng(0))) is UKF  # rng ignored
+    assert type(build_filter("pf", p, model, rng=np.random.default_rng(0))) is ParticleFilter
     with pytest.raises(ValueError, match="unknown filter"):
-        make_filter("kf", p, model)
-    with pytest.raises(ValueError, match="rng"):
-        make_filter("pf", p, model)
+        build_filter("kf", p, model)
 
 
 @pytest.mark.parametrize("name", ["ekf", "ukf", "pf"])
@@ -138,8 +138,8 @@ def test_every_filter_keeps_the_interface_contract(name):
     """What ``estimators.base.Filter`` promises, checked on values (an isinstance check on a runtime-checkable
     Protocol would only see attribute names): y = 0 and S = H P H^T + R before the first update; after
     ``update``, x_prior and P_prior are what ``predict`` left, y = z - H x_prior and S = H P_prior H^T + R."""
-    p, model = default_params(0.01, n_particles=500), QuadrotorModel()
-    f = make_filter(name, p, model, rng=np.random.default_rng(0))
+    p, model = paper_params(0.01, n_particles=500), QuadrotorModel()
+    f = build_filter(name, p, model, rng=np.random.default_rng(0))
     H, R = model.H, p.R
     assert f.name == name
     np.testing.assert_array_equal(f.y, np.zeros(2))

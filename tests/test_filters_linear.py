@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from estimators import FilterParams, make_filter
+from tests.conftest import build_filter
+from estimators import FilterParams
 
 N_STEPS = 100
 
@@ -91,7 +92,7 @@ def test_kalman_filters_equal_closed_form(name, options):
     params = PARAMS.replace(**options)
     us, zs = simulate(model, params, np.random.default_rng(11))
     x_ref, P_ref = kalman_reference(model, params, us, zs)
-    f = make_filter(name, params, model)
+    f = build_filter(name, params, model)
     for k, (u, z) in enumerate(zip(us, zs)):
         f.predict(u)
         f.update(z)
@@ -104,7 +105,7 @@ def test_kalman_filters_equal_closed_form(name, options):
 def test_innovation_is_the_kalman_innovation():
     model = LinearModel()
     us, zs = simulate(model, PARAMS, np.random.default_rng(5), n_steps=10)
-    f = make_filter("ukf", PARAMS, model)
+    f = build_filter("ukf", PARAMS, model)
     x, P = PARAMS.x0.copy(), PARAMS.P0.copy()
     for u, z in zip(us, zs):
         x_ref, P_ref = kalman_reference(model, PARAMS.replace(x0=x, P0=P), [u], [z])
@@ -138,7 +139,7 @@ def test_particle_filter_agrees_with_kalman_within_monte_carlo_error():
     x_ref, P_ref = kalman_reference(model, params, us, zs)
     errors, covs = [], []
     for seed in range(R_RUNS):
-        f = make_filter("pf", params, model, rng=np.random.default_rng(seed))
+        f = build_filter("pf", params, model, rng=np.random.default_rng(seed))
         for u, z in zip(us, zs):
             f.predict(u)
             f.update(z)

@@ -18,14 +18,14 @@ import pytest
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
 from scipy.stats import chi2
 
-from estimators import default_params, make_filter
+from tests.conftest import build_filter, paper_params
 from estimators.model import QuadrotorModel
 
 N_RUNS = 50
 N_STEPS = 100
 MODEL = QuadrotorModel(dt_s=0.01)
 # the default Q with a stronger pitch term, so that every state moves on the scale of the test
-PARAMS = default_params(0.01, pitch_accel_radps2=1.0)
+PARAMS = paper_params(0.01, pitch_accel_radps2=1.0)
 
 
 def commands(n_steps, rng):
@@ -51,7 +51,7 @@ def matched_truth(params, rng, n_steps=N_STEPS):
 def nees_nis(name, params, seed):
     rng = np.random.default_rng(seed)
     us, xs, zs = matched_truth(params, rng)
-    f = make_filter(name, params, MODEL, rng=rng)
+    f = build_filter(name, params, MODEL, rng=rng)
     nees, nis = [], []
     for u, x, z in zip(us, xs, zs):
         f.predict(u)
@@ -97,7 +97,7 @@ def plain_filterpy_ukf(params):
 def test_batched_ukf_equals_filterpy_loop(sigma_options):
     params = PARAMS.replace(**sigma_options)
     us, _, zs = matched_truth(params, np.random.default_rng(21), n_steps=200)
-    ours, plain = make_filter("ukf", params, MODEL), plain_filterpy_ukf(params)
+    ours, plain = build_filter("ukf", params, MODEL), plain_filterpy_ukf(params)
     for u, z in zip(us, zs):
         ours.predict(u)
         plain.predict(u=u)
@@ -112,7 +112,7 @@ def test_batched_ukf_equals_filterpy_loop(sigma_options):
 
 def test_ekf_equals_textbook_extended_kalman_filter():
     us, _, zs = matched_truth(PARAMS, np.random.default_rng(4), n_steps=200)
-    f = make_filter("ekf", PARAMS, MODEL)
+    f = build_filter("ekf", PARAMS, MODEL)
     x, P, H, R = PARAMS.x0.copy(), PARAMS.P0.copy(), MODEL.H, PARAMS.R
     for u, z in zip(us, zs):
         F = MODEL.transition_matrix(x, u)  # Jacobian at the previous posterior

@@ -11,13 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from estimators import EKF, UKF, Filter, ParticleFilter, default_params, make_filter
+from tests.conftest import build_filter, paper_params
+from estimators import EKF, UKF, Filter, ParticleFilter
 from estimators.base import embed_measurement
 from estimators.measurement import LinearMeasurement, Measurement, MeasurementModel, position_measurement
 from estimators.model import STATE_NAMES, QuadrotorModel
 
 MODEL = QuadrotorModel(dt_s=0.01)
-PARAMS = default_params(0.01, pitch_accel_radps2=1.0)
+PARAMS = paper_params(0.01, pitch_accel_radps2=1.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -129,7 +130,7 @@ def test_other_sizes_and_a_nonlinear_sensor_fuse_in_every_filter(name):
     params = PARAMS.replace(n_particles=3000)
 
     def run(use_extra):
-        f = make_filter(name, params, MODEL, rng=np.random.default_rng(4))
+        f = build_filter(name, params, MODEL, rng=np.random.default_rng(4))
         est = []
         for u, step in zip(us, steps):
             f.predict(u)

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimators import ParticleFilter, default_params, make_filter
+from tests.conftest import build_filter, paper_params
+from estimators import ParticleFilter
 from estimators.measurement import LinearMeasurement, Measurement
 from estimators.model import QuadrotorModel
 
@@ -15,8 +16,8 @@ U_HOVER = MODEL.params.hover_input()
 
 
 def small_pf(seed=0, **options):
-    params = default_params(0.01, pitch_accel_radps2=1.0, n_particles=500, **options)
-    return make_filter("pf", params, MODEL, rng=np.random.default_rng(seed))
+    params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=500, **options)
+    return build_filter("pf", params, MODEL, rng=np.random.default_rng(seed))
 
 
 def run(f, zs):
@@ -94,12 +95,12 @@ TILTED_H = np.array([[1.0, 0.3, 0.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0, 0.2, 0
 ])
 def test_vectorised_step_equals_per_particle_loop(n_particles, full_q, tilted):
     """One predict + update against a plain loop over particles with the same noise draws."""
-    params = default_params(0.01, pitch_accel_radps2=1.0, n_particles=n_particles, resample_threshold=0.0)
+    params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=n_particles, resample_threshold=0.0)
     if full_q:
         Q = params.Q.copy()
         Q[2, 3] = Q[3, 2] = 0.5 * np.sqrt(Q[2, 2] * Q[3, 3])  # correlated u and w noise
         params = params.replace(Q=Q)
-    f = make_filter("pf", params, MODEL, rng=np.random.default_rng(3))
+    f = build_filter("pf", params, MODEL, rng=np.random.default_rng(3))
     run(f, measurements(3))
     H = TILTED_H if tilted else MODEL.H
     X0, w0 = f.particles.copy(), f.weights.copy()
@@ -132,7 +133,7 @@ def test_vectorised_step_equals_per_particle_loop(n_particles, full_q, tilted):
 
 
 def test_initial_cloud_and_shapes():
-    params = default_params(0.01, n_particles=20_000)
+    params = paper_params(0.01, n_particles=20_000)
     f = ParticleFilter(params, MODEL, np.random.default_rng(0))
     assert f.particles.shape == (20_000, 6) and not f.particles.flags.writeable
     # sample mean of 20,000 draws: within 4 standard errors sqrt(P0_ii / N) of x0
@@ -142,8 +143,6 @@ def test_initial_cloud_and_shapes():
 
 
 def test_needs_a_generator():
-    params = default_params(0.01)
-    with pytest.raises(ValueError, match="rng"):
-        make_filter("pf", params, MODEL)
+    params = paper_params(0.01)
     with pytest.raises(TypeError, match="Generator"):
         ParticleFilter(params, MODEL, rng=0)

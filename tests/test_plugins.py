@@ -63,3 +63,115 @@ def test_unknown_plug_in_names_are_one_clear_error():
     assert "open_loop" in str(err.value) and err.value.key == "controller"
     with pytest.raises(UnknownName, match="cannot load filter"):
         FILTERS.resolve("no_such_module:Filter")
+
+
+# --- a filter from outside the package: examples/cv_filter.py through the real commands ---------------------------
+
+import json  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+CV = "examples.cv_filter:ConstantVelocityKF"
+
+
+def test_the_example_filter_runs_through_quadsim_run(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "quadsim.run", "--filter", CV, "--duration", "5", "--seed", "5",
+                             "--out", str(tmp_path / "cv.rrd"), "--metrics", str(tmp_path / "cv.json"),
+                             "--no-progress"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    cv = json.loads((tmp_path / "cv.json").read_text())["filters"][CV]
+    assert cv["status"] == "ok"
+    # scored on the four states it has; no pitch estimate, so no pitch RMSE
+    assert cv["rmse"]["theta"] is None and cv["rmse"]["q"] is None and cv["rmse"]["u"] > 0
+    measured = json.loads((tmp_path / "cv.json").read_text())["measurement_rmse"]
+    assert cv["rmse"]["p_n"] < measured["p_n"] and cv["rmse"]["h"] < measured["h"]  # it filters
+    assert cv["nees_bounds_95"][0] < 4.0 < cv["nees_bounds_95"][1]  # the band of 4 degrees of freedom
+
+
+def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
+    out = tmp_path / "campaign"
+    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filters", f"ekf,{CV}", "--seeds", "2",
+                             "--duration", "2", "--workers", "1", "--out", str(out), "--no-progress"],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    import pandas as pd
+
+    table = pd.read_parquet(out / "trials.parquet")
+    assert sorted(table["filter"]) == sorted(["ekf", "ekf", CV, CV])
+    assert (table["status"] == "complete").all() and table["rmse_position"].notna().all()
+    # paired seed by seed on the same data
+    assert table.groupby("seed")["truth_digest"].nunique().eq(1).all()
+
+
+def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
+    """A sensor registered here (a barometer-like altitude fix) reaches every filter through a Measurement with
+    its own model; neither the EKF nor the example filter has a line about it."""
+    import dataclasses
+
+    from estimators.measurement import LinearMeasurement
+    from quadsim.registry import SENSORS
+
+    @dataclasses.dataclass(frozen=True)
+    class Altimeter:
+        std_m: float = 0.02
+        period_steps: int = 2  # at half the control rate
+        name: str = "test_altimeter"
+        size: int = 1
+
+        @classmethod
+        def from_config(cls, config):
+            return cls()
+
+        @property
+        def R(self):
+            return np.array([[self.std_m**2]])
+
+        def read(self, state, rng):
+            return state[1:2] + self.std_m * rng.standard_normal(1)
+
+        def measurement_model(self, R=None):
+            return LinearMeasurement("test_altimeter", [[0, 1.0, 0, 0, 0, 0]], self.R if R is None else R)
+
+    SENSORS.register("test_altimeter", Altimeter)
+    try:
+        with_alt = dataclasses.replace(HURRICANE, sensors=dataclasses.replace(
+            HURRICANE.sensors, names=("position", "test_altimeter")))
+        params = default_filter_params(HURRICANE)
+        plain = run_trial(HURRICANE, seed=5, duration_s=5.0, filters={"ekf": params, CV: params})
+        fused = run_trial(with_alt, seed=5, duration_s=5.0, filters={"ekf": params, CV: params})
+    finally:
+        del SENSORS._entries["test_altimeter"]
+    alt = fused.sensors["test_altimeter"]
+    np.testing.assert_array_equal(alt.step, np.arange(1, 500, 2))  # its own rate
+    np.testing.assert_array_equal(plain.measurement, fused.measurement)  # its own noise stream
+    for name in ("ekf", CV):
+        # a 2 cm altimeter beside the 10 cm position fix: the height error falls, p_n is untouched by it
+        assert fused.scores[name].rmse[1] < 0.8 * plain.scores[name].rmse[1], name
+
+
+def test_an_installed_package_registers_a_filter_through_the_entry_point_group(monkeypatch):
+    from importlib import metadata
+
+    from quadsim.filters import resolve
+    from quadsim.registry import Registry
+
+    ekf = FILTERS["ekf"]  # the real registry reads its entry points now, before they are faked
+    seen = []
+
+    def entry_points(group):
+        seen.append(group)
+        return [metadata.EntryPoint(name="cv", value=CV, group=group)] if group == "quadsim.filters" else []
+
+    monkeypatch.setattr(metadata, "entry_points", entry_points)
+    registry = Registry("filter", entry_point_group="quadsim.filters")
+    registry.register("ekf", ekf)
+    monkeypatch.setattr("quadsim.filters.FILTERS", registry)
+    assert registry.names() == ("ekf", "cv") and seen == ["quadsim.filters"]
+    entry = resolve("cv")
+    params = default_filter_params(HURRICANE)
+    from quadsim.experiment.trial import filter_model
+
+    f = entry.build(params, filter_model(HURRICANE), np.random.default_rng(0))
+    assert type(f).__name__ == "ConstantVelocityKF" and f.state_names == ("p_n", "h", "u", "w")

@@ -24,18 +24,18 @@ from typing import Callable
 
 import numpy as np
 
-from estimators import FilterParams, default_params
+from estimators import FilterParams, Measurement, default_params
 from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
 from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.open_loop import Schedule
 from quadsim.filters import FilterEntry, resolve
 from quadsim.experiment.metrics import FilterScore, FilterStatus, filter_status, rmse, score
-from quadsim.registry import CONTROLLERS
+from quadsim.registry import CONTROLLERS, SENSORS
 from quadsim.seeding import stream
 from quadsim.wind import gust_model, turbulence_params
 from quadsim.world.aero import WindForce, gust_to_world_wind
-from quadsim.world.sensors import PositionSensor, SensorRecord
+from quadsim.world.sensors import SensorRecord
 from quadsim.world.truth import TruthWorld
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
@@ -130,8 +130,8 @@ def model_params(config: ScenarioConfig) -> QuadrotorParams:
 
 
 def sensors_of(config: ScenarioConfig) -> list:
-    """The scenario's sensors (the paper's: the position fix at every control step)."""
-    return [PositionSensor.from_config(config)]
+    """The scenario's sensors, built by their registry entries (the paper's: the position fix at every step)."""
+    return [SENSORS[name].from_config(config) for name in config.sensors.names]
 
 
 def _sensor_stream(seed: int, name: str) -> np.random.Generator:
@@ -145,6 +145,10 @@ class EstimatorRun:
     def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
                  n_steps: int):
         self.name = name
+        # How this filter sees each sensor: the position fix with the filter's own (tunable) R, any other sensor
+        # with its true noise.
+        self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None)
+                       for s in sensors_of(config)}
         try:
             self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
@@ -174,7 +178,8 @@ class EstimatorRun:
         return x
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list) -> None:
-        """Predict with ``command``, update with each ``(sensor, z)`` of ``readings``, record step ``k``."""
+        """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
+        model this filter's view of that sensor), record step ``k``."""
         if self.error:
             return
         f = self.filter
@@ -184,15 +189,15 @@ class EstimatorRun:
             with np.errstate(all="ignore"):
                 f.predict(command)
                 for sensor, z in readings:
-                    f.update(z)
+                    f.update(Measurement(t_s, z, self.models[sensor]))
+                    if sensor == "position":  # the innovation scored (NIS) and recorded is the position fix's
+                        self.y[k], self.S[k] = f.y, f.S
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
             # a numerical breakdown (e.g. a covariance no longer positive definite) ends this filter; NaN after
             self.error = f"{type(err).__name__} at t = {t_s:.2f} s: {err}".splitlines()[0]
             return
         self.step_time_s[k] = time.perf_counter() - t0
         self.x[k], self.P[k] = f.x, f.P
-        if readings:
-            self.y[k], self.S[k] = f.y, f.S
         if self.ess is not None:
             self.ess[k] = f.ess
 

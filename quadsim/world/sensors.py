@@ -1,8 +1,9 @@
 """Sensors of the truth world, registered in ``quadsim.registry.SENSORS``.
 
 A sensor reads the truth state after a control step, every ``period_steps`` control steps (its own rate), and
-adds its noise from its own random stream. What a filter makes of a reading (its measurement model and assumed
-noise) is the filter's business, not the sensor's.
+adds its noise from its own random stream. ``measurement_model(R)`` is how a filter sees it (an
+``estimators.measurement.MeasurementModel``: h, its Jacobian and the noise covariance the filter assumes, by
+default the sensor's true one), so every filter fuses every registered sensor without a line of its own.
 
 The paper's only sensor is ``position``: ``z = [p_n, h] + v``, ``v ~ N(0, std^2 I)``, at every control step.
 """
@@ -13,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from estimators.measurement import position_measurement
 from quadsim.registry import SENSORS
 
 
@@ -49,6 +51,10 @@ class PositionSensor:
     def read(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """One reading ``(2,)`` of the truth ``state`` (6,)."""
         return state[:2] + self.std_m * rng.standard_normal(2)
+
+    def measurement_model(self, R: np.ndarray | None = None):
+        """``z = [p_n, h]`` with noise covariance ``R`` (default the true one)."""
+        return position_measurement(self.R if R is None else R)
 
 
 def measure_positions(state: np.ndarray, std_m: float, rng: np.random.Generator) -> np.ndarray:
