@@ -133,8 +133,9 @@ def _batched(kind: type):
 
 
 def resolve(name: str) -> FilterEntry:
-    """The entry for a registered name or a ``module:attribute``; ``registry.UnknownName`` otherwise."""
-    return FILTERS.resolve(name, FilterEntry.of)
+    """The entry for a registered name (a class an installed package registered becomes one) or a
+    ``module:attribute``; ``registry.UnknownName`` otherwise."""
+    return FilterEntry.of(name, FILTERS.resolve(name))
 
 
 def filter_option(value: str) -> str:

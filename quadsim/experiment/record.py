@@ -183,9 +183,9 @@ class FilterStyle:
 
 def registered_colour(name: str) -> tuple[int, int, int] | None:
     """The colour of a registered filter's entry, or None."""
-    from quadsim.filters import FILTERS
+    from quadsim.filters import FILTERS, resolve
 
-    return FILTERS[name].colour if name in FILTERS else None
+    return resolve(name).colour if name in FILTERS else None
 
 
 def _fallback_color(name: str) -> tuple[int, int, int]:
