@@ -27,7 +27,7 @@ from .model import STATE_NAMES
 
 RESAMPLING_SCHEMES = ("systematic", "stratified", "residual", "multinomial")
 
-#: Default initial state: the paper's hover at 10 m altitude (SPEC section 1), at rest and level.
+#: Default initial state: the paper's hover at 10 m altitude, at rest and level.
 DEFAULT_X0 = (0.0, 10.0, 0.0, 0.0, 0.0, 0.0)
 #: Default initial covariance diagonal: positions to the measurement accuracy (0.1 m std), velocities to
 #: 0.1 m/s, pitch to 0.01 rad and pitch rate to 0.01 rad/s (std). A vehicle released at hover is known this
