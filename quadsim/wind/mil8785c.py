@@ -182,19 +182,15 @@ def von_karman_psd(omega_radps: np.ndarray, params: TurbulenceParams) -> np.ndar
     (2, ...) ndarray, (m/s)^2 / (rad/s)
         ``[Phi_u, Phi_w]`` at ``omega_radps``.
     """
-    omega = np.asarray(omega_radps, dtype=float)
-    v = params.airspeed_mps
-    big_omega = omega / v
-    a_u = (1.339 * params.length_u_m * big_omega) ** 2
-    a_w = (1.339 * params.length_w_m * big_omega) ** 2
-    phi_u = params.sigma_u_mps**2 * (2.0 * params.length_u_m / math.pi) / (1.0 + a_u) ** (5.0 / 6.0)
-    phi_w = (
-        params.sigma_w_mps**2
-        * (params.length_w_m / math.pi)
-        * (1.0 + 8.0 / 3.0 * a_w)
-        / (1.0 + a_w) ** (11.0 / 6.0)
-    )
-    return np.stack([phi_u / v, phi_w / v])
+    def spatial(big_omega):
+        a_u = (1.339 * params.length_u_m * big_omega) ** 2
+        a_w = (1.339 * params.length_w_m * big_omega) ** 2
+        phi_u = params.sigma_u_mps**2 * (2.0 * params.length_u_m / math.pi) / (1.0 + a_u) ** (5.0 / 6.0)
+        phi_w = (params.sigma_w_mps**2 * (params.length_w_m / math.pi) * (1.0 + 8.0 / 3.0 * a_w)
+                 / (1.0 + a_w) ** (11.0 / 6.0))
+        return phi_u, phi_w
+
+    return _in_time(omega_radps, params, spatial)
 
 
 def dryden_psd(omega_radps: np.ndarray, params: TurbulenceParams) -> np.ndarray:
@@ -210,11 +206,19 @@ def dryden_psd(omega_radps: np.ndarray, params: TurbulenceParams) -> np.ndarray:
     (2, ...) ndarray, (m/s)^2 / (rad/s)
         ``[Phi_u, Phi_w]`` at ``omega_radps``.
     """
-    omega = np.asarray(omega_radps, dtype=float)
+    def spatial(big_omega):
+        a_u = (params.length_u_m * big_omega) ** 2
+        a_w = (params.length_w_m * big_omega) ** 2
+        phi_u = params.sigma_u_mps**2 * (2.0 * params.length_u_m / math.pi) / (1.0 + a_u)
+        phi_w = params.sigma_w_mps**2 * (params.length_w_m / math.pi) * (1.0 + 3.0 * a_w) / (1.0 + a_w) ** 2
+        return phi_u, phi_w
+
+    return _in_time(omega_radps, params, spatial)
+
+
+def _in_time(omega_radps, params: TurbulenceParams, spatial) -> np.ndarray:
+    """``[Phi_u, Phi_w]`` per rad/s of time frequency from the spatial spectra ``spatial(Omega)``: the frozen field
+    passes at V, so ``Omega = omega / V`` and ``Phi(omega) = Phi(Omega) / V``."""
     v = params.airspeed_mps
-    big_omega = omega / v
-    a_u = (params.length_u_m * big_omega) ** 2
-    a_w = (params.length_w_m * big_omega) ** 2
-    phi_u = params.sigma_u_mps**2 * (2.0 * params.length_u_m / math.pi) / (1.0 + a_u)
-    phi_w = params.sigma_w_mps**2 * (params.length_w_m / math.pi) * (1.0 + 3.0 * a_w) / (1.0 + a_w) ** 2
+    phi_u, phi_w = spatial(np.asarray(omega_radps, dtype=float) / v)
     return np.stack([phi_u / v, phi_w / v])
