@@ -24,7 +24,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, h
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.filters import filter_option
 from quadsim.registry import FILTERS
-from quadsim.experiment.metrics import FilterStatus, metrics_dict, normalised_squared
+from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
 from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
 
 PROG = "python -m quadsim.run"
@@ -77,9 +77,11 @@ def write_recording(path: Path, result: TrialResult) -> Path:
         if result.filters:
             record.write_measurements(rec, t[1:], result.measurement)
         for name, f in result.filters.items():
-            nees = normalised_squared(f.x - truth.state[1:], f.P)
-            nis = normalised_squared(f.y, f.S)
-            record.write_estimate(rec, name, t[1:], f.x, f.P, truth.state[1:], nees, nis)
+            with np.errstate(all="ignore"):  # a lost filter's NaN are its record, not a warning
+                nees = nees_per_step(f.x - truth.state[1:], f.P, f.estimated)
+                nis = normalised_squared(f.y, f.S)
+            record.write_estimate(rec, name, t[1:], f.x, f.P, truth.state[1:], nees, nis, extra=f.extra_states,
+                                  nees_dof=len(f.estimated))
         return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1])))
     except BaseException:
         rec.abandon()

@@ -175,3 +175,39 @@ def test_an_installed_package_registers_a_filter_through_the_entry_point_group(m
 
     f = entry.build(params, filter_model(HURRICANE), np.random.default_rng(0))
     assert type(f).__name__ == "ConstantVelocityKF" and f.state_names == ("p_n", "h", "u", "w")
+
+
+class WithOffset:
+    """The example filter plus one constant extra state, ``offset``: a filter with a state of its own."""
+
+    def __init__(self, params, model):
+        from examples.cv_filter import ConstantVelocityKF
+
+        self.cv = ConstantVelocityKF(params, model)
+        self.state_names = self.cv.state_names + ("offset",)
+
+    def predict(self, u):
+        self.cv.predict(u)
+
+    def update(self, measurement):
+        self.cv.update(measurement)
+
+    x = property(lambda self: np.append(self.cv.x, 0.5))
+    P = property(lambda self: np.block([[self.cv.P, np.zeros((4, 1))], [np.zeros((1, 4)), np.full((1, 1), 0.04)]]))
+    y = property(lambda self: self.cv.y)
+    S = property(lambda self: self.cv.S)
+
+
+def test_a_filter_s_own_extra_states_are_recorded_under_their_own_names(tmp_path):
+    from quadsim import run as run_command
+    from quadsim.experiment.record import entity_part, read_scalars
+
+    name = "tests.test_plugins:WithOffset"
+    assert run_command.main(["--filter", name, "--duration", "1", "--out", str(tmp_path / "o.rrd"),
+                             "--no-progress"]) == 0
+    series = read_scalars(tmp_path / "o.rrd")
+    f = entity_part(name)
+    np.testing.assert_array_equal(series[f"/estimate/{f}/offset"][1], 0.5)
+    np.testing.assert_allclose(series[f"/estimate/{f}/std/offset"][1], 0.2)
+    assert f"/estimate/{f}/theta" not in series  # a state it does not have is not drawn as NaN
+    assert len(series[f"/estimate/{f}/h"][1]) == 100

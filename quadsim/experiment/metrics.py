@@ -165,6 +165,14 @@ class FilterScore:
     step_time_us_p95: float
 
 
+def nees_per_step(error: np.ndarray, covariance: np.ndarray, estimated: np.ndarray | None = None) -> np.ndarray:
+    """``e^T P^-1 e`` per step over the vehicle states a filter estimates (``estimated``, default all):
+    error (n, 6), covariance (n, 6, 6) -> (n,)."""
+    if estimated is None or len(estimated) == error.shape[-1]:
+        return normalised_squared(error, covariance)
+    return normalised_squared(error[:, estimated], covariance[:, estimated[:, None], estimated])
+
+
 def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, innovation_cov: np.ndarray,
           truth: np.ndarray, measurement: np.ndarray, step_time_s: np.ndarray, *,
           estimated: np.ndarray | None = None) -> FilterScore:
@@ -175,12 +183,8 @@ def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, 
     others are NaN in ``estimate`` (their RMSE is NaN) and the NEES has one degree of freedom per estimated state.
     """
     error = estimate - truth
-    if estimated is None or len(estimated) == truth.shape[1]:
-        nees = normalised_squared(error, covariance)
-        dof = truth.shape[1]
-    else:
-        nees = normalised_squared(error[:, estimated], covariance[:, estimated[:, None], estimated])
-        dof = len(estimated)
+    nees = nees_per_step(error, covariance, estimated)
+    dof = truth.shape[1] if estimated is None else len(estimated)
     nis = normalised_squared(innovation, innovation_cov)
     n = len(truth)
     return FilterScore(

@@ -248,31 +248,40 @@ def write_chi2_band(rec: Recording, time_s: np.ndarray, *, nees_dof: int, nis_do
 
 
 def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray, P: np.ndarray,
-                   truth: np.ndarray, nees: np.ndarray, nis: np.ndarray) -> None:
+                   truth: np.ndarray, nees: np.ndarray, nis: np.ndarray, *,
+                   extra: dict[str, tuple[np.ndarray, np.ndarray]] | None = None, nees_dof: int | None = None) -> None:
     """One filter: ``/estimate/<name>/<state>`` with its 2-sigma ``<state>/band/{upper,lower}`` and
     ``std/<state>`` (1 sigma), ``/error/<name>/{p_n,h}``, ``/consistency/<name>/{nees,nis}`` with
     ``log10_{nees,nis}``, and its vehicle under ``/world/estimate/<name>``; the first filter also writes the
-    chi-square bands. Arrays are at ``time_s`` (n,). The line styles are written by ``Recording.close``, once every
-    filter is known."""
+    chi-square bands. Arrays are at ``time_s`` (n,). A vehicle state the filter does not estimate (all NaN) is left
+    out; ``extra`` (name -> (estimate, std)) are the filter's own further states (gusts, biases), written as
+    ``/estimate/<name>/<state>`` and ``std/<state>`` too. The line styles are written by ``Recording.close``, once
+    every filter is known."""
     if name in rec.filters:
         raise ValueError(f"filter {name!r} written twice to {rec.path}")
     rec.filters.append(name)
     f = entity_part(name)
     std = np.sqrt(np.maximum(np.diagonal(P, axis1=1, axis2=2), 0.0))
     for i, state in enumerate(STATE_NAMES):
+        if np.isnan(x[:, i]).all():
+            continue
         rec.scalars(f"/estimate/{f}/{state}", time_s, x[:, i])
         rec.scalars(f"/estimate/{f}/std/{state}", time_s, std[:, i])
         for side, sign in (("upper", 1.0), ("lower", -1.0)):
             rec.scalars(f"/estimate/{f}/{state}/band/{side}", time_s, x[:, i] + sign * BAND_SIGMAS * std[:, i])
+    for state, (values, sigma) in (extra or {}).items():
+        rec.scalars(f"/estimate/{f}/{entity_part(state)}", time_s, values)
+        rec.scalars(f"/estimate/{f}/std/{entity_part(state)}", time_s, sigma)
     for i, state in enumerate(MEASURED):
         rec.scalars(f"/error/{f}/{state}", time_s, x[:, i] - truth[:, i])
     for quantity, values in (("nees", nees), ("nis", nis)):
         rec.scalars(f"/consistency/{f}/{quantity}", time_s, values)
         rec.scalars(f"/consistency/{f}/log10_{quantity}", time_s, log10_clamped(values))
     if not rec.chi2_band_written:
-        write_chi2_band(rec, time_s, nees_dof=x.shape[1], nis_dof=len(MEASURED))
+        write_chi2_band(rec, time_s, nees_dof=nees_dof or x.shape[1], nis_dof=len(MEASURED))
         rec.chi2_band_written = True
-    rec.vehicle(f"/world/estimate/{f}", time_s, x, filter_style(name).color)
+    # a filter without a pitch estimate is drawn level
+    rec.vehicle(f"/world/estimate/{f}", time_s, np.where(np.isnan(x), 0.0, x), filter_style(name).color)
 
 
 def write_filter_styles(rec: Recording, names: Iterable[str]) -> None:
