@@ -202,7 +202,10 @@ class ParticlePopulation(FilterLayout):
     def _linear_innovation_covariance(sensor, P: np.ndarray, R: np.ndarray) -> np.ndarray:
         """``H P H^T + R`` per candidate (P, m, m) for a linear sensor."""
         r = sensor.row_index
-        HPHT = P[:, r][:, :, r] if r is not None else sensor.H @ P @ sensor.H.T
+        if isinstance(r, slice):
+            HPHT = P[:, r, r]
+        else:
+            HPHT = P[:, r][:, :, r] if r is not None else sensor.H @ P @ sensor.H.T
         return HPHT + R
 
     def _buffers(self, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -331,19 +334,26 @@ class ParticlePopulation(FilterLayout):
         """Resample the candidates ``rows`` of the cloud ``X`` (n, P, N) in place of their weights ``W``."""
         n, N, k = self.n_x, self.n_particles, rows.size
         # looked up at call time (not imported by name) so that a benchmark can time it
-        src = resampling.resample_rows(self._scheme, W[rows], [self.resample_rngs[i] for i in rows],
-                                       offsets=rows * N).ravel()
-        if k == self.n_candidates and self._spare is not None and self._spare.shape == X.shape:
-            out = self._spare  # every candidate: gather straight into the spare cloud and swap
+        every = k == self.n_candidates
+        src = resampling.resample_rows(self._scheme, W if every else W[rows],
+                                       self.resample_rngs if every else [self.resample_rngs[i] for i in rows],
+                                       offsets=rows * N, check=False).ravel()
+        if every and self._spare is not None and self._spare.shape == X.shape:
+            out = self._spare  # gather straight into the spare cloud and swap
             np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
             self._spare, self._X = X, out
         else:
             picked = self._picked[:n * k * N].reshape(n, k * N)
             np.take(X.reshape(n, -1), src, axis=1, out=picked, mode="clip")
             X[:, rows] = picked.reshape(n, k, N)
-        W[rows] = 1.0 / N
-        self._uniform[rows] = True
-        self.n_resamples[rows] += 1
+        if every:
+            W.fill(1.0 / N)
+            self._uniform.fill(True)
+            self.n_resamples += 1
+        else:
+            W[rows] = 1.0 / N
+            self._uniform[rows] = True
+            self.n_resamples[rows] += 1
 
 
 class ParticleFilter:

@@ -27,7 +27,7 @@ import numpy as np
 Resampler = Callable[[np.ndarray, np.random.Generator], np.ndarray]
 
 
-def _cumulative_rows(weights: np.ndarray) -> np.ndarray:
+def _cumulative_rows(weights: np.ndarray, check: bool = True) -> np.ndarray:
     """Normalised cumulative sums of the rows of ``weights`` (k, N), each row's last entry exactly 1, so that
     every uniform in [0, 1) finds a bin."""
     w = np.asarray(weights, dtype=float)
@@ -35,7 +35,8 @@ def _cumulative_rows(weights: np.ndarray) -> np.ndarray:
         raise ValueError(f"weights must be a non-empty 1-D array (or rows of one), got shape {w.shape}")
     c = np.cumsum(w, axis=1)
     total = c[:, -1:].copy()
-    if not (np.all(np.isfinite(total)) and np.all(total > 0)) or w.min() < 0:
+    # written so that NaN fails too: every comparison with NaN is False
+    if check and not (total.min() > 0 and total.max() < np.inf and w.min() >= 0):
         raise ValueError("weights must be non-negative and finite with a positive sum")
     c /= total
     c[:, -1] = 1.0
@@ -61,6 +62,15 @@ def _rows_to_indices(counts: np.ndarray, offsets: np.ndarray | None) -> np.ndarr
     return np.repeat((first[:, None] + np.arange(n)).ravel(), counts.ravel()).reshape(k, n)
 
 
+def _differences(below: np.ndarray) -> np.ndarray:
+    """Counts (k, N) from the numbers of positions below each cumulative weight (k, N), whole numbers."""
+    b = below.astype(np.intp)
+    counts = np.empty_like(b)
+    counts[:, 0] = b[:, 0]
+    np.subtract(b[:, 1:], b[:, :-1], out=counts[:, 1:])
+    return counts
+
+
 def _systematic_counts(c: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
     """Copies of each particle (k, N) from cumulative weights ``c`` (k, N), consumed in place."""
     n = c.shape[1]
@@ -69,8 +79,9 @@ def _systematic_counts(c: np.ndarray, rngs: Sequence[np.random.Generator]) -> np
     below *= n  # positions (u + j)/N < C_i  <=>  j < N C_i - u: ceil(N C - u) of them
     below -= u[:, None]
     np.ceil(below, out=below)
-    np.clip(below, 0, n, out=below)
-    return np.diff(below, axis=1, prepend=0.0).astype(np.intp)
+    np.maximum(below, 0, out=below)
+    np.minimum(below, n, out=below)
+    return _differences(below)
 
 
 def _stratified_counts(c: np.ndarray, rngs: Sequence[np.random.Generator]) -> np.ndarray:
@@ -81,7 +92,7 @@ def _stratified_counts(c: np.ndarray, rngs: Sequence[np.random.Generator]) -> np
     k_int = np.minimum(k.astype(np.intp), n - 1)
     below = k + (np.take_along_axis(u, k_int, axis=1) < nc - k)
     np.minimum(below, n, out=below)
-    return np.diff(below, axis=1, prepend=0.0).astype(np.intp)
+    return _differences(below)
 
 
 def systematic(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -145,19 +156,20 @@ _ROW_COUNTS = {"systematic": _systematic_counts, "stratified": _stratified_count
 
 
 def resample_rows(scheme: str, weights: np.ndarray, rngs: Sequence[np.random.Generator], *,
-                  offsets: np.ndarray | None = None) -> np.ndarray:
+                  offsets: np.ndarray | None = None, check: bool = True) -> np.ndarray:
     """Indices ``(k, N)`` resampling each row of ``weights`` ``(k, N)``, row j with generator ``rngs[j]``.
 
     Row j of the result is ``RESAMPLERS[scheme](weights[j], rngs[j])`` (the same draws, the same indices),
     plus ``offsets[j]`` when ``offsets`` (k,) is given: where row j's particles start in a flat cloud, so
-    that the result indexes the flattened ``(k N,)`` cloud directly.
+    that the result indexes the flattened ``(k N,)`` cloud directly. ``check=False`` skips the check of
+    systematic and stratified weights (the particle filter's are normalised by construction).
     """
     W = np.asarray(weights, dtype=float)
     if W.ndim != 2 or len(rngs) != len(W):
         raise ValueError(f"weights must be (k, N) with one generator per row, got shape {W.shape} and "
                          f"{len(rngs)} generators")
     if scheme in _ROW_COUNTS:
-        return _rows_to_indices(_ROW_COUNTS[scheme](_cumulative_rows(W), rngs), offsets)
+        return _rows_to_indices(_ROW_COUNTS[scheme](_cumulative_rows(W, check), rngs), offsets)
     if scheme not in RESAMPLERS:
         raise ValueError(f"unknown resampling scheme {scheme!r}; choose one of {sorted(RESAMPLERS)}")
     rows = np.stack([RESAMPLERS[scheme](w, rng) for w, rng in zip(W, rngs)])
