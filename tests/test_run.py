@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.experiment.metrics import metrics_dict
 from quadsim.experiment.record import read_scalars
 from quadsim.experiment.trial import default_filter_params, run_trial
@@ -89,19 +89,33 @@ def test_recording_holds_every_spec_entity(all_filters_run):
     assert {"/world/truth/body", "/world/estimate/ukf/body", "/world/wind/gust"} <= entities
 
 
-def test_metrics_file_follows_spec(all_filters_run):
+def test_metrics_file_table_and_trial_agree(all_filters_run):
     out, result = all_filters_run
     data = json.loads((out / "metrics.json").read_text())
     assert data["seed"] == 3 and data["duration_s"] == 5.0 and "hurricane_cat5" in data["config"]
-    assert set(data["measurement_rmse"]) == {"p_n", "h"}
+    assert data["status"] == "complete" and data["crash_time_s"] is None and data["simulated_s"] == 5.0
     assert set(data["filters"]) == {"ekf", "ukf", "pf"}
-    for f in data["filters"].values():
-        assert set(f["rmse"]) == set(STATES)
-        for key in ("rmse_position", "nees_mean", "nis_mean", "cost_j1", "cost_j2"):
-            assert np.isfinite(f[key])
-        assert f["step_time_us"]["median"] > 0 and f["step_time_us"]["p95"] >= f["step_time_us"]["median"]
-    for name in ("ekf", "ukf", "pf", "meas."):
-        assert name in result.stdout  # the table
+    # the file holds what the trial computed (the same seed gives the same numbers, timings apart)
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = default_filter_params(config)
+    trial = metrics_dict(run_trial(config, seed=3, duration_s=5.0, filters={n: params for n in data["filters"]}),
+                         5.0)
+    for name, f in data["filters"].items():
+        assert set(f["rmse"]) == set(STATES) and f["status"] == "ok"
+        timing = f.pop("step_time_us")
+        assert 0 < timing["median"] <= timing["p95"]
+        del trial["filters"][name]["step_time_us"]
+        assert f == trial["filters"][name], name
+    assert data["measurement_rmse"] == trial["measurement_rmse"]
+    # every table row prints the file's numbers (to the table's precision)
+    rows = {line.split()[0]: line.split() for line in result.stdout.splitlines()[2:] if line.split()}
+    assert [float(v) for v in rows["meas."][1:3]] == pytest.approx(
+        [data["measurement_rmse"]["p_n"], data["measurement_rmse"]["h"]], abs=5e-5)
+    for name, f in data["filters"].items():
+        row = rows[name]
+        assert [float(v) for v in row[1:4]] == pytest.approx(
+            [f["rmse"]["p_n"], f["rmse"]["h"], f["nees_mean"]], rel=5e-3, abs=5e-5)
+        assert float(row[7]) == pytest.approx(f["cost_j1"], rel=1e-3) and row[-1] == f["status"]
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -135,11 +149,21 @@ def test_bad_params_file_exits_2_naming_key_and_file(tmp_path, text, key):
 
 
 def test_paper_presets_load_and_run(tmp_path):
+    # each preset really reaches its filter: the run equals a trial with the preset applied, and differs from the
+    # defaults' run
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    defaults = default_filter_params(config)
     for preset in sorted((CONFIG_DIR / "filters").glob("paper_*.yaml")):
         name = preset.stem.split("_")[1]
+        metrics = tmp_path / f"{preset.stem}.json"
         result = run_cli("--filter", name, "--params", str(preset), "--duration", "0.5",
-                         "--out", str(tmp_path / f"{preset.stem}.rrd"))
+                         "--out", str(tmp_path / f"{preset.stem}.rrd"), "--metrics", str(metrics))
         assert result.returncode == 0, (preset, result.stderr)
+        got = json.loads(metrics.read_text())["filters"][name]
+        applied = load_filter_params(preset).apply(defaults)
+        want = metrics_dict(run_trial(config, seed=0, duration_s=0.5, filters={name: applied}), 0.5)["filters"][name]
+        default = metrics_dict(run_trial(config, seed=0, duration_s=0.5, filters={name: defaults}), 0.5)
+        assert got["cost_j1"] == want["cost_j1"] != default["filters"][name]["cost_j1"], preset
 
 
 def test_open_loop_ekf_and_ukf_are_bit_identical_to_the_reference():
