@@ -113,7 +113,7 @@ class FilterEntry:
                     try:
                         f.predict(u)
                         f.update(z)
-                    except (ArithmeticError, ValueError, np.linalg.LinAlgError):
+                    except Exception:  # a breakdown ends that candidate (NaN from there), as in a trial
                         break
                     est[k] = f.x
             rows.append(est)

@@ -164,3 +164,34 @@ def test_finite_or_none_replaces_every_non_finite_number():
     value = {"a": [1.0, np.inf, {"b": np.float64(np.nan)}], "c": np.int64(3), "d": -np.inf, "e": "text"}
     assert finite_or_none(value) == {"a": [1.0, None, {"b": None}], "c": 3, "d": None, "e": "text"}
     json.dumps(finite_or_none(value), allow_nan=False)
+
+
+class Explodes:
+    """A user's filter with a fault: it raises at its 50th update."""
+
+    state_names = ("p_n", "h")
+
+    def __init__(self, params, model):
+        self.x, self.P, self.k = params.x0[:2].copy(), np.eye(2), 0
+        self.y, self.S = np.zeros(2), np.eye(2)
+
+    def predict(self, u):
+        pass
+
+    def update(self, measurement):
+        self.k += 1
+        if self.k == 50:
+            raise RuntimeError("index out of range in my filter")
+        self.x = measurement.z.copy()
+
+
+def test_a_filter_that_raises_is_lost_with_its_error_and_the_others_carry_on():
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = trial.default_filter_params(config)
+    result = trial.run_trial(config, seed=5, duration_s=1.0, filters={"tests.test_statuses:Explodes": params,
+                                                                      "ekf": params})
+    status, detail, _ = result.statuses["tests.test_statuses:Explodes"]
+    assert status is FilterStatus.LOST and "RuntimeError at t = 0.50 s: index out of range" in detail
+    assert np.isnan(result.filters["tests.test_statuses:Explodes"].x[49:, :2]).all()
+    assert result.statuses["ekf"][0] is FilterStatus.OK
+    json.dumps(run_command.metrics_dict(result, 1.0), allow_nan=False)  # strict JSON all the same

@@ -192,9 +192,10 @@ class EstimatorRun:
                     f.update(Measurement(t_s, z, self.models[sensor]))
                     if sensor == "position":  # the innovation scored (NIS) and recorded is the position fix's
                         self.y[k], self.S[k] = f.y, f.S
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as err:
-            # a numerical breakdown (e.g. a covariance no longer positive definite) ends this filter; NaN after
-            self.error = f"{type(err).__name__} at t = {t_s:.2f} s: {err}".splitlines()[0]
+        except Exception as err:
+            # A numerical breakdown (a covariance no longer positive definite) or a fault in a user's filter ends
+            # this filter, not the trial: it is "lost" with the error in its status detail, NaN after.
+            self.error = f"{type(err).__name__} at t = {t_s:.2f} s: {err}".splitlines()[0][:300]
             return
         self.step_time_s[k] = time.perf_counter() - t0
         self.x[k], self.P[k] = f.x, f.P
