@@ -548,8 +548,9 @@ def parse_args(argv: list[str] | None):
     p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
                        "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
                        "Run the same command again to resume.")
-    p.add_argument("--filters", default="ekf,ukf,pf", help="comma-separated filters from ekf, ukf, pf "
-                   "(default: ekf,ukf,pf)")
+    p.add_argument("--filters", default=",".join(FILTERS.names()),
+                   help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute "
+                        f"(default: {','.join(FILTERS.names())})")
     p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario")
     p.add_argument("--first-seed", type=int, default=0, metavar="S", help="seeds S ... S+N-1 (default: 0)")
     p.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",

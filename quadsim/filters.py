@@ -17,7 +17,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from estimators import EKF, UKF, FilterParams, ParticleFilter, ParticlePopulation
+from estimators import EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation, position_measurement
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.model import STATE_NAMES
 from quadsim.registry import FILTERS
@@ -107,12 +107,13 @@ class FilterEntry:
         rows = []
         for params in candidates:
             f = self.build(params, model, _copy(rng))
+            position = position_measurement(params.R)  # the candidate's own R, as the batched forms read a bare z
             est = np.full((len(commands), np.asarray(f.x).size), np.nan)
             with np.errstate(all="ignore"):
                 for k, (u, z) in enumerate(zip(commands, measurements)):
                     try:
                         f.predict(u)
-                        f.update(z)
+                        f.update(Measurement((k + 1) * model.dt_s, z, position))
                     except Exception:  # a breakdown ends that candidate (NaN from there), as in a trial
                         break
                     est[k] = f.x

@@ -241,8 +241,9 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.semilogy(gen, [t["best"] for t in trace], label="best", linewidth=2)
     ax.semilogy(gen, [t["mean"] for t in trace], label="population mean", alpha=0.6)
-    best = [t["best"] for t in trace]
-    ax.set_ylim(min(best) / 1.5, 30 * max(best))  # the best curve, not the population's wildest members
+    best = [t["best"] for t in trace if np.isfinite(t["best"])]
+    if best:  # the best curve, not the population's wildest members
+        ax.set_ylim(min(best) / 1.5, 30 * max(best))
     ax.set_xlabel("generation")
     ax.set_ylabel("cost")
     ax.set_title(title)

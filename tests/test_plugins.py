@@ -211,3 +211,18 @@ def test_a_filter_s_own_extra_states_are_recorded_under_their_own_names(tmp_path
     np.testing.assert_allclose(series[f"/estimate/{f}/std/offset"][1], 0.2)
     assert f"/estimate/{f}/theta" not in series  # a state it does not have is not drawn as NaN
     assert len(series[f"/estimate/{f}/h"][1]) == 100
+
+
+def test_the_example_filter_is_tuned_by_quadsim_tune(tmp_path):
+    # no population form: the candidates run one at a time, each reading positions with its own R
+    out = tmp_path / "cv.yaml"
+    result = subprocess.run([sys.executable, "-m", "quadsim.tune", "--filter", CV, "--generations", "2",
+                             "--population", "4", "--duration", "2", "--out", str(out), "--no-progress"],
+                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in result.stdout.splitlines()
+            if line.split() and line.split()[0] in ("default", "tuned")}
+    assert 0 < rows["tuned"][0] <= rows["default"][0] < float("inf")  # finite costs: every candidate ran
+    from quadsim.config import load_filter_params
+
+    assert load_filter_params(out).filter == CV
