@@ -1,7 +1,8 @@
 """What the commands share: one-line errors (exit status 2), signals (130, 143), output checks, a progress bar.
 
-Exit statuses of every command: 0 done, 2 bad input (one line naming it, before any work), 3 the run itself failed
-(unstable or non-finite physics; the files are still written), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+Exit statuses of every command: 0 done, 2 bad input (one line naming it, before any work), 3 the work itself failed
+(run: unstable or non-finite physics, its files still written; tune: a tuning truth that failed, nothing written;
+campaign: trials lost for good), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
 """
 
 from __future__ import annotations

@@ -77,10 +77,11 @@ def write_recording(path: Path, result: TrialResult) -> Path:
         if result.filters:
             record.write_measurements(rec, t[1:], result.measurement)
         for name, f in result.filters.items():
+            own = result.truth_of(name).state[1:]  # closed loop: the vehicle this filter flew
             with np.errstate(all="ignore"):  # a lost filter's NaN are its record, not a warning
-                nees = nees_per_step(f.x - truth.state[1:], f.P, f.estimated)
+                nees = nees_per_step(f.x - own, f.P, f.estimated)
                 nis = normalised_squared(f.y, f.S)
-            record.write_estimate(rec, name, t[1:], f.x, f.P, truth.state[1:], nees, nis, extra=f.extra_states,
+            record.write_estimate(rec, name, t[1:len(own) + 1], f.x, f.P, own, nees, nis, extra=f.extra_states,
                                   nees_dof=len(f.estimated))
         return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1])))
     except BaseException:

@@ -53,6 +53,11 @@ def test_a_registered_closed_loop_controller_flies_each_filter_on_its_own_estima
         assert truth.status.value == "complete", (name, truth.status_detail)
         assert np.abs(truth.state[:, 1] - 10.0).max() < 2.0
         assert result.scores[name].rmse_position < 0.1  # scored against its own vehicle
+    from quadsim.experiment.metrics import metrics_dict
+
+    flights = {n: f["flight"] for n, f in metrics_dict(result, 20.0)["filters"].items()}
+    assert flights == {n: {"status": "complete", "status_detail": "", "simulated_s": 20.0, "crash_time_s": None}
+                       for n in ("ekf", "ukf")}
     # the command a vehicle flew is the one its filter predicted with: the loop feeds back the applied command
     np.testing.assert_array_equal(result.truths["ekf"].command[0], [HURRICANE.vehicle.mass_kg * 9.81, 0.0])
 

@@ -208,9 +208,10 @@ def _timed(statistic, step_time_s: np.ndarray) -> float:
 
 
 def metrics_dict(result, duration_s: float) -> dict:
-    """The metrics file of one trial (``quadsim.experiment.trial.TrialResult``), with every non-finite number as None (strict
-    JSON). The one schema of a trial's results: ``python -m quadsim.run --metrics`` writes it and the campaign's
-    rows flatten it. Fields: see docs/reference.md."""
+    """The metrics file of one trial (``quadsim.experiment.trial.TrialResult``), with every non-finite number as None
+    (strict JSON). The one schema of a trial's results: ``python -m quadsim.run --metrics`` writes it and the
+    campaign's rows flatten it. Closed loop, the top-level status is the first filter's flight and each filter has
+    its own ``flight``. Fields: see docs/reference.md."""
     from estimators.model import STATE_NAMES
 
     truth = result.truth
@@ -234,4 +235,9 @@ def metrics_dict(result, duration_s: float) -> dict:
             "degenerate_updates": record.n_degenerate_updates,
             "underflow_updates": record.n_underflow_updates,
         }
+        if not result.open_loop:  # each filter flew its own vehicle: that flight's status
+            own = result.truth_of(name)
+            out["filters"][name]["flight"] = {
+                "status": own.status.value, "status_detail": own.status_detail, "simulated_s": float(own.time_s[-1]),
+                "crash_time_s": own.event_time_s if own.status.value == "crashed" else None}
     return finite_or_none(out)
