@@ -69,8 +69,9 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
                          reported_errors, written_atomically)
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
+from quadsim.experiment.metrics import finite_or_none
 from quadsim.filters import FILTERS, resolve
-from quadsim.experiment.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import check_memory, default_filter_params, run_trial
 from quadsim.wind import turbulence_params
 
 PROG = "python -m quadsim.campaign"
@@ -135,7 +136,7 @@ class TrialSpec:
         """The configuration columns of the trial's row."""
         wind = self.config.wind
         turbulence = turbulence_params(wind) if wind.model != "none" else None
-        is_pf = self.filter == "pf"
+        is_pf = resolve(self.filter).particles
         return {
             "trial_id": self.trial_id, "scenario": self.config.name, "config_path": self.config_path,
             "config_hash": self.config_hash, "filter": self.filter, "params_path": self.params_path,
@@ -252,13 +253,26 @@ def code_digest() -> str:
     return digest_of_code(MODEL_PATH.parents[1], MODEL_PATH)
 
 
+@functools.cache
+def plugin_digest(filter_name: str) -> str | None:
+    """Hash of the source file of a ``module:attribute`` filter (None for the package's own filters, which
+    ``code_digest`` covers), so that editing a plug-in between resumed runs is seen as a change of code."""
+    if ":" not in filter_name:
+        return None
+    import importlib.util
+
+    spec = importlib.util.find_spec(filter_name.partition(":")[0])
+    origin = Path(spec.origin) if spec is not None and spec.origin else None
+    return hashlib.sha256(origin.read_bytes()).hexdigest()[:12] if origin and origin.is_file() else None
+
+
 def run_spec(spec: TrialSpec) -> dict:
     """Run one trial (in a worker) and return its row: configuration, metrics, data digest, wall time.
 
     An exception out of the trial (a filter that cannot be built, say; a filter breaking down is "lost" inside
-    the trial, not an exception) is the trial's outcome: the row has
-    status "error", the message in ``error`` and no metrics, and it is stored like any other, because the same
-    inputs would fail the same way again. Failures outside the trial (a lost worker) are not rows: the scheduler
+    the trial, not an exception) is the trial's outcome: the row has status "error", the message in ``error`` and
+    no metrics, and it is stored like any other, because the same inputs would fail the same way again. The row's
+    ``code_digest`` covers the package and, for a ``module:attribute`` filter, that module's file. Failures outside the trial (a lost worker) are not rows: the scheduler
     runs the trial again, or the next run of the campaign does.
     """
     from quadsim.experiment.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)
@@ -274,7 +288,9 @@ def run_spec(spec: TrialSpec) -> dict:
         outcome = {"status": "error", "error": _one_line(err), "truth_digest": None, "crash_time_s": None,
                    "filter_status": None, "status_detail": None}
     wall = time.perf_counter() - t0
-    return spec.describe() | outcome | {"code_digest": code_digest(), "wall_time_s": wall,
+    plugin = plugin_digest(spec.filter)
+    digest = code_digest() if plugin is None else f"{code_digest()}+{plugin}"
+    return spec.describe() | outcome | {"code_digest": digest, "wall_time_s": wall,
                                         "worker": f"{socket.gethostname()}:{os.getpid()}"}
 
 
@@ -302,7 +318,7 @@ class TrialStore:
         self.trials_dir.mkdir(parents=True, exist_ok=True)
         path = self.path(row["trial_id"])
         with written_atomically(path) as partial, open(partial, "w") as f:
-            f.write(json.dumps(row, indent=1) + "\n")
+            f.write(json.dumps(finite_or_none(row), indent=1, allow_nan=False) + "\n")
             f.flush()
             os.fsync(f.fileno())
         return path
@@ -633,6 +649,19 @@ def main(argv: list[str] | None = None) -> int:
         params = load_params(args.params, args.filters)
         seeds = range(args.first_seed, args.first_seed + args.seeds)
         specs = plan_trials(configs, args.filters, params, seeds, args.duration)
+        # Each trial must hold at least one step and fit in a worker's memory: refused now, not stored as errors.
+        for path, config in configs:
+            duration = config.timing.duration_s if args.duration is None else args.duration
+            n_steps = config.timing.n_control_steps(duration)
+            if n_steps < 1:
+                fail(PROG, f"--duration {duration:g} s is shorter than one control step of {path} "
+                           f"({config.timing.control_step_s:g} s)")
+            defaults = default_filter_params(config)
+            for name in args.filters:
+                label, preset = params.get(name, ("default", None))
+                check_memory(config, n_steps, {name: preset.apply(defaults) if preset else defaults},
+                             duration_option="--duration" if args.duration else f"{path}: timing.duration_s",
+                             params_source=None if preset is None else label)
     check_outputs(PROG, {"--out": (args.out, "")})
     store = TrialStore(args.out)
     with handled_signals(PROG):

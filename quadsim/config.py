@@ -618,11 +618,8 @@ class FilterParamsFile:
                 value = np.diag(value)
             try:
                 params = params.replace(**{name: value})
-            except ValueError as err:
-                reason = str(err)
-                if reason.startswith(f"{name} "):  # FilterParams starts with the field name, given here already
-                    reason = reason[len(name) + 1:]
-                raise ConfigError(key, getattr(self, key), reason, self.source) from None
+            except ValueError as err:  # one field at a time: the key is known, the text is only the reason
+                raise ConfigError(key, getattr(self, key), str(err), self.source) from None
         return params
 
 

@@ -38,6 +38,7 @@ class Registry(Generic[T]):
         self.kind = kind
         self.entry_point_group = entry_point_group
         self._entries: dict[str, T] = {}
+        self._broken: dict[str, str] = {}  # entry points that failed to load: name -> why
         self._loaded_entry_points = entry_point_group is None
 
     def register(self, name: str, entry: T | None = None) -> Any:
@@ -59,8 +60,12 @@ class Registry(Generic[T]):
             return
         self._loaded_entry_points = True
         for ep in metadata.entry_points(group=self.entry_point_group):
-            if ep.name not in self._entries:
+            if ep.name in self._entries:
+                continue  # a package's own entry keeps its name; the installed one is not used
+            try:
                 self._entries[ep.name] = ep.load()
+            except Exception as err:  # one broken installed plug-in must not break every command
+                self._broken[ep.name] = f"{ep.value}: {type(err).__name__}: {err}"
 
     def names(self) -> tuple[str, ...]:
         self._load_entry_points()
@@ -74,6 +79,9 @@ class Registry(Generic[T]):
 
     def __getitem__(self, name: str) -> T:
         if name not in self:
+            if name in self._broken:
+                raise UnknownName(self.kind, name, self.names(),
+                                  f"the installed {self.kind} {name!r} cannot be loaded ({self._broken[name]})")
             raise UnknownName(self.kind, name, self.names())
         return self._entries[name]
 

@@ -26,10 +26,16 @@ from pathlib import Path
 import numpy as np
 
 from quadsim.experiment import statistics
-from quadsim.cli import write_text_atomically
+from quadsim.cli import write_text_atomically, written_atomically
 from quadsim.experiment.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
 
-FILTER_COLOURS = {"ekf": "#1f77b4", "ukf": "#2ca02c", "pf": "#d62728"}
+
+
+def filter_colour(name: str) -> str:
+    """The filter's colour in the plots: the recording's, from the filter registry (one palette)."""
+    from quadsim.experiment.record import filter_style
+
+    return "#%02x%02x%02x" % filter_style(name).color
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
 TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "error")
 FILTER_STATUSES = ("ok", "lost", "collapsed")
@@ -299,7 +305,7 @@ def plot_rmse(frame, scenarios: list[str], path: Path) -> Path:
                       for d in groups.values() if len(d))
     top = 1.15 * max(whisker_top, raw.max())
     for j, name in enumerate(filters):
-        colour = FILTER_COLOURS.get(name, "grey")
+        colour = filter_colour(name)
         pos = np.arange(len(scenarios)) + (j - (len(filters) - 1) / 2) * width
         data = [groups[s, name] for s in scenarios]
         keep = [i for i, d in enumerate(data) if len(d)]
@@ -323,7 +329,8 @@ def plot_rmse(frame, scenarios: list[str], path: Path) -> Path:
     ax.set_title(f"Position RMSE per trial ({frame.seed.nunique()} seeds per scenario)", fontsize=10)
     ax.grid(axis="y", alpha=0.3)
     fig.legend(loc="outside lower center", ncols=len(filters) + 1, fontsize=8)
-    fig.savefig(path)
+    with written_atomically(path, suffix=".png") as partial:  # an interrupted report keeps the earlier plot
+        fig.savefig(partial, format="png")
     return path
 
 
@@ -339,7 +346,7 @@ def plot_tradeoff(frame, scenarios: list[str], path: Path) -> Path:
             rmse = block.rmse_position.dropna().to_numpy()
             if not len(rmse):
                 continue
-            colour = FILTER_COLOURS.get(name, "grey")
+            colour = filter_colour(name)
             mean, lo, hi = bootstrap_mean(rmse)
             step = block.step_time_us_median
             x = float(step.median())
@@ -360,7 +367,8 @@ def plot_tradeoff(frame, scenarios: list[str], path: Path) -> Path:
     axes[0].plot([], [], "o", mfc="none", color="grey", label="median")
     axes[0].legend(fontsize=8)
     fig.suptitle("Accuracy against compute", fontsize=10)
-    fig.savefig(path)
+    with written_atomically(path, suffix=".png") as partial:  # an interrupted report keeps the earlier plot
+        fig.savefig(partial, format="png")
     return path
 
 
@@ -372,7 +380,7 @@ def plot_nees(frame, scenarios: list[str], path: Path) -> Path:
     width = 0.8 / len(filters)
     rng = np.random.default_rng(0)  # horizontal jitter of the points only
     for j, name in enumerate(filters):
-        colour = FILTER_COLOURS.get(name, "grey")
+        colour = filter_colour(name)
         pos = np.arange(len(scenarios)) + (j - (len(filters) - 1) / 2) * width
         fractions, errors, clouds = [], [[], []], []
         for s in scenarios:
@@ -408,7 +416,8 @@ def plot_nees(frame, scenarios: list[str], path: Path) -> Path:
     band_handles, band_labels = right.get_legend_handles_labels()
     fig.legend(handles + band_handles, labels + band_labels, loc="outside lower center",
                ncols=len(handles) + len(band_handles), fontsize=8)
-    fig.savefig(path)
+    with written_atomically(path, suffix=".png") as partial:  # an interrupted report keeps the earlier plot
+        fig.savefig(partial, format="png")
     return path
 
 
@@ -512,7 +521,7 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
              "tradeoff": plot_tradeoff(used, plotted, out_dir / "tradeoff.png"),
              "nees": plot_nees(used, plotted, out_dir / "nees.png")}
     params = frame[frame.status != "error"].groupby("filter").params_path.first()
-    particles = frame.loc[frame["filter"] == "pf", "n_particles"].dropna().unique()
+    particles = frame["n_particles"].dropna().unique()  # only filters with particles have a count
     lines += ["Filter parameters: " + ", ".join(f"{f.upper()} {params[f]}" for f in _filters(frame) if f in params)
               + (f"; PF with {', '.join(str(int(n)) for n in particles)} particles." if len(particles) else "."),
               "", "Scenarios: " + "; ".join(

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from tests.conftest import build_filter, paper_params
-from estimators import EKF, UKF, Filter, ParticleFilter
+from estimators import EKF, UKF, ParticleFilter
 from estimators.base import embed_measurement
-from estimators.measurement import LinearMeasurement, Measurement, MeasurementModel, position_measurement
+from estimators.measurement import LinearMeasurement, Measurement, position_measurement
 from estimators.model import STATE_NAMES, QuadrotorModel
 
 MODEL = QuadrotorModel(dt_s=0.01)
@@ -108,11 +108,9 @@ def readings(xs, rng, range_every=5, pitch_every=3):
     return out
 
 
-def test_sensors_are_measurement_models():
-    assert isinstance(RANGE, MeasurementModel) and isinstance(POSITION_PITCH, MeasurementModel)
+def test_every_filter_declares_its_layout_and_default_measurement():
     for f in (EKF(PARAMS, MODEL), UKF(PARAMS, MODEL), ParticleFilter(PARAMS.replace(n_particles=10), MODEL,
                                                                      np.random.default_rng(0))):
-        assert isinstance(f, Filter)
         assert f.state_names == STATE_NAMES and f.vehicle_index.tolist() == list(range(6))
         assert f.default_measurement.name == "position"
         np.testing.assert_array_equal(f.default_measurement.R, PARAMS.R)

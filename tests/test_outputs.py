@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -53,11 +54,32 @@ def test_two_outputs_on_one_file_are_refused(tmp_path):
     assert exit_info.value.code == 2
 
 
+DATA = Path(__file__).parent / "data"
+
+
 def test_too_many_particles_names_the_key_and_the_file(tmp_path):
-    params = tmp_path / "big.yaml"
-    params.write_text("n_particles: 1000000000\n")
+    params = DATA / "bad_params" / "too_many_particles.yaml"
     one_line_error(run_cli("--filter", "pf", "--params", str(params), "--out", str(tmp_path / "x.rrd")),
                    "n_particles", str(params))
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--out", "{configs}/filters/paper_ekf_j1.yaml"], ["--out", "configs"]),
+    (["--out", "{tmp}/tuned.txt"], ["--out", ".yaml"]),
+    (["--duration", "inf"], ["--duration"]),
+])
+def test_tune_refuses_outputs_and_durations_before_any_work(tmp_path, args, fragments):
+    args = [a.format(tmp=tmp_path, configs=PACKAGE_CONFIGS) for a in args]
+    before = (PACKAGE_CONFIGS / "filters" / "paper_ekf_j1.yaml").read_bytes()
+    one_line_error(run_cli("--filter", "ekf", *args, module="quadsim.tune"), *fragments)
+    assert (PACKAGE_CONFIGS / "filters" / "paper_ekf_j1.yaml").read_bytes() == before  # the shipped preset is intact
+
+
+@pytest.mark.parametrize("duration, fragment", [("0.001", "shorter than one control step"), ("1e9", "memory")])
+def test_campaign_refuses_durations_before_any_trial(tmp_path, duration, fragment):
+    one_line_error(run_cli("--filters", "ekf", "--seeds", "2", "--duration", duration, "--out", str(tmp_path / "c"),
+                           module="quadsim.campaign"), "--duration", fragment)
+    assert not (tmp_path / "c" / "trials").exists() or not any((tmp_path / "c" / "trials").iterdir())
 
 
 def test_the_memory_estimate_names_what_makes_a_run_too_big():

@@ -38,9 +38,8 @@ def altitude_hold():
 
 def test_a_registered_closed_loop_controller_flies_each_filter_on_its_own_estimate(altitude_hold):
     params = default_filter_params(HURRICANE)
-    controller = altitude_hold(HURRICANE)
     result = run_trial(HURRICANE, seed=0, duration_s=20.0, filters={"ekf": params, "ukf": params},
-                       controller=controller)
+                       controller="test_altitude_hold")  # by its registered name
     assert not result.open_loop and set(result.truths) == {"ekf", "ukf"}
     open_loop = run_trial(HURRICANE, seed=0, duration_s=20.0)
     assert open_loop.truth.status.value == "crashed"

@@ -226,6 +226,8 @@ def metrics_dict(result, duration_s: float) -> dict:
         status, detail, _ = result.statuses[name]
         out["filters"][name] = {
             "status": status.value, "status_detail": detail,
+            # the vehicle states it estimates: the others' RMSE is null, and the NEES has one degree of freedom each
+            "estimated_states": [STATE_NAMES[i] for i in record.estimated],
             "rmse": {state: float(v) for state, v in zip(STATE_NAMES, s.rmse)},
             "rmse_position": s.rmse_position,
             "nees_mean": s.nees_mean, "nees_bounds_95": list(s.nees_bounds),

@@ -25,6 +25,7 @@ from typing import Callable
 import numpy as np
 
 from estimators import FilterParams, Measurement, default_params
+from estimators.base import DEFAULT_P0_DIAG
 from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
 from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
@@ -350,9 +351,14 @@ def unmodelled_wind(config: ScenarioConfig) -> dict[str, float]:
 
 
 def default_filter_params(config: ScenarioConfig) -> FilterParams:
-    """R = the true measurement covariance; Q sized to the scenario's wind; x0 = the scenario's nominal start."""
-    return default_params(config.timing.control_step_s, **unmodelled_wind(config),
-                          measurement_var_m2=config.sensors.position_std_m**2, x0=config.initial_state.as_array())
+    """R = the true measurement covariance; Q sized to the scenario's wind; x0 = the scenario's nominal start,
+    P0 with the position to the sensor's accuracy."""
+    std = config.sensors.position_std_m
+    # P0: estimators' default (positions to a 0.1 m sensor's accuracy) with the positions scaled to this sensor
+    p0 = np.array(DEFAULT_P0_DIAG)
+    p0[:2] *= (std / 0.1) ** 2
+    return default_params(config.timing.control_step_s, **unmodelled_wind(config), measurement_var_m2=std**2,
+                          x0=config.initial_state.as_array(), p0_diag=p0)
 
 
 def filter_model(config: ScenarioConfig) -> QuadrotorModel:
@@ -423,14 +429,17 @@ class TrialResult:
 
 
 def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
-              filters: dict[str, FilterParams] | None = None, controller=None,
+              filters: dict[str, FilterParams] | None = None, controller: str | Callable | None = None,
               progress: Progress | None = None) -> TrialResult:
     """Every filter of ``filters`` (name -> params; a name is registered or ``module:attribute``) through the loop.
 
-    ``controller`` defaults to the scenario's (the open-loop hover). Open loop: one truth, every filter replayed
-    over it. Closed loop: each filter flies its own vehicle on its own estimate."""
+    ``controller`` is a registered name (``quadsim.registry.CONTROLLERS``) or a factory ``make(config)``; default
+    the open-loop hover (the paper's). A fresh controller is built for every flight, so that no controller state
+    passes from one filter's vehicle to the next. Open loop: one truth, every filter replayed over it. Closed
+    loop: each filter flies its own vehicle on its own estimate."""
     filters = filters or {}
-    controller = controller or CONTROLLERS["open_loop"](config)
+    make = CONTROLLERS[controller or "open_loop"] if controller is None or isinstance(controller, str) else controller
+    controller = make(config)
     n = config.timing.n_control_steps(duration_s)
     entries = {name: resolve(name) for name in filters}
     runs = {name: EstimatorRun(name, entries[name], params, config, seed, n) for name, params in filters.items()}
@@ -441,10 +450,10 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             replay(run, truth, sensors, progress)
     else:
         for name, run in runs.items():
-            truths[name], sensor_records[name] = fly(config, controller, seed=seed, duration_s=duration_s,
+            truths[name], sensor_records[name] = fly(config, make(config), seed=seed, duration_s=duration_s,
                                                      estimator=run, progress=progress, stage=name)
         if not runs:
-            truths["none"], sensor_records["none"] = fly(config, controller, seed=seed, duration_s=duration_s,
+            truths["none"], sensor_records["none"] = fly(config, make(config), seed=seed, duration_s=duration_s,
                                                          progress=progress)
         first = next(iter(truths))
         truth, sensors = truths[first], sensor_records[first]
