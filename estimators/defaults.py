@@ -11,8 +11,7 @@ spectral density ``q_c = 2 a^2 tau`` (for an autocorrelation ``a^2 exp(-|t| / ta
 white-noise-acceleration model gives per step ``Q_vel = q_c dt`` and ``Q_pos = q_c dt^3 / 3``. ``kind="per_step"``
 is the other common reading, an acceleration constant over one step: ``Q_vel = (a dt)^2``,
 ``Q_pos = (a dt^2 / 2)^2``. Right for one step, it understates the drift over a correlation time by a factor
-~2 tau / dt, since steps are treated as independent (in the paper's case the EKF is then no better than the raw
-measurements and over-confident, mean NEES 74-229).
+~2 tau / dt, since steps are treated as independent.
 
 Pitch gets a floor that keeps Q positive definite and lets the filter follow small torque-model errors, an
 angular acceleration ``pitch_accel_radps2`` in the per-step form (0.1 rad/s^2: Q_theta = 2.5e-11 rad^2 and

@@ -1,2 +1,3 @@
-"""The simulated world around the vehicle. :mod:`quadsim.world.aero`: how the wind pushes it (drag), the gusts'
-world-frame wind velocity and the per-physics-step hook that applies the drag in MuJoCo."""
+"""The simulated world around the vehicle: :mod:`~quadsim.world.truth` (MuJoCo, rotor mixing, warning
+counters), :mod:`~quadsim.world.aero` (how the wind pushes it: drag and the per-physics-step hook) and
+:mod:`~quadsim.world.sensors` (the registered sensors, each at its own rate)."""
