@@ -35,6 +35,7 @@ or dask-jobqueue). Workers need this package installed; they receive the loaded 
 
 from __future__ import annotations
 
+import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
 if __name__ == "__mp_main__":
     # A worker process of the command's local cluster: multiprocessing's spawn imports the command's module first
     # thing. Ctrl-C reaches the whole process group and is the command's to handle (it stops the trials and closes
@@ -641,6 +642,11 @@ def load_params(entries: list[str], filters: list[str]) -> dict[str, tuple[str, 
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    with handled_signals(PROG):  # loading and planning too: a Ctrl-C there is one line and 130 as well
+        return _main(args)
+
+
+def _main(args) -> int:
     with reported_errors(PROG):
         configs = [(str(path), load_scenario(path)) for path in args.config]
         names = [c.name for _, c in configs]

@@ -96,6 +96,20 @@ def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]]) -> Non
         check_writable(prog, path / ".probe-dir" if not suffix else path)
 
 
+def _quiet_interrupts(kind, value, traceback, _default=sys.excepthook):
+    """An interrupt that escapes a command before its ``handled_signals`` (during its imports, say) is one line
+    too; Python still exits by the signal (status 130 in a shell)."""
+    if issubclass(kind, KeyboardInterrupt):
+        command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
+        print(f"\npython -m quadsim.{command}: interrupted", file=sys.stderr)
+        return
+    _default(kind, value, traceback)
+
+
+if sys.excepthook is sys.__excepthook__:
+    sys.excepthook = _quiet_interrupts
+
+
 class Terminated(BaseException):
     """SIGTERM, raised in the main thread like KeyboardInterrupt, so that every ``finally`` and every
     ``written_atomically`` cleans up before the process exits."""

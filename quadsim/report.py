@@ -558,7 +558,7 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
 def main(argv: list[str] | None = None) -> int:
     import pandas as pd
 
-    from quadsim.cli import ArgumentParser, fail
+    from quadsim.cli import ArgumentParser, fail, handled_signals
 
     p = ArgumentParser(prog="python -m quadsim.report", description="Rebuild DIR/report.md from DIR/trials.parquet.")
     p.add_argument("dir", type=Path, help="a campaign's output directory")
@@ -566,7 +566,12 @@ def main(argv: list[str] | None = None) -> int:
     table = args.dir / "trials.parquet"
     if not table.is_file():
         fail(p.prog, f"{table}: no such file (run python -m quadsim.campaign first)")
-    print(f"report: {write_report(pd.read_parquet(table), args.dir)}")
+    with handled_signals(p.prog):  # the report and its plots are written atomically: an interrupt keeps the old
+        try:
+            frame = pd.read_parquet(table)
+        except Exception as err:  # not a campaign table (truncated, another format)
+            fail(p.prog, f"{table}: cannot be read as a campaign table ({type(err).__name__}: {err})".splitlines()[0])
+        print(f"report: {write_report(frame, args.dir)}")
     return 0
 
 

@@ -18,6 +18,7 @@ Examples::
 
 from __future__ import annotations
 
+import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
 import csv
 import dataclasses
 import sys

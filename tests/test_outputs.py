@@ -122,3 +122,17 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
     assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1
     assert out.read_bytes() == b"earlier recording" and metrics.read_text() == "{}\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "r.rrd"]  # no hidden .partial left
+
+
+def test_tune_interrupted_is_one_line_130_and_writes_nothing(tmp_path):
+    out = tmp_path / "tuned.yaml"
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "2",
+                             "--out", str(out), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(5.0)  # into the GA
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    lines = [line for line in stderr.strip().splitlines() if line.strip()]
+    assert "Traceback" not in stderr and lines[-1].endswith("interrupted; nothing half-written was kept")
+    assert list(tmp_path.iterdir()) == []
