@@ -126,7 +126,7 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
 
 def test_tune_interrupted_is_one_line_130_and_writes_nothing(tmp_path):
     out = tmp_path / "tuned.yaml"
-    proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "2",
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "20",
                              "--out", str(out), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     time.sleep(5.0)  # into the GA
