@@ -206,14 +206,25 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
 # --- output ------------------------------------------------------------------------------------------------------
 
 
+def params_file_key(block) -> str | None:
+    """The ``--params`` file key a search-space block is written under (``log10_q`` -> ``q``), or None."""
+    from quadsim.config import FilterParamsFile
+
+    key = block.name.removeprefix("log10_")
+    return key if key in {f.name for f in dataclasses.fields(FilterParamsFile)} - {"source", "filter"} else None
+
+
 def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
     """A ``--params`` file: Q and R diagonals, the tuned scalars of the filter's search space and, for a filter
     that has particles, their count and resampling."""
     data = {"filter": filter_name, "q": [float(v) for v in np.diag(params.Q)],
             "r": [float(v) for v in np.diag(params.R)]}
-    for block in resolve(filter_name).tunable:
-        if block.name in ("alpha", "beta", "kappa"):
-            data[block.name] = float(getattr(params, block.name))
+    for block in resolve(filter_name).tunable:  # every block of the search space, by its params-file key
+        key = params_file_key(block)
+        if key in ("q", "r"):
+            continue  # written above, as variances
+        values = block.get(params)
+        data[key] = float(values[0]) if len(values) == 1 else [float(v) for v in values]
     if resolve(filter_name).particles:
         data.update(n_particles=params.n_particles, resampling=params.resampling,
                     resample_threshold=params.resample_threshold)
@@ -316,6 +327,10 @@ def _main(args) -> int:
         if resolve(args.filter).particles:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
+    unwritable = [b.name for b in resolve(args.filter).tunable if params_file_key(b) is None]
+    if unwritable:  # found now, not after hours of tuning
+        fail(PROG, f"--filter {args.filter}: its search space has blocks a params file cannot hold: "
+                   f"{', '.join(unwritable)}")
     out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
     check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (out.with_suffix(".trace.csv"), ".csv"),
                          "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
