@@ -107,6 +107,14 @@ def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     assert (table["status"] == "complete").all() and table["rmse_position"].notna().all()
     # paired seed by seed on the same data
     assert table.groupby("seed")["truth_digest"].nunique().eq(1).all()
+    def refuse(name):
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    stored = sorted((out / "trials").glob("*.json"))
+    assert len(stored) == 4
+    for path in stored:  # every stored trial is strict JSON
+        json.loads(path.read_text(), parse_constant=refuse)
+    assert table.loc[table["filter"] == CV, "code_digest"].str.contains(r"\+").all()  # the plug-in's file counted
 
 
 def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
