@@ -66,7 +66,8 @@ from pathlib import Path
 import numpy as np
 
 from estimators import FilterParams
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outputs, fail, handled_signals, progress_bar,
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outputs, fail, handled_signals,
+                         progress_bar,
                          reported_errors, written_atomically)
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
@@ -228,7 +229,8 @@ _LEGACY_STATUS = {"non-finite state": "nonfinite"}
 
 
 #: Modules that never change a trial's numbers: editing them does not mark trials as computed by other code.
-_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/experiment/statistics.py", "quadsim/tune.py", "quadsim/experiment/record.py",
+_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/experiment/statistics.py", "quadsim/tune.py",
+                  "quadsim/experiment/record.py",
                   "estimators/batched.py"}
 
 
@@ -273,7 +275,8 @@ def run_spec(spec: TrialSpec) -> dict:
     An exception out of the trial (a filter that cannot be built, say; a filter breaking down is "lost" inside
     the trial, not an exception) is the trial's outcome: the row has status "error", the message in ``error`` and
     no metrics, and it is stored like any other, because the same inputs would fail the same way again. The row's
-    ``code_digest`` covers the package and, for a ``module:attribute`` filter, that module's file. Failures outside the trial (a lost worker) are not rows: the scheduler
+    ``code_digest`` covers the package and, for a ``module:attribute`` filter, that module's file. Failures
+    outside the trial (a lost worker) are not rows: the scheduler
     runs the trial again, or the next run of the campaign does.
     """
     from quadsim.experiment.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)

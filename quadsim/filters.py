@@ -157,5 +157,6 @@ FILTERS.register("ukf", FilterEntry(
     "ukf", lambda p, m, rng: UKF(p, m), _batched(BatchedUKF), tunable=NOISE + SIGMA_POINTS, colour=(86, 180, 233),
     description="unscented Kalman filter (filterpy; Merwe sigma points)"))
 FILTERS.register("pf", FilterEntry(
-    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched(ParticlePopulation), colour=(204, 121, 167), particles=True,
+    "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched(ParticlePopulation), colour=(204, 121, 167),
+    particles=True,
     description="bootstrap particle filter (vectorised over particles)"))

@@ -2,8 +2,8 @@
 
     python -m quadsim.report runs/campaign          # rebuild DIR/report.md from DIR/trials.parquet
 
-The statistics are those of ``quadsim.experiment.statistics``: paired ratios per seed (geometric mean, 95% t-interval on the log
-ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
+The statistics are those of ``quadsim.experiment.statistics``: paired ratios per seed (geometric mean, 95%
+t-interval on the log ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
 ``m_A / m_B`` lies below 1, is contradicted when it lies above 1, and is not resolved otherwise.
 
 Which trials count. Every trial has a truth status (complete, unstable, crashed, nonfinite; error when the trial
@@ -13,8 +13,8 @@ every trial that ran (all but errors), since a filter's cost per step is measure
 The report counts every status per scenario and filter and lists the trials left out, with their reasons.
 
 NEES coverage: the fraction of trials whose mean NEES lies inside the chi-square 95% band of one run's mean
-(``quadsim.experiment.metrics.chi2_mean_bounds``; it treats the steps of a run as independent, which they are not, so even a
-consistent filter falls outside it more often than 5% of the time).
+(``quadsim.experiment.metrics.chi2_mean_bounds``; it treats the steps of a run as independent, which they are
+not, so even a consistent filter falls outside it more often than 5% of the time).
 """
 
 from __future__ import annotations

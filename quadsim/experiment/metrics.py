@@ -1,4 +1,5 @@
-"""Scores of an estimate against truth: RMSE, NEES and NIS with chi-square bounds, the paper's J1 and J2 (docs/reference.md, "The metrics file").
+"""Scores of an estimate against truth: RMSE, NEES and NIS with chi-square bounds, the paper's J1 and J2, the
+filters' statuses and the metrics file's one schema (docs/reference.md, "The metrics file").
 
 Arrays are time-major with any leading batch axes: ``(..., n_steps, n)``, so the same functions score one run or a
 whole GA population.

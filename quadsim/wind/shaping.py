@@ -283,7 +283,8 @@ def paper_filters(
     """The paper's second-order form with the corrected gain, S0 = pi.
 
     ``ug'' + 2 zeta wn ug' + wn^2 ug = K n``, ``H(s) = K / (s^2 + 2 zeta wn s + wn^2)``, with
-    ``K = 2 sigma sqrt(zeta wn^3 / S0)`` (the paper's right-hand side ``wn^2 sigma^2 n`` has the wrong units).  The stationary variance is ``S0 K^2 / (4 zeta wn^3) = sigma^2`` exactly.
+    ``K = 2 sigma sqrt(zeta wn^3 / S0)`` (the paper's right-hand side ``wn^2 sigma^2 n`` has the wrong units).
+    The stationary variance is ``S0 K^2 / (4 zeta wn^3) = sigma^2`` exactly.
 
     Parameters
     ----------

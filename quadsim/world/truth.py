@@ -2,7 +2,8 @@
 
 Coordinates: MuJoCo's world x is north (p_n) and z is up (h); the pitch hinge turns about -y (nose-up positive).
 The truth state is reported in the paper's coordinates ``[p_n, h, u, w, theta, q]`` with body velocities
-``u = vx cos(theta) + vz sin(theta)`` and ``w = vx sin(theta) - vz cos(theta)`` (w positive down; docs/reference.md, "Conventions").
+``u = vx cos(theta) + vz sin(theta)`` and ``w = vx sin(theta) - vz cos(theta)`` (w positive down;
+docs/reference.md, "Conventions").
 
 A command ``(F, tau)`` is mixed into the front and rear rotor thrusts, held for one control step of
 ``substeps`` physics steps, and a hook may write an external wrench into ``data.xfrc_applied`` before each
