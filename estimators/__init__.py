@@ -1,4 +1,5 @@
-"""State estimation for the quadrotor: the paper's analytic model and the EKF, UKF and particle filter.
+"""State estimation for the quadrotor: the paper's analytic model and the EKF, UKF and particle filters
+(bootstrap and regularised).
 
 Stands on its own: imports neither ``quadsim`` nor MuJoCo. A filter sees the process model, the commanded
 input ``u = [F, tau]`` and the measurements (``estimators.measurement``), never the truth.
@@ -27,9 +28,10 @@ from .base import RESAMPLING_SCHEMES, Filter, FilterParams, ProcessModel
 from .defaults import default_params, default_q_diagonal
 from .ekf import EKF
 from .measurement import LinearMeasurement, Measurement, MeasurementModel, position_measurement
-from .pf import ParticleFilter, ParticlePopulation
+from .pf import ParticleFilter, ParticlePopulation, RegularisedParticleFilter, RegularisedParticlePopulation
 from .ukf import UKF
 
 __all__ = ["EKF", "Filter", "FilterParams", "LinearMeasurement", "Measurement", "MeasurementModel",
-           "ParticleFilter", "ParticlePopulation", "ProcessModel", "RESAMPLING_SCHEMES", "UKF", "default_params",
+           "ParticleFilter", "ParticlePopulation", "ProcessModel", "RESAMPLING_SCHEMES",
+           "RegularisedParticleFilter", "RegularisedParticlePopulation", "UKF", "default_params",
            "default_q_diagonal", "position_measurement"]

@@ -121,6 +121,9 @@ class FilterParams:
     resampling : PF scheme, one of ``RESAMPLING_SCHEMES``.
     resample_threshold : the PF resamples when ESS < resample_threshold * n_particles; 1.0 resamples at
         every step (the classic bootstrap filter), 0.0 never. Default 0.5.
+    bandwidth_scale : the regularised PF's kernel bandwidth as a multiple of the optimal bandwidth h_opt for a
+        Gaussian density (``estimators.pf``); 0 jitters nothing (the bootstrap filter). Default 1.0; the
+        bootstrap PF ignores it.
 
     Arrays are stored as read-only copies. Every check raises ValueError naming the offending field.
     """
@@ -135,6 +138,7 @@ class FilterParams:
     n_particles: int = 5000
     resampling: str = "systematic"
     resample_threshold: float = 0.5
+    bandwidth_scale: float = 1.0
 
     def __post_init__(self) -> None:
         Q = np.asarray(self.Q, dtype=float)
@@ -167,7 +171,9 @@ class FilterParams:
             raise ValueError(f"resampling must be one of {RESAMPLING_SCHEMES}, got {self.resampling!r}")
         if not 0.0 <= self.resample_threshold <= 1.0:
             raise ValueError(f"resample_threshold must be in [0, 1], got {self.resample_threshold}")
-        for k in ("alpha", "beta", "kappa", "resample_threshold"):
+        if not (np.isfinite(self.bandwidth_scale) and self.bandwidth_scale >= 0):
+            raise ValueError(f"bandwidth_scale must be a finite number >= 0, got {self.bandwidth_scale}")
+        for k in ("alpha", "beta", "kappa", "resample_threshold", "bandwidth_scale"):
             set_(k, float(getattr(self, k)))
 
     @property
@@ -184,7 +190,7 @@ class FilterParams:
 
         q : (n,) variances of Q; r : (m,) variances of R; p0_diag : (n,) variances of P0 (default
         ``DEFAULT_P0_DIAG``); ``options`` are the other fields (alpha, beta, kappa, n_particles, resampling,
-        resample_threshold).
+        resample_threshold, bandwidth_scale).
         """
         q = _diagonal("q (the diagonal of Q)", q)
         r = _diagonal("r (the diagonal of R)", r)

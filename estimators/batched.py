@@ -48,8 +48,8 @@ def run_population(kind: type, population: Sequence[FilterParams], model: Proces
                    seed: int | np.random.SeedSequence | np.random.Generator | None = None) -> np.ndarray:
     """Posterior state estimates of every candidate: ``(P, n_steps, n)``.
 
-    kind : the population class, ``BatchedEKF``, ``BatchedUKF`` or ``ParticlePopulation`` (the filter registry
-        of ``quadsim.filters`` says which filter has which).
+    kind : the population class, ``BatchedEKF``, ``BatchedUKF``, ``ParticlePopulation`` or
+        ``RegularisedParticlePopulation`` (the filter registry of ``quadsim.filters`` says which filter has which).
     population : P ``FilterParams`` for the same model (same n and m).
     commands : (n_steps, 2) inputs ``[F, tau]`` (N, N m), held over each step.
     measurements : (n_steps, 2) positions ``[p_n, h]`` (m), read with each candidate's own R, or a sequence of
@@ -60,8 +60,9 @@ def run_population(kind: type, population: Sequence[FilterParams], model: Proces
         ``ParticleFilter(population[i], model, np.random.default_rng(seed))`` (for a Generator, one in the
         same state) run over the same data.
     """
-    if kind not in (BatchedEKF, BatchedUKF, ParticlePopulation):
-        raise ValueError(f"kind must be BatchedEKF, BatchedUKF or ParticlePopulation, got {kind!r}")
+    particles = isinstance(kind, type) and issubclass(kind, ParticlePopulation)
+    if kind not in (BatchedEKF, BatchedUKF) and not particles:
+        raise ValueError(f"kind must be BatchedEKF, BatchedUKF or ParticlePopulation (or a subclass), got {kind!r}")
     commands = np.asarray(commands, dtype=float)
     if not isinstance(measurements, np.ndarray) and len(measurements) and isinstance(measurements[0], Measurement):
         measurements = list(measurements)
@@ -75,10 +76,10 @@ def run_population(kind: type, population: Sequence[FilterParams], model: Proces
             or len(commands) != len(measurements):
         raise ValueError(f"commands and measurements must be (n_steps, k) arrays of one length, got shapes "
                          f"{commands.shape} and {shape}")
-    if kind is ParticlePopulation:
+    if particles:
         if seed is None:
             raise ValueError("the particle filter needs seed (common random numbers for the population)")
-        f = ParticlePopulation(population, model, _generator_copy(seed))
+        f = kind(population, model, _generator_copy(seed))
     else:
         f = kind(population, model)
     out = np.empty((f.n_candidates, len(commands), f.n_x))

@@ -1,4 +1,5 @@
-"""Bootstrap (sampling-importance-resampling) particle filter, vectorised over particles and over candidates.
+"""Bootstrap (sampling-importance-resampling) and regularised particle filters, vectorised over particles and
+over candidates.
 
 Particles ``X^i`` (N of them) with normalised weights ``w^i``; per step:
 
@@ -9,6 +10,16 @@ Particles ``X^i`` (N of them) with normalised weights ``w^i``; per step:
   resample (``estimators.resampling``) when ESS < resample_threshold * N;
 * estimate: ``x = sum w^i X^i`` and ``P = sum w^i (X^i - x)(X^i - x)^T`` from the weighted cloud before
   resampling (resampling only adds noise to these moments).
+
+Regularised (``regularised=True``, Musso, Oudjane & Le Gland 2001): resampling copies particles, and with a
+small Q some state (the pitch of a vehicle observed by its position only) loses its spread to a few copies
+after a few resamplings. After each resampling every particle moves by ``h D eps``, ``eps ~ N(0, I)``: a
+Gaussian kernel of covariance ``h^2 S``, with ``S = D D^T`` (Cholesky) the weighted covariance of the cloud
+that was resampled and ``h = bandwidth_scale * h_opt``, ``h_opt = (4 / (N (n + 2)))^(1 / (n + 4))`` (the
+bandwidth that minimises the integrated squared error of a Gaussian density's kernel estimate). Where ``S`` is
+not positive definite (fewer than n + 1 particles kept weight: an update that one particle explained far
+better than the rest) the kernel takes the covariance of the predicted cloud with its prior weights instead
+(``n_kernel_fallbacks`` counts these), so the cloud regains full rank; where that fails too, nothing moves.
 
 The innovation ``y`` and ``S`` come from the predicted cloud, so NIS is defined as for the Kalman filters: for a
 linear sensor ``y = z - H x_prior`` and ``S = H P_prior H^T + R``; for any other, the predicted readings'
@@ -25,7 +36,9 @@ Randomness: all of it comes from the ``numpy.random.Generator`` given at constru
 second stream derived from its state at construction. Two streams, so that the process noise does not depend
 on when the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
 step, scaled by each candidate's Q: common random numbers) and has its own copy of the resampling stream,
-which advances only when that candidate resamples: candidate i of a population built from ``rng`` equals,
+which advances only when that candidate resamples; the regularised filter's kernel draws likewise come from
+a third stream, ``kernel_stream(rng)``, one copy per candidate, drawn ``(n, N)`` normals at each of its
+resamplings: candidate i of a population built from ``rng`` equals,
 bit for bit, ``ParticleFilter(population[i], model, rng')`` with ``rng'`` in the same state as ``rng``.
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
@@ -87,6 +100,41 @@ def resampling_stream(rng: np.random.Generator) -> np.random.Generator:
     return np.random.Generator(jumped()) if jumped is not None else rng.spawn(1)[0]
 
 
+def kernel_stream(rng: np.random.Generator) -> np.random.Generator:
+    """The kernel stream of a regularised filter built from ``rng``: ``rng``'s bit generator jumped twice as
+    far as the resampling stream (no overlap with it or with ``rng``); ``rng`` is not advanced. Bit generators
+    without ``jumped`` spawn a child (after the resampling stream's)."""
+    jumped = getattr(rng.bit_generator, "jumped", None)
+    return np.random.Generator(jumped(2)) if jumped is not None else rng.spawn(1)[0]
+
+
+def optimal_bandwidth(n_particles: int, n_x: int) -> float:
+    """``h_opt = (4 / (N (n + 2)))^(1 / (n + 4))``: the Gaussian kernel's bandwidth that minimises the mean
+    integrated squared error of the kernel estimate of a Gaussian density from N equally weighted samples
+    in n dimensions (Silverman 1986; the regularised PF of Musso, Oudjane & Le Gland 2001)."""
+    return (4.0 / (n_particles * (n_x + 2))) ** (1.0 / (n_x + 4))
+
+
+def _weighted_covariance(X: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``sum w^i (X^i - x)(X^i - x)^T`` (n, n) of one candidate's cloud ``X`` (n, N) with weights ``w`` (N,)."""
+    mean = _matmul(X[None], w[None, :, None])[0]  # (n, 1)
+    D = X - mean
+    C = _matmul((D * w)[None], D.T[None])[0]
+    C += C.T  # exact symmetry
+    C *= 0.5
+    return C
+
+
+def _kernel_factor(C: np.ndarray) -> np.ndarray | None:
+    """Cholesky factor of a finite positive-definite ``C``, else None."""
+    if not np.all(np.isfinite(C)):
+        return None
+    try:
+        return np.linalg.cholesky(C)
+    except np.linalg.LinAlgError:
+        return None
+
+
 def _diagonal_std(Q: np.ndarray) -> np.ndarray | None:
     """sqrt(diag Q) for a diagonal Q (scale the normals row by row instead of a matrix product), else None."""
     return np.sqrt(np.diag(Q)).copy() if np.count_nonzero(Q - np.diag(np.diag(Q))) == 0 else None
@@ -97,11 +145,14 @@ def _stack(population: Sequence[FilterParams], field: str) -> np.ndarray:
 
 
 class ParticlePopulation(FilterLayout):
-    """P bootstrap particle filters (candidate tunings) run at once with common random numbers.
+    """P bootstrap (or regularised) particle filters (candidate tunings) run at once with common random numbers.
 
-    population : P ``FilterParams`` for one model; they may differ in Q, R, x0, P0 and resample_threshold and
-        must share n_particles and the resampling scheme.
+    population : P ``FilterParams`` for one model; they may differ in Q, R, x0, P0, resample_threshold and
+        bandwidth_scale and must share n_particles and the resampling scheme.
     rng : consumed as one ``ParticleFilter`` built from it would consume it (see the module docstring).
+    regularised : jitter the particles after each resampling (the regularised PF; see the module docstring),
+        each candidate with its own ``bandwidth_scale``; without it the bootstrap filter (bandwidth_scale
+        unused).
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
@@ -114,13 +165,14 @@ class ParticlePopulation(FilterLayout):
     ``x_prior``, ``P_prior``, ``y`` (P, m), ``S`` (P, m, m); ``weights`` (P, N), ``ess`` (P,) of the last
     update (before resampling), ``resampled`` (P,) bool, counters ``n_resamples``, ``n_degenerate_updates``,
     ``n_underflow_updates`` (P,) and ``n_updates``; ``resample_rngs``, each candidate's resampling stream;
-    ``particles(i)``, candidate i's cloud (N, n).
+    ``particles(i)``, candidate i's cloud (N, n). Regularised also: ``kernel_rngs``, each candidate's kernel
+    stream, ``bandwidth`` (P,) each candidate's h, and ``n_kernel_fallbacks`` (P,).
     """
 
     name = "pf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False):
+                 covariance: bool = False, regularised: bool = False):
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         population = check_population(population)
@@ -140,6 +192,13 @@ class ParticlePopulation(FilterLayout):
         self._threshold_ess = np.array([p.resample_threshold * N for p in population])
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
+        self.regularised = bool(regularised)
+        if self.regularised:
+            self.name = "rpf"
+            kernel = kernel_stream(rng)
+            self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
+            self.bandwidth = np.array([p.bandwidth_scale for p in population]) * optimal_bandwidth(N, n)
+            self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
         q_std = [_diagonal_std(p.Q) for p in population]
         self._diag = np.array([s is not None for s in q_std])
         self._all_diag = bool(self._diag.all())
@@ -310,7 +369,40 @@ class ParticlePopulation(FilterLayout):
             self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
         self.resampled = ok & (ess < self._threshold_ess)
         if np.count_nonzero(self.resampled):
-            self._resample(X, Wn, self.resampled.nonzero()[0])
+            rows = self.resampled.nonzero()[0]
+            # the kernels come from the cloud before it is resampled (its weighted and its prior covariance)
+            factors = self._kernel_factors(X, Wn, W, rows) if self.regularised else None
+            self._resample(X, Wn, rows)
+            if factors is not None:
+                self._jitter(rows, factors)
+
+    def _kernel_factors(self, X: np.ndarray, W: np.ndarray, W_prior: np.ndarray, rows: np.ndarray) -> list:
+        """Per candidate in ``rows``: ``h D`` (n, n), D the Cholesky factor of the weighted covariance of its
+        cloud ``X[:, i]`` (n, N) under the posterior weights ``W[i]``, or under ``W_prior[i]`` when that one is
+        not positive definite; None when neither is (or h = 0). One candidate at a time, on slices of one shape,
+        so that its numbers do not depend on the population."""
+        factors = []
+        for i in rows:
+            h = self.bandwidth[i]
+            if h == 0.0:
+                factors.append(None)
+                continue
+            Xi = X[:, i]
+            D = _kernel_factor(_weighted_covariance(Xi, W[i]))
+            if D is None:
+                self.n_kernel_fallbacks[i] += 1
+                D = _kernel_factor(_weighted_covariance(Xi, W_prior[i]))
+            factors.append(None if D is None else h * D)
+        return factors
+
+    def _jitter(self, rows: np.ndarray, factors: list) -> None:
+        """Move candidate i's resampled particles by ``hD eps``, eps (n, N) from its own kernel stream."""
+        n, N = self.n_x, self.n_particles
+        for i, hD in zip(rows, factors):
+            if hD is None:
+                continue
+            eps = self.kernel_rngs[i].standard_normal((n, N))
+            self._X[:, i] += _apply(hD, eps)
 
     def _innovation(self, z: np.ndarray, sensor, R: np.ndarray, Z: np.ndarray | None, W: np.ndarray) -> None:
         """``y`` (P, m) and ``S`` (P, m, m) of this update from the predicted cloud (see the module docstring);
@@ -357,20 +449,27 @@ class ParticlePopulation(FilterLayout):
 
 
 class ParticleFilter:
-    """Bootstrap particle filter (see the module docstring): a ``ParticlePopulation`` of one.
+    """Bootstrap particle filter (see the module docstring): a ``ParticlePopulation`` of one; with
+    ``regularised``, the regularised particle filter (kernel jitter after each resampling).
 
     Attributes besides the ``Filter`` interface: ``weights`` (N,) and ``particles`` (N, n), read-only views
     valid until the next step; ``ess`` of the last update (before resampling), ``resampled`` (whether the last
     update resampled), counters ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and
-    ``n_underflow_updates``; ``rng`` (initial cloud, process noise) and ``resample_rng`` (resampling draws).
+    ``n_underflow_updates``; ``rng`` (initial cloud, process noise) and ``resample_rng`` (resampling draws);
+    regularised also ``kernel_rng`` (kernel draws), ``bandwidth`` (h) and ``n_kernel_fallbacks``.
     """
 
     name = "pf"
 
-    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator):
-        self._pop = ParticlePopulation([params], model, rng, covariance=True)
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
+                 regularised: bool = False):
+        self._pop = ParticlePopulation([params], model, rng, covariance=True, regularised=regularised)
         self.model, self.params, self.rng = model, params, rng
+        self.name = self._pop.name
         self.resample_rng = self._pop.resample_rngs[0]
+        if regularised:
+            self.kernel_rng = self._pop.kernel_rngs[0]
+            self.bandwidth = float(self._pop.bandwidth[0])
         self.state_names, self.vehicle_index = self._pop.state_names, self._pop.vehicle_index
         self.default_measurement = self._pop.default_measurements[0]
 
@@ -393,6 +492,8 @@ class ParticleFilter:
     n_resamples = property(lambda self: int(self._pop.n_resamples[0]))
     n_degenerate_updates = property(lambda self: int(self._pop.n_degenerate_updates[0]))
     n_underflow_updates = property(lambda self: int(self._pop.n_underflow_updates[0]))
+    n_kernel_fallbacks = property(lambda self: int(self._pop.n_kernel_fallbacks[0]),
+                                  doc="Resamplings whose kernel took the prior cloud's covariance (regularised).")
 
     @property
     def weights(self) -> np.ndarray:
@@ -405,3 +506,23 @@ class ParticleFilter:
     def particles(self) -> np.ndarray:
         """Particles as an ``(N, n)`` view (state axis last), read-only."""
         return self._pop.particles(0)
+
+
+class RegularisedParticlePopulation(ParticlePopulation):
+    """``ParticlePopulation`` with ``regularised=True``: the regularised PF's population (for
+    ``estimators.batched.run_population``)."""
+
+    name = "rpf"
+
+    def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
+                 covariance: bool = False):
+        super().__init__(population, model, rng, covariance=covariance, regularised=True)
+
+
+class RegularisedParticleFilter(ParticleFilter):
+    """``ParticleFilter`` with ``regularised=True``: the regularised PF (see the module docstring)."""
+
+    name = "rpf"
+
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator):
+        super().__init__(params, model, rng, regularised=True)

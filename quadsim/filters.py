@@ -17,7 +17,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from estimators import EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation, position_measurement
+from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation,
+                        RegularisedParticleFilter, RegularisedParticlePopulation, position_measurement)
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.model import STATE_NAMES
 from quadsim.registry import FILTERS
@@ -52,6 +53,8 @@ def _scalar(name: str, bounds: tuple[float, float]) -> Tunable:
 NOISE = (_diagonal("Q"), _diagonal("R"))
 #: the UKF's sigma-point scaling (van der Merwe)
 SIGMA_POINTS = (_scalar("alpha", (0.01, 1.0)), _scalar("beta", (0.0, 4.0)), _scalar("kappa", (-3.0, 3.0)))
+#: the regularised PF's kernel bandwidth, a multiple of the optimal one (0: the bootstrap filter)
+BANDWIDTH = (_scalar("bandwidth_scale", (0.0, 2.0)),)
 
 
 @dataclass(frozen=True)
@@ -64,8 +67,8 @@ class FilterEntry:
         GA population on fixed data in one pass, or None (tuning then runs the candidates one at a time).
     tunable : the search space of ``quadsim.tune``.
     colour : RGB of its traces in the recording (None: one is derived from the name). The package's filters use
-        Okabe-Ito colours (orange, sky blue, reddish purple), told apart on a dark background and with the
-        common colour-vision deficiencies.
+        Okabe-Ito colours (orange, sky blue, reddish purple, bluish green), told apart on a dark background and
+        with the common colour-vision deficiencies.
     particles : whether it uses ``n_particles``, ``resampling`` and ``resample_threshold`` of its params
         (tuning then keeps the particle count fixed and writes them to the params file).
     """
@@ -159,3 +162,7 @@ FILTERS.register("ukf", FilterEntry(
 FILTERS.register("pf", FilterEntry(
     "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched(ParticlePopulation), colour=(204, 121, 167), particles=True,
     description="bootstrap particle filter (vectorised over particles)"))
+FILTERS.register("rpf", FilterEntry(
+    "rpf", lambda p, m, rng: RegularisedParticleFilter(p, m, rng), _batched(RegularisedParticlePopulation),
+    tunable=NOISE + BANDWIDTH, colour=(0, 158, 115), particles=True,
+    description="regularised particle filter (Gaussian kernel jitter after each resampling)"))
