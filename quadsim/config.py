@@ -557,7 +557,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
 #: size, so applying them one at a time tells which key a rejected value came from.
 _FILTER_FIELDS = (("q", "Q"), ("r", "R"), ("x0", "x0"), ("p0", "P0"), ("alpha", "alpha"), ("beta", "beta"),
                   ("kappa", "kappa"), ("n_particles", "n_particles"), ("resampling", "resampling"),
-                  ("resample_threshold", "resample_threshold"))
+                  ("resample_threshold", "resample_threshold"), ("bandwidth_scale", "bandwidth_scale"))
 MAX_PARTICLES = 10**7  # 480 MB for each copy of the particle states (6 float64 each)
 
 
@@ -581,6 +581,7 @@ class FilterParamsFile:
     n_particles: int | None = None
     resampling: str | None = None
     resample_threshold: float | None = None
+    bandwidth_scale: float | None = None  # the regularised PF's kernel bandwidth, a multiple of the optimal one
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):

@@ -1,9 +1,11 @@
-"""``python -m quadsim.tune``: genetic-algorithm tuning of a filter's Q, R (and the UKF's alpha, beta, kappa).
+"""``python -m quadsim.tune``: genetic-algorithm tuning of a filter's Q, R (and the UKF's alpha, beta, kappa, the
+regularised PF's kernel bandwidth).
 
 The paper tuned its EKF and UKF with MATLAB's ``ga`` and could not tune its particle filter. Here the optimiser is
 pymoo's GA (maintained, single-objective, elitist, and it hands over a whole population at a time, which is what
 the batched filters in ``estimators.batched`` evaluate in one vectorised pass). The search runs over log10 of
-q1..q6, r1, r2 (the paper's values span 1e-19 to 1) and, for the UKF, alpha, beta, kappa.
+q1..q6, r1, r2 (the paper's values span 1e-19 to 1) and, for the UKF, alpha, beta, kappa, for the regularised PF
+bandwidth_scale.
 
 Every candidate is scored on the same fixed data: the truth, commands and measurements of the K trajectories that
 ``python -m quadsim.run --seed S`` ... ``--seed S+K-1`` make with the same config and duration. The first population
@@ -62,6 +64,7 @@ class TuningConfig:
     alpha: tuple[float, ...] | None = None
     beta: tuple[float, ...] | None = None
     kappa: tuple[float, ...] | None = None
+    bandwidth_scale: tuple[float, ...] | None = None  # the regularised PF's kernel bandwidth (rpf)
     holdout_seeds: int = 3  # seeds after the tuning seeds on which the result is reported
 
     def __post_init__(self):
@@ -71,19 +74,22 @@ class TuningConfig:
         for name in ("mutation_rate", "crossover_probability"):
             require(0.0 <= getattr(self, name) <= 1.0, name, getattr(self, name), "must be in [0, 1]")
         require(self.tolerance >= 0.0, "tolerance", self.tolerance, "must be >= 0")
-        for name in ("log10_q", "log10_r", "alpha", "beta", "kappa"):
+        for name in ("log10_q", "log10_r", "alpha", "beta", "kappa", "bandwidth_scale"):
             bounds = getattr(self, name)
             require(bounds is None or len(bounds) == 2 and bounds[0] < bounds[1], name,
                     None if bounds is None else list(bounds), "must be [low, high] with low < high")
         require(self.alpha is None or self.alpha[0] > 0, "alpha", self.alpha and list(self.alpha), "must be positive")
         require(self.kappa is None or self.kappa[0] > -6, "kappa", self.kappa and list(self.kappa),
                 "must stay above -n = -6")
+        require(self.bandwidth_scale is None or self.bandwidth_scale[0] >= 0, "bandwidth_scale",
+                self.bandwidth_scale and list(self.bandwidth_scale), "must be >= 0")
 
 
 class SearchSpace:
     """Decision vector <-> FilterParams, from the filter's registry entry (``FilterEntry.tunable``): for the
-    package's filters ``[log10 q1..q6, log10 r1, r2]`` and, for the UKF, ``alpha, beta, kappa``. A ``--tuning``
-    file's bounds (``log10_q``, ``log10_r``, ``alpha``, ``beta``, ``kappa``) replace the entry's under that name."""
+    package's filters ``[log10 q1..q6, log10 r1, r2]`` and, for the UKF, ``alpha, beta, kappa``, for the regularised PF
+    ``bandwidth_scale``. A ``--tuning`` file's bounds (``log10_q``, ``log10_r``, ``alpha``, ``beta``, ``kappa``,
+    ``bandwidth_scale``) replace the entry's under that name."""
 
     def __init__(self, entry: FilterEntry, tuning: TuningConfig, base: FilterParams):
         self.base = base
@@ -211,7 +217,7 @@ def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
     data = {"filter": filter_name, "q": [float(v) for v in np.diag(params.Q)],
             "r": [float(v) for v in np.diag(params.R)]}
     for block in resolve(filter_name).tunable:
-        if block.name in ("alpha", "beta", "kappa"):
+        if block.name in ("alpha", "beta", "kappa", "bandwidth_scale"):
             data[block.name] = float(getattr(params, block.name))
     if resolve(filter_name).particles:
         data.update(n_particles=params.n_particles, resampling=params.resampling,

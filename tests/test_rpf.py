@@ -158,3 +158,17 @@ def test_rpf_is_registered_with_its_bandwidth_in_the_search_space():
     assert block[0].put(params, np.array([0.4])).bandwidth_scale == 0.4
     with pytest.raises(ValueError, match="bandwidth_scale"):
         params.replace(bandwidth_scale=-1.0)
+
+
+def test_tuned_bandwidth_is_written_to_and_read_from_a_params_file(tmp_path):
+    from quadsim.config import FilterParamsFile, load
+    from quadsim.tune import params_yaml
+
+    params = paper_params(0.01, n_particles=700, bandwidth_scale=0.37)
+    path = tmp_path / "rpf.yaml"
+    path.write_text(params_yaml("rpf", params, comment="tuned"))
+    read = load(FilterParamsFile, path).apply(paper_params(0.01))
+    assert read.bandwidth_scale == 0.37 and read.n_particles == 700
+    path.write_text("filter: rpf\nbandwidth_scale: -0.5\n")
+    with pytest.raises(Exception, match="bandwidth_scale"):
+        load(FilterParamsFile, path)
