@@ -16,7 +16,12 @@ small Q some state (the pitch of a vehicle observed by its position only) loses 
 after a few resamplings. After each resampling every particle moves by ``h D eps``, ``eps ~ N(0, I)``: a
 Gaussian kernel of covariance ``h^2 S``, with ``S = D D^T`` (Cholesky) the weighted covariance of the cloud
 that was resampled and ``h = bandwidth_scale * h_opt``, ``h_opt = (4 / (N (n + 2)))^(1 / (n + 4))`` (the
-bandwidth that minimises the integrated squared error of a Gaussian density's kernel estimate). Where ``S`` is
+bandwidth that minimises the integrated squared error of a Gaussian density's kernel estimate). That kernel
+alone adds ``h^2 S`` to the covariance at every resampling: in a direction the measurements do not bound (the
+pitch, whose likelihood repeats every 2 pi) the spread then grows geometrically. With ``shrink`` (the default
+of ``RegularisedParticleFilter``; Liu & West 2001) each resampled particle is first pulled towards the weighted
+mean ``x``, ``X^i <- x + a (X^i - x)`` with ``a = sqrt(1 - h^2)``, so that the kernel keeps the mean and the
+covariance ``S`` (in expectation; for h > 1, a = 0 and the covariance grows to ``h^2 S``). Where ``S`` is
 not positive definite (fewer than n + 1 particles kept weight: an update that one particle explained far
 better than the rest) the kernel takes the covariance of the predicted cloud with its prior weights instead
 (``n_kernel_fallbacks`` counts these), so the cloud regains full rank; where that fails too, nothing moves.
@@ -115,14 +120,15 @@ def optimal_bandwidth(n_particles: int, n_x: int) -> float:
     return (4.0 / (n_particles * (n_x + 2))) ** (1.0 / (n_x + 4))
 
 
-def _weighted_covariance(X: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """``sum w^i (X^i - x)(X^i - x)^T`` (n, n) of one candidate's cloud ``X`` (n, N) with weights ``w`` (N,)."""
+def _weighted_moments(X: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean ``x = sum w^i X^i`` (n, 1) and covariance ``sum w^i (X^i - x)(X^i - x)^T`` (n, n) of one candidate's
+    cloud ``X`` (n, N) with weights ``w`` (N,)."""
     mean = _matmul(X[None], w[None, :, None])[0]  # (n, 1)
     D = X - mean
     C = _matmul((D * w)[None], D.T[None])[0]
     C += C.T  # exact symmetry
     C *= 0.5
-    return C
+    return mean, C
 
 
 def _kernel_factor(C: np.ndarray) -> np.ndarray | None:
@@ -153,6 +159,8 @@ class ParticlePopulation(FilterLayout):
     regularised : jitter the particles after each resampling (the regularised PF; see the module docstring),
         each candidate with its own ``bandwidth_scale``; without it the bootstrap filter (bandwidth_scale
         unused).
+    shrink : with ``regularised``, pull the resampled particles towards the mean so that the kernel keeps the
+        covariance (see the module docstring); without it the plain kernel, which adds ``h^2 S``.
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
@@ -172,7 +180,7 @@ class ParticlePopulation(FilterLayout):
     name = "pf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, regularised: bool = False):
+                 covariance: bool = False, regularised: bool = False, shrink: bool = True):
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         population = check_population(population)
@@ -198,6 +206,8 @@ class ParticlePopulation(FilterLayout):
             kernel = kernel_stream(rng)
             self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
             self.bandwidth = np.array([p.bandwidth_scale for p in population]) * optimal_bandwidth(N, n)
+            self.shrink = bool(shrink)
+            self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
             self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
         q_std = [_diagonal_std(p.Q) for p in population]
         self._diag = np.array([s is not None for s in q_std])
@@ -377,10 +387,10 @@ class ParticlePopulation(FilterLayout):
                 self._jitter(rows, factors)
 
     def _kernel_factors(self, X: np.ndarray, W: np.ndarray, W_prior: np.ndarray, rows: np.ndarray) -> list:
-        """Per candidate in ``rows``: ``h D`` (n, n), D the Cholesky factor of the weighted covariance of its
-        cloud ``X[:, i]`` (n, N) under the posterior weights ``W[i]``, or under ``W_prior[i]`` when that one is
-        not positive definite; None when neither is (or h = 0). One candidate at a time, on slices of one shape,
-        so that its numbers do not depend on the population."""
+        """Per candidate in ``rows``: (weighted mean x (n, 1), ``h D`` (n, n)), D the Cholesky factor of the
+        weighted covariance of its cloud ``X[:, i]`` (n, N) under the posterior weights ``W[i]``, or under
+        ``W_prior[i]`` when that one is not positive definite; None when neither is (or h = 0). One candidate at
+        a time, on slices of one shape, so that its numbers do not depend on the population."""
         factors = []
         for i in rows:
             h = self.bandwidth[i]
@@ -388,21 +398,29 @@ class ParticlePopulation(FilterLayout):
                 factors.append(None)
                 continue
             Xi = X[:, i]
-            D = _kernel_factor(_weighted_covariance(Xi, W[i]))
+            mean, C = _weighted_moments(Xi, W[i])
+            D = _kernel_factor(C)
             if D is None:
                 self.n_kernel_fallbacks[i] += 1
-                D = _kernel_factor(_weighted_covariance(Xi, W_prior[i]))
-            factors.append(None if D is None else h * D)
+                D = _kernel_factor(_weighted_moments(Xi, W_prior[i])[1])
+            factors.append(None if D is None or not np.all(np.isfinite(mean)) else (mean, h * D))
         return factors
 
     def _jitter(self, rows: np.ndarray, factors: list) -> None:
-        """Move candidate i's resampled particles by ``hD eps``, eps (n, N) from its own kernel stream."""
+        """Candidate i's resampled particles shrunk towards its mean (with ``shrink``) and moved by ``hD eps``,
+        eps (n, N) from its own kernel stream."""
         n, N = self.n_x, self.n_particles
-        for i, hD in zip(rows, factors):
-            if hD is None:
+        for i, factor in zip(rows, factors):
+            if factor is None:
                 continue
+            mean, hD = factor
             eps = self.kernel_rngs[i].standard_normal((n, N))
-            self._X[:, i] += _apply(hD, eps)
+            Xi = self._X[:, i]
+            if self.shrink:
+                a = self._shrinkage[i]
+                Xi *= a
+                Xi += (1.0 - a) * mean
+            Xi += _apply(hD, eps)
 
     def _innovation(self, z: np.ndarray, sensor, R: np.ndarray, Z: np.ndarray | None, W: np.ndarray) -> None:
         """``y`` (P, m) and ``S`` (P, m, m) of this update from the predicted cloud (see the module docstring);
@@ -462,8 +480,9 @@ class ParticleFilter:
     name = "pf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
-                 regularised: bool = False):
-        self._pop = ParticlePopulation([params], model, rng, covariance=True, regularised=regularised)
+                 regularised: bool = False, shrink: bool = True):
+        self._pop = ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
+                                       shrink=shrink)
         self.model, self.params, self.rng = model, params, rng
         self.name = self._pop.name
         self.resample_rng = self._pop.resample_rngs[0]
@@ -515,14 +534,15 @@ class RegularisedParticlePopulation(ParticlePopulation):
     name = "rpf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False):
-        super().__init__(population, model, rng, covariance=covariance, regularised=True)
+                 covariance: bool = False, shrink: bool = True):
+        super().__init__(population, model, rng, covariance=covariance, regularised=True, shrink=shrink)
 
 
 class RegularisedParticleFilter(ParticleFilter):
-    """``ParticleFilter`` with ``regularised=True``: the regularised PF (see the module docstring)."""
+    """``ParticleFilter`` with ``regularised=True``: the regularised PF (see the module docstring); ``shrink``
+    False gives the plain kernel, which adds ``h^2 S`` to the covariance at every resampling."""
 
     name = "rpf"
 
-    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator):
-        super().__init__(params, model, rng, regularised=True)
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *, shrink: bool = True):
+        super().__init__(params, model, rng, regularised=True, shrink=shrink)

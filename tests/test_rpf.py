@@ -113,38 +113,51 @@ def test_population_equals_its_members_bit_for_bit():
     assert not np.array_equal(together[0], together[3])  # and the kernel changed the estimates
 
 
-def test_regularised_filter_agrees_with_kalman_within_monte_carlo_error():
-    """Linear-Gaussian model (tests/test_filters_linear.py), 10,000 particles, bandwidth_scale 0.25, 8
-    independent runs (seeds 0..7) on one data set.
-
-    The kernel adds h^2 S at each resampling, a bias of order h^2 in the moments; at bandwidth_scale 0.25
-    (h = 0.09) it is below the Monte Carlo error (at the optimal bandwidth, scale 1, the variances come out
-    35-100% high here and the means several standard errors off). Criteria as for the bootstrap PF there:
-    t = mean_r(e_ri) / SE_i of the last step's error against the Kalman mean, t-distributed with 7 degrees of
-    freedom for an unbiased filter: |t| < 4 has probability 0.995 per state, > 0.97 for the six together;
-    each run within 0.5 sqrt(P_ii); the variances within 25% per run, 10% on average over the runs."""
-    R_RUNS, N = 8, 10_000
+def linear_runs(params, runs, **options):
+    """The last step's mean errors against the Kalman filter (runs, 6), variances (runs, 6) and the Kalman
+    variances (6,), one run per seed 0..runs-1 on one data set of the linear-Gaussian model."""
     model = LinearModel()
-    params = PARAMS.replace(n_particles=N, resample_threshold=0.5, bandwidth_scale=0.25)
     us, zs = simulate(model, params, np.random.default_rng(3))
     x_ref, P_ref = kalman_reference(model, params, us, zs)
-    errors, covs = [], []
-    for seed in range(R_RUNS):
-        f = build_filter("rpf", params, model, rng=np.random.default_rng(seed))
+    errors, variances = [], []
+    for seed in range(runs):
+        f = RegularisedParticleFilter(params, model, np.random.default_rng(seed), **options)
         for u, z in zip(us, zs):
             f.predict(u)
             f.update(z)
         assert f.n_degenerate_updates == 0 and f.n_kernel_fallbacks == 0 and f.n_resamples > 10
         errors.append(f.x - x_ref[-1])
-        covs.append(np.diag(f.P))
-    errors = np.array(errors)
-    sd_p = np.sqrt(np.diag(P_ref[-1]))
-    t = errors.mean(axis=0) / (errors.std(axis=0, ddof=1) / np.sqrt(R_RUNS))
+        variances.append(np.diag(f.P))
+    return np.array(errors), np.array(variances), np.diag(P_ref[-1])
+
+
+def test_regularised_filter_agrees_with_kalman_within_monte_carlo_error():
+    """Linear-Gaussian model (tests/test_filters_linear.py), 5,000 particles, the optimal bandwidth
+    (bandwidth_scale 1), 8 independent runs (seeds 0..7) on one data set.
+
+    Criteria as for the bootstrap PF there: t = mean_r(e_ri) / SE_i of the last step's error against the
+    Kalman mean, SE_i = std_r(e_ri) / sqrt(8), t-distributed with 7 degrees of freedom for an unbiased filter:
+    |t| < 4 has probability 0.995 per state, > 0.97 for the six together; each run within 0.5 sqrt(P_ii)
+    (the runs here: < 0.2); the variances within 25% of the Kalman filter's per run, 10% on average over the
+    runs (here: within 15% and 2%)."""
+    params = PARAMS.replace(n_particles=5000, resample_threshold=0.5, bandwidth_scale=1.0)
+    errors, variances, P_kf = linear_runs(params, 8)
+    t = errors.mean(axis=0) / (errors.std(axis=0, ddof=1) / np.sqrt(len(errors)))
     assert np.all(np.abs(t) < 4.0), f"RPF mean biased: t = {t}"
-    assert np.all(np.abs(errors) < 0.5 * sd_p), f"errors / sqrt(P) = {errors / sd_p}"
-    ratio = np.array(covs) / np.diag(P_ref[-1])
+    assert np.all(np.abs(errors) < 0.5 * np.sqrt(P_kf)), f"errors / sqrt(P) = {errors / np.sqrt(P_kf)}"
+    ratio = variances / P_kf
     assert np.all(np.abs(ratio - 1) < 0.25), f"P_RPF / P_KF = {ratio}"
     assert np.all(np.abs(ratio.mean(axis=0) - 1) < 0.10), f"mean P_RPF / P_KF = {ratio.mean(axis=0)}"
+
+
+def test_plain_kernel_inflates_the_covariance():
+    """Without shrinkage the kernel adds h^2 S (h^2 = 0.16 at 5,000 particles) at each of the ~36
+    resamplings, and the measurements take only part of it back: every state's variance comes out well
+    above the Kalman filter's (here 1.35-2.0 times on average over 4 runs, each run > 1.24), where the
+    shrunk kernel is within 2%. A plain kernel that added nothing would give ~1.0 +- 0.05."""
+    params = PARAMS.replace(n_particles=5000, resample_threshold=0.5, bandwidth_scale=1.0)
+    _, variances, P_kf = linear_runs(params, 4, shrink=False)
+    assert np.all(variances / P_kf > 1.15), f"P_RPF / P_KF = {variances / P_kf}"
 
 
 def test_rpf_is_registered_with_its_bandwidth_in_the_search_space():
