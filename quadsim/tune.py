@@ -265,8 +265,8 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
 
 
 def parse_args(argv):
-    p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa) with a "
-                       "genetic algorithm on fixed trajectories, and write a --params file for quadsim.run.")
+    p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa, the "
+                       "regularised PF's bandwidth_scale) with a genetic algorithm on fixed trajectories, and write a --params file for quadsim.run.")
     p.add_argument("--filter", required=True, type=filter_option, metavar="NAME",
                    help=f"filter to tune: {', '.join(FILTERS.names())} or module:attribute")
     p.add_argument("--cost", default="j1", help="j1 (squared position error, needs truth) or j2 (the paper's "

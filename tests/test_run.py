@@ -73,7 +73,7 @@ def test_recording_holds_every_spec_entity(all_filters_run):
     series = read_scalars(out / "all.rrd")
     expected = [f"/truth/{s}" for s in STATES] + ["/measurement/p_n", "/measurement/h"]
     expected += ["/wind/u_g", "/wind/w_g", "/wind/force/x", "/wind/force/z"]
-    for f in ("ekf", "ukf", "pf"):
+    for f in ("ekf", "ukf", "pf", "rpf"):
         expected += [f"/estimate/{f}/{s}" for s in STATES] + [f"/estimate/{f}/std/{s}" for s in STATES]
         expected += [f"/error/{f}/p_n", f"/error/{f}/h", f"/consistency/{f}/nees", f"/consistency/{f}/nis"]
     missing = [e for e in expected if e not in series]
@@ -94,7 +94,7 @@ def test_metrics_file_table_and_trial_agree(all_filters_run):
     data = json.loads((out / "metrics.json").read_text())
     assert data["seed"] == 3 and data["duration_s"] == 5.0 and "hurricane_cat5" in data["config"]
     assert data["status"] == "complete" and data["crash_time_s"] is None and data["simulated_s"] == 5.0
-    assert set(data["filters"]) == {"ekf", "ukf", "pf"}
+    assert set(data["filters"]) == {"ekf", "ukf", "pf", "rpf"}
     # the file holds what the trial computed (the same seed gives the same numbers, timings apart)
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     params = default_filter_params(config)
