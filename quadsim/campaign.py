@@ -69,7 +69,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
                          reported_errors, written_atomically)
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
-from quadsim.filters import FILTERS, resolve
+from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.experiment.trial import default_filter_params, run_trial
 from quadsim.wind import turbulence_params
 
@@ -551,9 +551,9 @@ def parse_args(argv: list[str] | None):
     p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
                        "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
                        "Run the same command again to resume.")
-    p.add_argument("--filters", default=",".join(FILTERS.names()),
+    p.add_argument("--filters", default=",".join(estimator_names()),
                    help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute "
-                        f"(default: {','.join(FILTERS.names())})")
+                        f"(default: {','.join(estimator_names())})")
     p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario")
     p.add_argument("--first-seed", type=int, default=0, metavar="S", help="seeds S ... S+N-1 (default: 0)")
     p.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",

@@ -68,6 +68,8 @@ class FilterEntry:
         common colour-vision deficiencies.
     particles : whether it uses ``n_particles``, ``resampling`` and ``resample_threshold`` of its params
         (tuning then keeps the particle count fixed and writes them to the params file).
+    estimator : False for an entry that does not estimate (the oracle, which is given the true state): it is left
+        out of ``estimator_names``, what "all filters" means.
     """
 
     name: str
@@ -77,6 +79,7 @@ class FilterEntry:
     colour: tuple[int, int, int] | None = None
     particles: bool = False
     description: str = ""
+    estimator: bool = True
 
     @classmethod
     def of(cls, name: str, obj: Any) -> "FilterEntry":
@@ -137,6 +140,11 @@ def resolve(name: str) -> FilterEntry:
     """The entry for a registered name (a class an installed package registered becomes one) or a
     ``module:attribute``; ``registry.UnknownName`` otherwise."""
     return FilterEntry.of(name, FILTERS.resolve(name))
+
+
+def estimator_names() -> tuple[str, ...]:
+    """The registered filters that estimate, in registration order: every one but the oracle."""
+    return tuple(name for name in FILTERS.names() if resolve(name).estimator)
 
 
 def filter_option(value: str) -> str:

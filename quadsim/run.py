@@ -22,7 +22,7 @@ from quadsim.experiment import record
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
-from quadsim.filters import filter_option
+from quadsim.filters import estimator_names, filter_option
 from quadsim.registry import FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
 from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
@@ -37,8 +37,9 @@ def parse_args(argv: list[str] | None):
                        "`rerun FILE.rrd`).")
     p.add_argument("--filter", default="ukf", type=lambda v: v if v in ("all", "none") else filter_option(v),
                    metavar="NAME",
-                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered filter on the same truth "
-                        "and measurements), none (truth only), or module:attribute (a filter class of your own, "
+                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered estimator, the oracle "
+                        "aside, on the same truth and measurements; with a closed-loop controller each flies its own "
+                        "vehicle), none (truth only), or module:attribute (a filter class of your own, "
                         "see README 'Your own filter'); default: ukf")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                    help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
@@ -63,7 +64,7 @@ def parse_args(argv: list[str] | None):
 
 
 def filter_names(choice: str) -> tuple[str, ...]:
-    return FILTERS.names() if choice == "all" else () if choice == "none" else (choice,)
+    return estimator_names() if choice == "all" else () if choice == "none" else (choice,)
 
 
 def write_recording(path: Path, result: TrialResult) -> Path:

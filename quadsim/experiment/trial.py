@@ -154,6 +154,8 @@ class EstimatorRun:
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
             raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
+        #: a filter that is given the true state of each step (the oracle) before its predict and update
+        self.wants_truth = bool(getattr(f, "wants_truth", False))
         if "p_n" not in self.state_names or "h" not in self.state_names:
             raise ConfigError("--filter", name, f"its state_names {self.state_names} must include p_n and h (the "
                               "position every filter is scored on)")
@@ -177,12 +179,15 @@ class EstimatorRun:
         x[self.estimated] = np.asarray(self.filter.x)[self.vehicle_index]
         return x
 
-    def step(self, k: int, t_s: float, command: np.ndarray, readings: list) -> None:
+    def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
         """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
-        model this filter's view of that sensor), record step ``k``."""
+        model this filter's view of that sensor), record step ``k``; a filter that ``wants_truth`` is first
+        given ``truth``, the true state at ``t_s``."""
         if self.error:
             return
         f = self.filter
+        if self.wants_truth:
+            f.truth = truth
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
@@ -259,7 +264,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
                 taken[i] += 1
                 now.append((s.name, z))
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
-            estimator.step(k, (k + 1) * dt, u, now)
+            estimator.step(k, (k + 1) * dt, u, now, truth=x)
             estimate = estimator.estimate
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
@@ -301,7 +306,7 @@ def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecor
             arrivals[k].append((name, z))
     dt = truth.time_s[1] - truth.time_s[0] if n else 0.0
     for k in range(n):
-        run.step(k, (k + 1) * dt, truth.command[k], arrivals[k])
+        run.step(k, (k + 1) * dt, truth.command[k], arrivals[k], truth=truth.state[k + 1])
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(run.name, k + 1, n)
 

@@ -1,0 +1,63 @@
+"""What the closed-loop controllers share: the vehicle's constants, the reference, reading the estimate and
+saturating a command to what the two rotors can give."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from quadsim.control.references import Hold
+
+
+def world_velocity(u: float, w: float, theta: float) -> tuple[float, float]:
+    """Body ``(u, w)`` (w positive down) at pitch ``theta`` as world ``(north, up)`` velocity."""
+    s, c = math.sin(theta), math.cos(theta)
+    return u * c + w * s, u * s - w * c
+
+
+class ClosedLoop:
+    """Base of the closed-loop controllers: ``open_loop`` is False; ``n_saturated`` counts the control steps whose
+    command the rotors could not give as asked (see :meth:`saturate`), ``n_steps`` all commands given."""
+
+    open_loop = False
+
+    def __init__(self, config, reference=None):
+        v = config.vehicle
+        self.mass_kg, self.g = v.mass_kg, v.gravity_mps2
+        self.inertia_kgm2, self.arm_m, self.max_rotor_n = v.pitch_inertia_kgm2, v.arm_length_m, v.max_rotor_thrust_n
+        self.dt_s = config.timing.control_step_s
+        self.reference = reference if reference is not None else Hold(config.initial_state.p_n,
+                                                                      config.initial_state.h)
+        self.n_saturated = 0
+        self.n_steps = 0
+
+    @property
+    def saturation_fraction(self) -> float:
+        return self.n_saturated / self.n_steps if self.n_steps else 0.0
+
+    def saturate(self, thrust_n: float, torque_nm: float) -> np.ndarray:
+        """``[F, tau]`` the rotors can give, each within ``[0, max_rotor_thrust_n]`` after mixing
+        (F = T_f + T_r, tau = l (T_f - T_r)). Thrust has priority: the collective is kept (clipped to
+        ``[0, 2 max]``) and the differential scaled down to fit; counts the step in ``n_saturated`` when either
+        had to change."""
+        self.n_steps += 1
+        top = 2.0 * self.max_rotor_n
+        f = min(max(thrust_n, 0.0), top) if math.isfinite(thrust_n) else self.mass_kg * self.g
+        half = 0.5 * f
+        diff = 0.5 * torque_nm / self.arm_m if math.isfinite(torque_nm) else 0.0
+        room = min(half, self.max_rotor_n - half)  # how far each rotor can move from the collective's half
+        saturated = f != thrust_n
+        if abs(diff) > room:
+            diff, saturated = math.copysign(room, diff), True
+        if saturated:
+            self.n_saturated += 1
+        return np.array([f, 2.0 * self.arm_m * diff])
+
+    @staticmethod
+    def read(estimate: np.ndarray) -> tuple[float, ...]:
+        """``(p_n, h, v_north, v_up, theta, q)`` from a ``[p_n, h, u, w, theta, q]`` estimate. A state the filter
+        does not estimate (NaN) is taken as level and still (0), so a position-only filter can still fly."""
+        p_n, h, u, w, theta, q = (0.0 if not math.isfinite(v) else float(v) for v in estimate)
+        vn, vu = world_velocity(u, w, theta)
+        return p_n, h, vn, vu, theta, q

@@ -1,0 +1,140 @@
+"""The closed-loop controllers, their references and the oracle: stable linearised loops at the default gains, an
+exact hold and a step response as promised in calm air, saturation to the rotors' limits."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from estimators.model import QuadrotorModel
+from quadsim.config import CONFIG_DIR, VehicleConfig, load_scenario
+from quadsim.control.cascade import Cascade
+from quadsim.control.lqr import Lqr, hover_linearisation, zoh
+from quadsim.control.references import Figure8, Hold, Step
+from quadsim.experiment.trial import default_filter_params, model_params, run_trial
+from quadsim.registry import CONTROLLERS
+
+SEVERE = load_scenario(CONFIG_DIR / "mil_severe.yaml")
+CALM = dataclasses.replace(SEVERE, wind=dataclasses.replace(SEVERE.wind, model="none", w20_mps=0.0))
+HOVER = np.array([0.0, 10.0, 0.0, 0.0, 0.0, 0.0])
+CONTROLLER_CLASSES = [Cascade, Lqr]
+
+
+def closed_loop_step(controller, model, z):
+    """One control step of the closed loop as flown (the controller on the true state, the analytic model as the
+    plant): ``z = [x (6), controller.internal]`` -> the same one step later."""
+    controller.internal = z[6:].copy()
+    u = controller.command(0.0, z[:6])
+    return np.concatenate([model.propagate(z[:6], u), controller.internal])
+
+
+def linearised_loop(controller, config, eps=1e-6):
+    """Jacobian of ``closed_loop_step`` at hover by central differences: the discrete closed loop's matrix."""
+    model = QuadrotorModel(params=model_params(config), dt_s=config.timing.control_step_s)
+    z0 = np.concatenate([HOVER, np.zeros_like(controller.internal)])
+    J = np.empty((len(z0), len(z0)))
+    for i in range(len(z0)):
+        dz = np.zeros_like(z0)
+        dz[i] = eps
+        J[:, i] = (closed_loop_step(controller, model, z0 + dz) - closed_loop_step(controller, model, z0 - dz)) / (2 * eps)
+    controller.internal = np.zeros_like(controller.internal)
+    return J, z0
+
+
+def promised_settling_s(controller, config, offset, band=0.02):
+    """The time the linearised loop takes to bring a position offset within ``band`` of it for good."""
+    J, z0 = linearised_loop(controller, config)
+    z = np.zeros_like(z0)
+    z[:2] = offset
+    dt, last = config.timing.control_step_s, 0
+    for k in range(1, 3000):
+        z = J @ z
+        if np.any(np.abs(z[:2]) > band * np.abs(offset).max()):
+            last = k
+    return (last + 1) * dt
+
+
+@pytest.mark.parametrize("cls", CONTROLLER_CLASSES)
+def test_linearised_closed_loop_is_stable_at_the_default_gains(cls):
+    controller = cls(SEVERE, reference=Hold(0.0, 10.0))
+    J, z0 = linearised_loop(controller, SEVERE)
+    assert J.shape == (6 + controller.internal.size,) * 2
+    radius = np.abs(np.linalg.eigvals(J)).max()
+    assert radius < 0.999, radius  # every mode decays, the slowest within a few seconds at 100 Hz
+    assert controller.n_saturated == 0
+
+
+def test_lqr_gain_stabilises_the_discrete_hover_model():
+    controller = Lqr(SEVERE)
+    Ad, Bd = zoh(*hover_linearisation(1.5, 9.81, 0.057), SEVERE.timing.control_step_s)
+    assert np.abs(np.linalg.eigvals(Ad - Bd @ controller.K)).max() < 1.0
+    # and the implemented command is that gain: its linearisation about hover is Ad - Bd K
+    J, _ = linearised_loop(controller, SEVERE)
+    np.testing.assert_allclose(J, Ad - Bd @ controller.K, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["cascade", "lqr"])
+def test_hold_with_the_oracle_in_calm_air_stays_at_the_setpoint(name):
+    controller = CONTROLLERS[name](CALM)
+    result = run_trial(CALM, seed=0, duration_s=10.0, filters={"oracle": default_filter_params(CALM)},
+                       controller=controller)
+    truth = result.truths["oracle"]
+    assert truth.status.value == "complete"
+    assert np.abs(truth.state - HOVER).max() < 1e-6
+    assert result.scores["oracle"].rmse_position == 0.0  # the oracle's estimate is the truth
+
+
+@pytest.mark.parametrize("cls", CONTROLLER_CLASSES)
+def test_a_step_settles_within_the_time_the_gains_promise(cls):
+    # small enough that no loop limit is reached and the loop stays linear (pitch < 0.03 rad): the promise applies
+    offset = np.array([0.05, 0.05])
+    promise = promised_settling_s(cls(CALM), CALM, -offset)
+    assert promise < 2.0, promise  # what the default gains promise: a 2% settling time under 2 s
+    t_step = 1.0
+    controller = cls(CALM, reference=Step(0.0, 10.0, *offset, t_step_s=t_step))
+    result = run_trial(CALM, seed=0, duration_s=t_step + promise + 3.0,
+                       filters={"oracle": default_filter_params(CALM)}, controller=controller)
+    truth = result.truths["oracle"]
+    assert controller.n_saturated == 0 and np.abs(truth.state[:, 4]).max() < 0.03
+    after = truth.time_s >= t_step + promise  # MuJoCo truth within the band from the promised time on
+    error = truth.state[after, :2] - (HOVER[:2] + offset)
+    assert np.abs(error).max() <= 0.02 * offset.max(), np.abs(error).max()
+    # and still outside it shortly before (the promise is not loose)
+    before = (truth.time_s >= t_step + 0.9 * promise) & (truth.time_s < t_step + promise)
+    assert np.abs(truth.state[before, :2] - (HOVER[:2] + offset)).max() > 0.02 * offset.max()
+
+
+@pytest.mark.parametrize("cls", CONTROLLER_CLASSES)
+def test_saturation_is_counted_when_the_rotors_cannot_hover(cls):
+    weak = dataclasses.replace(CALM, vehicle=dataclasses.replace(CALM.vehicle, max_rotor_thrust_n=6.0))
+    controller = cls(weak)
+    result = run_trial(weak, seed=0, duration_s=1.0, filters={"oracle": default_filter_params(weak)},
+                       controller=controller)
+    assert controller.n_saturated == controller.n_steps == result.truths["oracle"].n_steps
+    np.testing.assert_allclose(result.truths["oracle"].command[1:, 0], 12.0)  # both rotors at their 6 N
+
+
+def test_saturation_keeps_the_collective_and_scales_the_differential():
+    c = Cascade(CALM)  # 15 N rotors at 0.2 m
+    np.testing.assert_allclose(c.saturate(20.0, 0.4), [20.0, 0.4])  # rotors 11 and 9 N: within
+    assert c.n_saturated == 0
+    np.testing.assert_allclose(c.saturate(20.0, 4.0), [20.0, 2.0])  # 20 N and 0 N asked: rear at 5, front at 15
+    np.testing.assert_allclose(c.saturate(4.0, -4.0), [4.0, -0.8])  # 2 N each: down to 0 and up to 4
+    np.testing.assert_allclose(c.saturate(40.0, 0.0), [30.0, 0.0])  # more than both rotors: collective clipped
+    np.testing.assert_allclose(c.saturate(-1.0, 1.0), [0.0, 0.0])
+    assert (c.n_saturated, c.n_steps) == (4, 5)
+
+
+def test_references_give_consistent_velocity_and_acceleration():
+    f8 = Figure8()
+    assert (f8.a_m, f8.b_m, f8.omega_rps) == (1.25, 0.75, 1.0)
+    t, h = np.linspace(0, 7, 50), 1e-5
+    for ti in t:  # velocity and acceleration are the position's derivatives
+        s, lo, hi = f8.at(ti), f8.at(ti - h), f8.at(ti + h)
+        np.testing.assert_allclose(s.velocity, (hi.position - lo.position) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(s.acceleration, (hi.velocity - lo.velocity) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(f8.at(np.pi / 2).position, [1.25, 10.0], atol=1e-12)
+    step = Step(0.0, 10.0, 1.0, -2.0, t_step_s=3.0)
+    np.testing.assert_array_equal(step.at(2.99).position, [0.0, 10.0])
+    np.testing.assert_array_equal(step.at(3.0).position, [1.0, 8.0])
+    np.testing.assert_array_equal(Hold(3.0, 4.0).at(100.0).position, [3.0, 4.0])
