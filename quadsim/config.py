@@ -322,9 +322,107 @@ class SensorConfig:
                 "must include position (every filter is scored on the position fix and its NIS)")
 
 
+_REFERENCE_PARAMS = ("p_n_m", "h_m", "dp_n_m", "dh_m", "t_step_s", "a_m", "b_m", "omega_rps")
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """What a closed-loop controller tracks: ``kind`` names a reference of ``quadsim.control.references``
+    (``hold``, ``step``, ``figure8``) and the other keys are that kind's parameters (a key another kind has is an
+    error); ``p_n_m`` and ``h_m`` default to the initial state, the rest to the kind's defaults."""
+
+    kind: str = "hold"
+    p_n_m: float | None = None
+    h_m: float | None = None
+    dp_n_m: float | None = None
+    dh_m: float | None = None
+    t_step_s: float | None = None
+    a_m: float | None = None
+    b_m: float | None = None
+    omega_rps: float | None = None
+
+    def __post_init__(self):
+        from quadsim.control.references import REFERENCES
+
+        require(self.kind in REFERENCES, "kind", self.kind, f"must be one of {', '.join(REFERENCES)}")
+        own = {f.name for f in dataclasses.fields(REFERENCES[self.kind])}
+        for name in _REFERENCE_PARAMS:
+            value = getattr(self, name)
+            if value is not None:
+                require(name in own, name, value, f"is not a parameter of the {self.kind} reference (its: "
+                        f"{', '.join(sorted(own))})")
+                require(math.isfinite(value), name, value, "must be a finite number")
+        if self.kind == "figure8":
+            for name in ("a_m", "b_m", "omega_rps"):
+                value = getattr(self, name)
+                require(value is None or value >= 0, name, value, "must be a non-negative number")
+
+    def build(self, initial: "InitialState"):
+        """The reference object, its position parameters defaulting to ``initial``'s position."""
+        from quadsim.control.references import REFERENCES
+
+        given = {n: getattr(self, n) for n in _REFERENCE_PARAMS if getattr(self, n) is not None}
+        return REFERENCES[self.kind](**{"p_n_m": initial.p_n, "h_m": initial.h, **given})
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """The controller that flies the vehicle: ``controller`` names an entry of ``quadsim.registry.CONTROLLERS``
+    (default ``open_loop``, the paper's hover F = m g, tau = 0); ``gains`` overrides fields of its gains
+    (``quadsim.control.cascade.CascadeGains``, ``quadsim.control.lqr.LqrGains``); ``reference`` is what a
+    closed-loop controller tracks (default: hold the initial position)."""
+
+    controller: str = "open_loop"
+    gains: dict[str, float] = field(default_factory=dict)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+
+    def __post_init__(self):
+        from quadsim import control  # noqa: F401  (registers the controllers)
+        from quadsim.registry import CONTROLLERS
+
+        require(self.controller in CONTROLLERS, "controller", self.controller,
+                f"must be one of {', '.join(CONTROLLERS.names())}")
+        self.gains_of(self.controller)
+
+    def gains_of(self, controller: str):
+        """The gains dataclass of ``controller`` with this section's ``gains`` applied (None for a controller
+        without gains, which then must be given none); ConfigError naming the gain at fault."""
+        from quadsim.registry import CONTROLLERS
+
+        cls = getattr(CONTROLLERS[controller], "Gains", None)
+        if cls is None:
+            if self.gains:
+                name, value = next(iter(self.gains.items()))
+                raise ConfigError(f"gains.{name}", value, f"the {controller} controller has no gains")
+            return None
+        known = {f.name for f in dataclasses.fields(cls)}
+        for name, value in self.gains.items():
+            require(name in known, f"gains.{name}", value, f"is not a gain of the {controller} controller "
+                    f"(known: {', '.join(sorted(known))})")
+        try:
+            return cls(**self.gains)
+        except ValueError as err:  # the gains' own check: "<gain> must be ..., got <value>"
+            name, _, reason = str(err).partition(" ")
+            raise ConfigError(f"gains.{name}", self.gains.get(name), reason.rsplit(", got ", 1)[0]) from None
+
+    def build(self, config: "ScenarioConfig", controller: str | None = None, reference: str | None = None):
+        """The controller for ``config``: ``controller`` overrides this section's (this section's gains apply to
+        its own controller only; another takes its default gains), ``reference`` the reference's kind (a
+        different kind takes its own defaults)."""
+        from quadsim.registry import CONTROLLERS
+
+        name = controller or self.controller
+        entry = CONTROLLERS[name]
+        if getattr(entry, "Gains", None) is None:  # open loop, or a controller of the entry(config) form only
+            return entry(config)
+        gains = self.gains_of(name) if name == self.controller else entry.Gains()
+        ref = self.reference if reference in (None, self.reference.kind) else ReferenceConfig(reference)
+        return entry(config, gains=gains, reference=ref.build(config.initial_state))
+
+
 @dataclass(frozen=True)
 class ScenarioConfig:
-    """One scenario: vehicle, timing, initial state, wind and sensors."""
+    """One scenario: vehicle, timing, initial state, wind, sensors and the control that flies the vehicle."""
 
     name: str = "scenario"
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
@@ -332,6 +430,7 @@ class ScenarioConfig:
     initial_state: InitialState = field(default_factory=InitialState)
     wind: WindConfig = field(default_factory=WindConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
     source: str = field(default="<defaults>", compare=False)
 
 
@@ -349,6 +448,10 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         return _convert(value, inner, key)
     if dataclasses.is_dataclass(tp):
         return build(tp, value, prefix=key)
+    if origin is dict:
+        key_tp, item_tp = typing.get_args(tp)
+        require(isinstance(value, dict), key, value, "must be a mapping")
+        return {_convert(k, key_tp, key): _convert(v, item_tp, f"{key}.{k}") for k, v in value.items()}
     if origin is tuple:
         (item_tp, _) = typing.get_args(tp)
         require(isinstance(value, list), key, value, "must be a list")

@@ -23,7 +23,8 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, h
                          reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.filters import estimator_names, filter_option
-from quadsim.registry import FILTERS
+from quadsim.control.references import REFERENCES
+from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
 from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
 
@@ -52,6 +53,13 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
                    help="also write the metrics as strict JSON (fields: docs/reference.md)")
+    p.add_argument("--controller", default=None, choices=CONTROLLERS.names(), metavar="NAME",
+                   help=f"what flies the vehicle: {', '.join(CONTROLLERS.names())} (default: the scenario's "
+                        "control.controller, else open_loop, the paper's hover F = m g, tau = 0); a closed-loop "
+                        "controller flies each filter's own vehicle on its estimate (--filter oracle: on the truth)")
+    p.add_argument("--reference", default=None, choices=tuple(REFERENCES), metavar="KIND",
+                   help=f"what a closed-loop controller tracks: {', '.join(REFERENCES)} (default: the scenario's "
+                        "control.reference, else hold the initial position)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -122,6 +130,13 @@ def _main(args) -> int:
         defaults = default_filter_params(config)
         preset = load_filter_params(args.params) if args.params else None
         params = {name: preset.apply(defaults) if preset else defaults for name in names}
+    with reported_errors(PROG):
+        controller = config.control.build(config, args.controller, args.reference)
+    if args.reference is not None and controller.open_loop:
+        fail(PROG, f"--reference {args.reference} needs a closed-loop controller (--controller "
+             f"{', '.join(n for n in CONTROLLERS.names() if n != 'open_loop')})")
+    if not controller.open_loop and not names:
+        fail(PROG, "a closed-loop controller flies on a filter's estimate: give --filter NAME (oracle: the truth)")
     if preset is not None and preset.filter is not None and any(n != preset.filter for n in names):
         print(f"{PROG}: note: {args.params} was tuned for {preset.filter}; using it for {', '.join(names)}",
               file=sys.stderr)
@@ -145,7 +160,8 @@ def _main(args) -> int:
             bar.update(k - bar.n)
 
         with reported_errors(PROG):  # a filter that cannot be built is named before any step is taken
-            result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
+            result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, controller=controller,
+                               progress=progress)
     out = write_recording(args.out, result)
     if args.metrics:
         metrics = metrics_dict(result, duration_s)

@@ -138,3 +138,71 @@ def test_references_give_consistent_velocity_and_acceleration():
     np.testing.assert_array_equal(step.at(2.99).position, [0.0, 10.0])
     np.testing.assert_array_equal(step.at(3.0).position, [1.0, 8.0])
     np.testing.assert_array_equal(Hold(3.0, 4.0).at(100.0).position, [3.0, 4.0])
+
+
+def test_each_flight_starts_the_controller_afresh():
+    # a closed-loop trial flies the filters one after another with one controller: its integral and its counts
+    # start from zero each time, so a filter's flight does not depend on the filters flown before it
+    params = default_filter_params(SEVERE)
+    together = run_trial(SEVERE, seed=1, duration_s=3.0, filters={"oracle": params, "ekf": params},
+                         controller=Cascade(SEVERE))
+    alone = run_trial(SEVERE, seed=1, duration_s=3.0, filters={"ekf": params}, controller=Cascade(SEVERE))
+    np.testing.assert_array_equal(together.truths["ekf"].state, alone.truths["ekf"].state)
+    assert not np.array_equal(together.truths["oracle"].state, together.truths["ekf"].state)
+
+
+def test_oracle_replayed_open_loop_is_the_truth():
+    params = default_filter_params(SEVERE)
+    result = run_trial(SEVERE, seed=0, duration_s=2.0, filters={"oracle": params})
+    assert result.open_loop
+    np.testing.assert_array_equal(result.filters["oracle"].x, result.truth.state[1:])
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("control: {controller: pid}", "control.controller = 'pid': must be one of open_loop, cascade, lqr"),
+    ("control: {controller: cascade, gains: {position_q: 1}}", "control.gains.position_q = 1.0: is not a gain"),
+    ("control: {controller: lqr, gains: {torque_nm: 0}}", "control.gains.torque_nm = 0.0: must be a positive"),
+    ("control: {gains: {rate_p: 2}}", "control.gains.rate_p = 2.0: the open_loop controller has no gains"),
+    ("control: {reference: {kind: spiral}}", "control.reference.kind = 'spiral': must be one of hold, step"),
+    ("control: {reference: {kind: figure8, dh_m: 1}}", "control.reference.dh_m = 1.0: is not a parameter of the "
+                                                        "figure8 reference"),
+])
+def test_bad_control_section_exits_2_naming_the_key(tmp_path, capsys, text, fragment):
+    from quadsim.run import main
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(text + "\n")
+    with pytest.raises(SystemExit) as exit_:
+        main(["--config", str(path), "--filter", "oracle", "--out", str(tmp_path / "r.rrd"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{path}, line 1: {fragment}" in err and "Traceback" not in err
+
+
+def test_shipped_scenarios_and_the_command_line_choose_the_controller(tmp_path):
+    from quadsim.config import ControlConfig
+
+    cats = [load_scenario(CONFIG_DIR / f"hold_cat{i}.yaml") for i in range(1, 6)]
+    assert [c.wind.w20_mps for c in cats] == [33.0, 43.0, 50.0, 58.0, 70.0]
+    for c in cats + [load_scenario(CONFIG_DIR / f"hold_mil_{lvl}.yaml") for lvl in ("light", "moderate", "severe")]:
+        assert c.control.controller == "cascade" and c.initial_state.h == 10.0
+        assert c.control.build(c).reference == Hold(0.0, 10.0)
+    f8 = load_scenario(CONFIG_DIR / "figure8_mil_moderate.yaml")
+    assert f8.control.build(f8).reference == Figure8(0.0, 10.0, 1.25, 0.75, 1.0)
+    # the command line's choice over the scenario's; another controller takes its default gains
+    built = f8.control.build(f8, "lqr", "step")
+    assert isinstance(built, Lqr) and built.reference == Step(0.0, 10.0) and built.gains == Lqr.Gains()
+    assert SEVERE.control == ControlConfig() and CONTROLLERS["open_loop"] is type(SEVERE.control.build(SEVERE))
+
+
+def test_run_flies_the_oracle_with_a_closed_loop_controller(tmp_path, capsys):
+    from quadsim.run import main
+
+    out = tmp_path / "r.rrd"
+    code = main(["--config", str(CONFIG_DIR / "hold_mil_severe.yaml"), "--controller", "lqr", "--filter", "oracle",
+                 "--duration", "2", "--out", str(out), "--no-progress"])
+    assert code == 0 and out.exists()
+    with pytest.raises(SystemExit) as exit_:
+        main(["--config", str(CONFIG_DIR / "mil_severe.yaml"), "--reference", "hold", "--filter", "oracle",
+              "--out", str(out), "--no-progress"])
+    assert exit_.value.code == 2 and "needs a closed-loop controller" in capsys.readouterr().err

@@ -18,7 +18,9 @@ def world_velocity(u: float, w: float, theta: float) -> tuple[float, float]:
 
 class ClosedLoop:
     """Base of the closed-loop controllers: ``open_loop`` is False; ``n_saturated`` counts the control steps whose
-    command the rotors could not give as asked (see :meth:`saturate`), ``n_steps`` all commands given."""
+    command the rotors could not give as asked (see :meth:`saturate`), ``n_steps`` all commands given, both since
+    the last :meth:`reset` (the trial resets the controller at the start of every flight). ``internal`` is the
+    controller's own state (an integral), a flat array."""
 
     open_loop = False
 
@@ -31,6 +33,12 @@ class ClosedLoop:
                                                                       config.initial_state.h)
         self.n_saturated = 0
         self.n_steps = 0
+        self.internal = np.zeros(0)
+
+    def reset(self) -> None:
+        """Start a new flight: no internal state, no steps counted."""
+        self.internal = np.zeros_like(self.internal)
+        self.n_saturated = self.n_steps = 0
 
     @property
     def saturation_fraction(self) -> float:

@@ -252,6 +252,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     states[0] = world.state()
     status, event_time_s, detail = ExitStatus.COMPLETE, None, ""
     estimate = None
+    if hasattr(controller, "reset"):  # a controller with state of its own starts every flight afresh
+        controller.reset()
     for k in range(n):
         commands[k] = u = controller.command(k * dt, estimate)  # controller: the command of this step
         world.step(u, hook)  # world: physics substeps under the wind's force
