@@ -23,7 +23,10 @@ from quadsim.registry import CONTROLLERS
 
 @dataclass(frozen=True)
 class CascadeGains:
-    """Gains of each loop, fastest innermost (each loop about 3x faster than the one around it)."""
+    """Gains of each loop, fastest innermost (each loop 2-3x faster than the one around it). The inner loops are
+    no faster than they need be: a position-only filter's pitch and pitch-rate estimates are noisy, and a stiffer
+    rate loop turns that noise into torque saturation (rate_p = 40 saturated 14% of the steps at MIL severe on the
+    EKF's estimate, 20 with pitch_p = 8 none, for the same tracking)."""
 
     position_p: float = 1.5  # 1/s: velocity setpoint per m of position error
     max_velocity_mps: float = 5.0  # the velocity setpoint's bound on each axis
@@ -32,9 +35,9 @@ class CascadeGains:
     max_integral_mps2: float = 3.0  # anti-windup: bound on the integral's acceleration
     tilt_max_rad: float = 0.7  # 40 deg
     min_thrust_fraction: float = 0.1  # of the weight: the least upward thrust asked for
-    pitch_p: float = 12.0  # 1/s: pitch-rate setpoint per rad of pitch error
+    pitch_p: float = 8.0  # 1/s: pitch-rate setpoint per rad of pitch error
     max_rate_rps: float = 4.0  # the pitch-rate setpoint's bound
-    rate_p: float = 40.0  # 1/s: angular acceleration (per J) per rad/s of rate error
+    rate_p: float = 20.0  # 1/s: angular acceleration (per J) per rad/s of rate error
 
     def __post_init__(self):
         for name in ("position_p", "max_velocity_mps", "velocity_p", "tilt_max_rad", "pitch_p", "max_rate_rps",
