@@ -279,6 +279,8 @@ def parse_args(argv):
                    help="params file to write (default runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if not resolve(args.filter).tunable:  # the oracle: given the true state, it has nothing to tune
+        p.error(f"--filter {args.filter} has nothing to tune ({resolve(args.filter).description})")
     if args.cost not in COSTS:
         p.error(f"--cost must be j1 or j2, got {args.cost!r}")
     for name in ("generations", "population", "seeds", "particles"):

@@ -206,3 +206,12 @@ def test_run_flies_the_oracle_with_a_closed_loop_controller(tmp_path, capsys):
         main(["--config", str(CONFIG_DIR / "mil_severe.yaml"), "--reference", "hold", "--filter", "oracle",
               "--out", str(out), "--no-progress"])
     assert exit_.value.code == 2 and "needs a closed-loop controller" in capsys.readouterr().err
+
+
+def test_the_oracle_has_nothing_to_tune(capsys):
+    from quadsim.tune import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--filter", "oracle"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "--filter oracle has nothing to tune" in err and "Traceback" not in err

@@ -48,4 +48,4 @@ class Oracle:
 
 FILTERS.register("oracle", FilterEntry(
     "oracle", lambda p, m, rng: Oracle(p, m), tunable=(), colour=(240, 228, 66), estimator=False,
-    description="the true state (the ceiling of closed-loop flight; nothing to tune)"))
+    description="the true state: the ceiling of closed-loop flight"))
