@@ -322,6 +322,22 @@ class SensorConfig:
                 "must include position (every filter is scored on the position fix and its NIS)")
 
 
+class FrozenDict(dict):
+    """A dict that cannot change after it is made, hence hashable, so that a configuration holding one (the
+    controller's gains) stays hashable like every other."""
+
+    def _frozen(self, *args, **kwargs):
+        raise TypeError("a configuration's mapping cannot be changed; use dataclasses.replace")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _frozen
+
+    def __hash__(self):
+        return hash(tuple(sorted(self.items())))
+
+    def __reduce__(self):  # pickle and copy rebuild it from its items, never by setting them one by one
+        return FrozenDict, (dict(self),)
+
+
 _REFERENCE_PARAMS = ("p_n_m", "h_m", "dp_n_m", "dh_m", "t_step_s", "a_m", "b_m", "omega_rps")
 
 
@@ -380,6 +396,7 @@ class ControlConfig:
         from quadsim import control  # noqa: F401  (registers the controllers)
         from quadsim.registry import CONTROLLERS
 
+        object.__setattr__(self, "gains", FrozenDict(self.gains))
         require(self.controller in CONTROLLERS, "controller", self.controller,
                 f"must be one of {', '.join(CONTROLLERS.names())}")
         self.gains_of(self.controller)

@@ -215,3 +215,16 @@ def test_the_oracle_has_nothing_to_tune(capsys):
         main(["--filter", "oracle"])
     err = capsys.readouterr().err
     assert exit_.value.code == 2 and "--filter oracle has nothing to tune" in err and "Traceback" not in err
+
+
+def test_a_scenario_with_gains_stays_hashable_picklable_and_frozen():
+    import pickle
+
+    from quadsim.config import ControlConfig
+
+    config = dataclasses.replace(SEVERE, control=ControlConfig("cascade", {"rate_p": 10.0}))
+    assert hash(config) == hash(dataclasses.replace(config))  # campaigns send scenarios to worker processes
+    assert pickle.loads(pickle.dumps(config)) == config
+    with pytest.raises(TypeError):
+        config.control.gains["rate_p"] = 1.0
+    assert config.control.build(config).gains.rate_p == 10.0
