@@ -6,6 +6,7 @@ Examples::
     python -m quadsim.run --filter all --duration 60 --metrics runs/metrics.json
     python -m quadsim.run --filter ekf --params configs/filters/paper_ekf_j1.yaml
     python -m quadsim.run --filter none --config configs/paper_hover.yaml --duration 5000 --out runs/hover.rrd
+    python -m quadsim.run --filter oracle --config configs/hold_mil_severe.yaml --controller lqr
 """
 
 from __future__ import annotations
