@@ -6,6 +6,7 @@ Examples::
     python -m quadsim.run --filter all --duration 60 --metrics runs/metrics.json
     python -m quadsim.run --filter ekf --params configs/filters/paper_ekf_j1.yaml
     python -m quadsim.run --filter none --config configs/paper_hover.yaml --duration 5000 --out runs/hover.rrd
+    python -m quadsim.run --filter oracle --config configs/hold_mil_severe.yaml --controller lqr
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from quadsim.experiment import record
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
-from quadsim.filters import filter_option
-from quadsim.registry import FILTERS
+from quadsim.filters import estimator_names, filter_option
+from quadsim.control.references import REFERENCES
+from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
 from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
 
@@ -38,8 +40,9 @@ def parse_args(argv: list[str] | None):
                        "`rerun FILE.rrd`).")
     p.add_argument("--filter", default="ukf", type=lambda v: v if v in ("all", "none") else filter_option(v),
                    metavar="NAME",
-                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered filter on the same truth "
-                        "and measurements), none (truth only), or module:attribute (a filter class of your own, "
+                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered estimator, the oracle "
+                        "aside, on the same truth and measurements; with a closed-loop controller each flies its own "
+                        "vehicle), none (truth only), or module:attribute (a filter class of your own, "
                         "see README 'Your own filter'); default: ukf")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                    help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
@@ -52,6 +55,13 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
                    help="also write the metrics as strict JSON (fields: docs/reference.md)")
+    p.add_argument("--controller", default=None, choices=CONTROLLERS.names(), metavar="NAME",
+                   help=f"what flies the vehicle: {', '.join(CONTROLLERS.names())} (default: the scenario's "
+                        "control.controller, else open_loop, the paper's hover F = m g, tau = 0); a closed-loop "
+                        "controller flies each filter's own vehicle on its estimate (--filter oracle: on the truth)")
+    p.add_argument("--reference", default=None, choices=tuple(REFERENCES), metavar="KIND",
+                   help=f"what a closed-loop controller tracks: {', '.join(REFERENCES)} (default: the scenario's "
+                        "control.reference, else hold the initial position)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -64,7 +74,7 @@ def parse_args(argv: list[str] | None):
 
 
 def filter_names(choice: str) -> tuple[str, ...]:
-    return FILTERS.names() if choice == "all" else () if choice == "none" else (choice,)
+    return estimator_names() if choice == "all" else () if choice == "none" else (choice,)
 
 
 def write_recording(path: Path, result: TrialResult) -> Path:
@@ -122,6 +132,13 @@ def _main(args) -> int:
         defaults = default_filter_params(config)
         preset = load_filter_params(args.params) if args.params else None
         params = {name: preset.apply(defaults) if preset else defaults for name in names}
+    with reported_errors(PROG):
+        controller = config.control.build(config, args.controller, args.reference)
+    if args.reference is not None and controller.open_loop:
+        fail(PROG, f"--reference {args.reference} needs a closed-loop controller (--controller "
+             f"{', '.join(n for n in CONTROLLERS.names() if n != 'open_loop')})")
+    if not controller.open_loop and not names:
+        fail(PROG, "a closed-loop controller flies on a filter's estimate: give --filter NAME (oracle: the truth)")
     if preset is not None and preset.filter is not None and any(n != preset.filter for n in names):
         print(f"{PROG}: note: {args.params} was tuned for {preset.filter}; using it for {', '.join(names)}",
               file=sys.stderr)
@@ -145,7 +162,8 @@ def _main(args) -> int:
             bar.update(k - bar.n)
 
         with reported_errors(PROG):  # a filter that cannot be built is named before any step is taken
-            result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, progress=progress)
+            result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, controller=controller,
+                               progress=progress)
     out = write_recording(args.out, result)
     if args.metrics:
         metrics = metrics_dict(result, duration_s)

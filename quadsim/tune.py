@@ -297,6 +297,8 @@ def parse_args(argv):
                    help="params file to write (default runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
+    if not resolve(args.filter).tunable:  # the oracle: given the true state, it has nothing to tune
+        p.error(f"--filter {args.filter} has nothing to tune ({resolve(args.filter).description})")
     if args.cost not in COSTS:
         p.error(f"--cost must be j1 or j2, got {args.cost!r}")
     for name in ("generations", "population", "seeds", "particles"):
@@ -333,6 +335,11 @@ def _main(args) -> int:
         if resolve(args.filter).particles:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
+    with reported_errors(PROG):
+        open_loop = config.control.build(config).open_loop
+    if not open_loop:  # fixed data: every candidate must see the same truth, which only an open loop gives
+        fail(PROG, f"{args.config}: control.controller = {config.control.controller!r} is closed-loop; tuning "
+                   "replays fixed trajectories and needs an open-loop scenario (closed-loop tuning is not built yet)")
     unwritable = [b.name for b in resolve(args.filter).tunable if params_file_key(b) is None]
     if unwritable:  # found now, not after hours of tuning
         fail(PROG, f"--filter {args.filter}: its search space has blocks a params file cannot hold: "

@@ -155,6 +155,8 @@ class EstimatorRun:
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
             raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
+        #: a filter that is given the true state of each step (the oracle) before its predict and update
+        self.wants_truth = bool(getattr(f, "wants_truth", False))
         if "p_n" not in self.state_names or "h" not in self.state_names:
             raise ConfigError("--filter", name, f"its state_names {self.state_names} must include p_n and h (the "
                               "position every filter is scored on)")
@@ -178,12 +180,15 @@ class EstimatorRun:
         x[self.estimated] = np.asarray(self.filter.x)[self.vehicle_index]
         return x
 
-    def step(self, k: int, t_s: float, command: np.ndarray, readings: list) -> None:
+    def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
         """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
-        model this filter's view of that sensor), record step ``k``."""
+        model this filter's view of that sensor), record step ``k``; a filter that ``wants_truth`` is first
+        given ``truth``, the true state at ``t_s``."""
         if self.error:
             return
         f = self.filter
+        if self.wants_truth:
+            f.truth = truth
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
@@ -248,6 +253,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     states[0] = world.state()
     status, event_time_s, detail = ExitStatus.COMPLETE, None, ""
     estimate = None
+    if hasattr(controller, "reset"):  # a controller with state of its own starts every flight afresh
+        controller.reset()
     for k in range(n):
         commands[k] = u = controller.command(k * dt, estimate)  # controller: the command of this step
         world.step(u, hook)  # world: physics substeps under the wind's force
@@ -260,7 +267,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
                 taken[i] += 1
                 now.append((s.name, z))
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
-            estimator.step(k, (k + 1) * dt, u, now)
+            estimator.step(k, (k + 1) * dt, u, now, truth=x)
             estimate = estimator.estimate
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
@@ -302,7 +309,7 @@ def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecor
             arrivals[k].append((name, z))
     dt = truth.time_s[1] - truth.time_s[0] if n else 0.0
     for k in range(n):
-        run.step(k, (k + 1) * dt, truth.command[k], arrivals[k])
+        run.step(k, (k + 1) * dt, truth.command[k], arrivals[k], truth=truth.state[k + 1])
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(run.name, k + 1, n)
 
@@ -429,16 +436,23 @@ class TrialResult:
 
 
 def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
-              filters: dict[str, FilterParams] | None = None, controller: str | Callable | None = None,
+              filters: dict[str, FilterParams] | None = None, controller=None,
               progress: Progress | None = None) -> TrialResult:
     """Every filter of ``filters`` (name -> params; a name is registered or ``module:attribute``) through the loop.
 
-    ``controller`` is a registered name (``quadsim.registry.CONTROLLERS``) or a factory ``make(config)``; default
-    the open-loop hover (the paper's). A fresh controller is built for every flight, so that no controller state
-    passes from one filter's vehicle to the next. Open loop: one truth, every filter replayed over it. Closed
-    loop: each filter flies its own vehicle on its own estimate."""
+    ``controller``: None for the scenario's own (its ``control:`` section; without one the paper's open-loop
+    hover), a registered name (``quadsim.registry.CONTROLLERS``, built with the section's gains and reference), a
+    factory ``make(config)``, or a controller. A fresh controller is built for every flight (a given controller is
+    ``reset()``), so that no controller state passes from one filter's vehicle to the next. Open loop: one truth,
+    every filter replayed over it. Closed loop: each filter flies its own vehicle on its own estimate."""
     filters = filters or {}
-    make = CONTROLLERS[controller or "open_loop"] if controller is None or isinstance(controller, str) else controller
+    if controller is None or isinstance(controller, str):
+        def make(config, name=controller):
+            return config.control.build(config, name)
+    elif hasattr(controller, "command"):
+        make = lambda config, given=controller: given  # noqa: E731  (fly() resets it at each flight)
+    else:
+        make = controller
     controller = make(config)
     n = config.timing.n_control_steps(duration_s)
     entries = {name: resolve(name) for name in filters}
