@@ -285,7 +285,11 @@ def run_spec(spec: TrialSpec) -> dict:
     try:
         result = run_trial(spec.config, seed=spec.seed, duration_s=spec.duration_s,
                            filters={spec.filter: spec.params})
-        data = result.truth.state.tobytes() + result.measurement.tobytes()
+        # What every filter at this seed must share: open loop the truth and the measurements; closed loop each
+        # filter flies its own vehicle, so the gusts it flew in (the sensor noise comes from the same stream too)
+        shared = result.truth if result.open_loop else None
+        data = (shared.state.tobytes() + result.measurement.tobytes() if shared is not None
+                else result.truth.gust.tobytes())
         outcome = flatten_metrics(metrics_dict(result, spec.duration_s), spec.filter) | {
             "error": None, "truth_digest": hashlib.sha256(data).hexdigest()[:16]}
     except Exception as err:

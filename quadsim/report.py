@@ -474,10 +474,11 @@ def truth_check(frame) -> str:
     per_seed = frame.groupby(["scenario", "seed"]).truth_digest.nunique()
     bad = per_seed[per_seed > 1]
     if len(bad) == 0:
-        return (f"Every filter at a (scenario, seed) ran on identical truth and measurements "
-                f"({len(per_seed)} (scenario, seed) pairs; same data digest), so the comparisons below are paired.")
-    return (f"**Warning**: {len(bad)} of {len(per_seed)} (scenario, seed) pairs have different truth or "
-            f"measurements across filters ({', '.join(f'{s} seed {k}' for s, k in bad.index[:5])}); the paired "
+        return (f"Every filter at a (scenario, seed) ran on identical data (open loop: the same truth and "
+                f"measurements; closed loop: its own vehicle in the same gusts) ({len(per_seed)} (scenario, seed) "
+                "pairs; same data digest), so the comparisons below are paired.")
+    return (f"**Warning**: {len(bad)} of {len(per_seed)} (scenario, seed) pairs have different data (truth and "
+            f"measurements, or in closed loop the gusts) across filters ({', '.join(f'{s} seed {k}' for s, k in bad.index[:5])}); the paired "
             "comparisons are not valid for them.")
 
 
