@@ -100,6 +100,21 @@ def write_recording(path: Path, result: TrialResult) -> Path:
         raise
 
 
+def flight_table(result: TrialResult) -> str:
+    """Closed loop: how each filter's own vehicle flew (tracking against the reference, saturation, pitch)."""
+    width = max([6, *map(len, result.flights)])
+    rows = [f"{'flew on':{width}s} {'track p_n':>9s} {'track h':>8s} {'p95':>7s} {'max':>7s} {'sat.':>6s} "
+            f"{'pitch range':>14s} flight"]
+    for name, f in result.flights.items():
+        truth = result.truth_of(name)
+        track = f.get("tracking_rmse", {"p_n": float("nan"), "h": float("nan")})
+        sat = f["saturation_fraction"]
+        rows.append(f"{name:{width}s} {track['p_n']:9.4f} {track['h']:8.4f} {f.get('tracking_p95', float('nan')):7.3f} "
+                    f"{f.get('tracking_max', float('nan')):7.3f} {'-' if sat is None else f'{100 * sat:5.1f}%':>6s} "
+                    f"{f['pitch_min_rad']:+6.2f}..{f['pitch_max_rad']:+6.2f} {truth.status.value}")
+    return "\n".join(rows)
+
+
 def table(result: TrialResult) -> str:
     m = result.measurement_rmse
     width = max([6, *map(len, result.scores)])
@@ -174,6 +189,8 @@ def _main(args) -> int:
           f"{config.timing.control_step_s * 1e3:g} ms, seed {args.seed}, {truth.status.value}")
     if names:
         print(table(result))
+        if result.flights:
+            print(flight_table(result))
     else:
         drift = np.abs(truth.state - truth.state[0]).max(axis=0)
         print("largest change from the initial state: "

@@ -82,6 +82,27 @@ def test_hold_with_the_oracle_in_calm_air_stays_at_the_setpoint(name):
     assert truth.status.value == "complete"
     assert np.abs(truth.state - HOVER).max() < 1e-6
     assert result.scores["oracle"].rmse_position == 0.0  # the oracle's estimate is the truth
+    flight = result.flights["oracle"]  # its flight, scored against the reference
+    assert flight["tracking_rmse_position"] < 1e-6 and flight["tracking_max"] < 1e-6
+    assert flight["saturation_fraction"] == 0.0 and abs(flight["pitch_max_rad"]) < 1e-6
+
+
+def test_the_flight_score_measures_the_truth_against_the_reference():
+    from quadsim.experiment.trial import TruthRecord, flight_score
+
+    t = np.arange(5) * 0.01
+    state = np.zeros((5, 6))
+    state[:, 0], state[:, 1], state[:, 4] = 3.0, 10.0 + np.array([0, 0.3, -0.4, 0.0, 0.0]), [0, 0.1, -0.2, 0, 0]
+    truth = TruthRecord(time_s=t, state=state, command=np.tile([16.715, 0.5], (4, 1)), status=None,
+                        gust=np.zeros((5, 2)), wind_force=np.zeros((4, 2)))
+    controller = type("C", (), {"reference": Hold(3.0, 10.0), "saturation_fraction": 0.25})()
+    score = flight_score(truth, controller, CALM)
+    assert score["tracking_rmse"]["p_n"] == 0.0
+    assert score["tracking_rmse"]["h"] == pytest.approx(np.sqrt((0.09 + 0.16) / 4))
+    assert score["tracking_max"] == pytest.approx(0.4) and score["saturation_fraction"] == 0.25
+    assert (score["pitch_min_rad"], score["pitch_max_rad"]) == (-0.2, 0.1)
+    assert score["effort_thrust_rms_n"] == pytest.approx(16.715 - 1.5 * 9.81)
+    assert score["effort_torque_rms_nm"] == pytest.approx(0.5)
 
 
 @pytest.mark.parametrize("cls", CONTROLLER_CLASSES)

@@ -242,5 +242,6 @@ def metrics_dict(result, duration_s: float) -> dict:
             own = result.truth_of(name)
             out["filters"][name]["flight"] = {
                 "status": own.status.value, "status_detail": own.status_detail, "simulated_s": float(own.time_s[-1]),
-                "crash_time_s": own.event_time_s if own.status.value == "crashed" else None}
+                "crash_time_s": own.event_time_s if own.status.value == "crashed" else None,
+                **result.flights.get(name, {})}
     return finite_or_none(out)

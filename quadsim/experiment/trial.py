@@ -425,6 +425,7 @@ class TrialResult:
     sensors: dict[str, SensorRecord] = field(default_factory=dict)
     truths: dict[str, TruthRecord] = field(default_factory=dict)
     open_loop: bool = True
+    flights: dict[str, dict] = field(default_factory=dict)  # closed loop: each filter's ``flight_score``
 
     @property
     def measurement_rmse(self) -> np.ndarray:
@@ -433,6 +434,27 @@ class TrialResult:
 
     def truth_of(self, name: str) -> TruthRecord:
         return self.truths.get(name, self.truth)
+
+
+def flight_score(truth: TruthRecord, controller, config: ScenarioConfig) -> dict:
+    """How a closed-loop flight went: the truth's position against the controller's reference (RMS per axis, the
+    95th percentile and the largest of the distance, m), the control effort (RMS of F - m g, N, and of tau, N m),
+    the fraction of steps at which the rotors saturated, and the pitch range flown (rad)."""
+    t = truth.time_s[1:]
+    reference = getattr(controller, "reference", None)
+    out = {"saturation_fraction": getattr(controller, "saturation_fraction", None),
+           "pitch_min_rad": float(truth.state[:, 4].min()), "pitch_max_rad": float(truth.state[:, 4].max()),
+           "effort_thrust_rms_n": float(np.sqrt(np.mean((truth.command[:, 0]
+                                                         - config.vehicle.mass_kg * config.vehicle.gravity_mps2) ** 2))),
+           "effort_torque_rms_nm": float(np.sqrt(np.mean(truth.command[:, 1] ** 2)))}
+    if reference is not None and len(t):
+        error = truth.state[1:, :2] - np.array([reference.at(float(ti)).position for ti in t])
+        distance = np.hypot(error[:, 0], error[:, 1])
+        out |= {"tracking_rmse": {"p_n": float(np.sqrt(np.mean(error[:, 0] ** 2))),
+                                  "h": float(np.sqrt(np.mean(error[:, 1] ** 2)))},
+                "tracking_rmse_position": float(np.sqrt(np.mean(distance**2))),
+                "tracking_p95": float(np.percentile(distance, 95)), "tracking_max": float(distance.max())}
+    return out
 
 
 def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
@@ -457,15 +479,17 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
     n = config.timing.n_control_steps(duration_s)
     entries = {name: resolve(name) for name in filters}
     runs = {name: EstimatorRun(name, entries[name], params, config, seed, n) for name, params in filters.items()}
-    truths, sensor_records = {}, {}
+    truths, sensor_records, flights = {}, {}, {}
     if controller.open_loop:
         truth, sensors = fly(config, controller, seed=seed, duration_s=duration_s, progress=progress)
         for run in runs.values():
             replay(run, truth, sensors, progress)
     else:
         for name, run in runs.items():
-            truths[name], sensor_records[name] = fly(config, make(config), seed=seed, duration_s=duration_s,
+            flyer = make(config)
+            truths[name], sensor_records[name] = fly(config, flyer, seed=seed, duration_s=duration_s,
                                                      estimator=run, progress=progress, stage=name)
+            flights[name] = flight_score(truths[name], flyer, config)
         if not runs:
             truths["none"], sensor_records["none"] = fly(config, make(config), seed=seed, duration_s=duration_s,
                                                          progress=progress)
@@ -492,4 +516,4 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
     return TrialResult(config=config, seed=seed, truth=truth, measurement=sensors["position"].z, filters=records,
                        scores=scores, statuses=statuses, sensors=sensors, truths=truths,
-                       open_loop=controller.open_loop)
+                       open_loop=controller.open_loop, flights=flights)
