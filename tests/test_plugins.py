@@ -55,8 +55,11 @@ def test_a_registered_closed_loop_controller_flies_each_filter_on_its_own_estima
     from quadsim.experiment.metrics import metrics_dict
 
     flights = {n: f["flight"] for n, f in metrics_dict(result, 20.0)["filters"].items()}
-    assert flights == {n: {"status": "complete", "status_detail": "", "simulated_s": 20.0, "crash_time_s": None}
-                       for n in ("ekf", "ukf")}
+    for n in ("ekf", "ukf"):
+        assert {k: flights[n][k] for k in ("status", "status_detail", "simulated_s", "crash_time_s")} == {
+            "status": "complete", "status_detail": "", "simulated_s": 20.0, "crash_time_s": None}
+        assert flights[n]["saturation_fraction"] is None  # a controller that does not count saturation says so
+        assert "tracking_rmse" not in flights[n]  # and one without a reference is not scored against one
     # the command a vehicle flew is the one its filter predicted with: the loop feeds back the applied command
     np.testing.assert_array_equal(result.truths["ekf"].command[0], [HURRICANE.vehicle.mass_kg * 9.81, 0.0])
 
