@@ -33,7 +33,7 @@ class _NonlinearPredictEKF(ExtendedKalmanFilter):
         self.x = np.asarray(self.model.propagate(self.x, u), dtype=float)
 
     def predict_update(self, *args, **kwargs):  # filterpy's version predicts with F x + B u: never right here
-        raise NotImplementedError("use predict(u) and update(z)")
+        raise NotImplementedError("use predict(u) and update(measurement)")
 
 
 class EKF(FilterpyFilter):
