@@ -21,6 +21,7 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
+from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
@@ -79,6 +80,8 @@ def filter_names(choice: str) -> tuple[str, ...]:
 
 def write_recording(path: Path, result: TrialResult) -> Path:
     truth, t = result.truth, result.truth.time_s
+    v = result.config.vehicle
+
     rec = record.Recording(path, recording_id=f"{result.config.name}-seed{result.seed}")
     try:
         record.write_truth(rec, t, truth.state)
@@ -94,7 +97,17 @@ def write_recording(path: Path, result: TrialResult) -> Path:
                 nis = normalised_squared(f.y, f.S)
             record.write_estimate(rec, name, t[1:len(own) + 1], f.x, f.P, own, nees, nis, extra=f.extra_states,
                                   nees_dof=len(f.estimated))
-        return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1])))
+        if not result.open_loop:
+            for name in result.filters:
+                own = result.truth_of(name)
+                # the rotor thrusts MuJoCo flew: the mixing, then each rotor clipped to its range
+                rotors = np.clip(np.array([mix(F, tau, v.arm_length_m) for F, tau in own.command]).reshape(-1, 2),
+                                 0.0, v.max_rotor_thrust_n)
+                record.write_flight(rec, name, own.time_s, own.state, own.command, rotors,
+                                    result.reference_paths.get(name))
+        flights = () if result.open_loop else tuple(result.filters)
+        return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
+                                          flights=flights))
     except BaseException:
         rec.abandon()
         raise

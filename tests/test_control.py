@@ -249,3 +249,23 @@ def test_a_scenario_with_gains_stays_hashable_picklable_and_frozen():
     with pytest.raises(TypeError):
         config.control.gains["rate_p"] = 1.0
     assert config.control.build(config).gains.rate_p == 10.0
+
+
+def test_a_closed_loop_recording_holds_each_flight_its_reference_commands_and_rotors(tmp_path):
+    from quadsim import run as run_command
+    from quadsim.experiment.record import read_scalars
+
+    out = tmp_path / "cl.rrd"
+    assert run_command.main(["--config", str(CONFIG_DIR / "hold_mil_severe.yaml"), "--filter", "ekf",
+                             "--duration", "1", "--out", str(out), "--no-progress"]) == 0
+    series = read_scalars(out)
+    t, h = series["/flight/ekf/h"]
+    assert len(t) == 101 and h[0] == 10.0  # the vehicle the EKF flew, from the start
+    np.testing.assert_array_equal(series["/flight/ekf/reference/h"][1], 10.0)  # hold at 10 m
+    F, tau = series["/flight/ekf/command/F"][1], series["/flight/ekf/command/tau"][1]
+    front, rear = series["/flight/ekf/rotor/front"][1], series["/flight/ekf/rotor/rear"][1]
+    arm = SEVERE.vehicle.arm_length_m
+    unclipped = (front > 0) & (rear > 0) & (front < SEVERE.vehicle.max_rotor_thrust_n) & (
+        rear < SEVERE.vehicle.max_rotor_thrust_n)
+    np.testing.assert_allclose((front + rear)[unclipped], F[unclipped], rtol=1e-12)  # F = T_f + T_r
+    np.testing.assert_allclose((arm * (front - rear))[unclipped], tau[unclipped], atol=1e-12)  # tau = l (T_f - T_r)

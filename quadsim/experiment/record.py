@@ -284,6 +284,29 @@ def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray,
     rec.vehicle(f"/world/estimate/{f}", time_s, np.where(np.isnan(x), 0.0, x), filter_style(name).color)
 
 
+def write_flight(rec: Recording, name: str, time_s: np.ndarray, state: np.ndarray, command: np.ndarray,
+                 rotors: np.ndarray, reference: np.ndarray | None) -> None:
+    """Closed loop, the vehicle filter ``name`` flew: ``/flight/<name>/{p_n,h}`` (its truth, m) beside
+    ``/flight/<name>/reference/{p_n,h}`` (what it was asked to fly), ``/flight/<name>/command/{F,tau}`` (N, N m,
+    held over each step, at its start), ``/flight/<name>/rotor/{front,rear}`` (N, after mixing and clipping), and
+    the vehicle under ``/world/flight/<name>``. ``state`` (n + 1, 6) at ``time_s``; ``command``, ``rotors`` (n, 2)."""
+    f = entity_part(name)
+    style = filter_style(name)
+    for i, s in enumerate(MEASURED):
+        rec.scalars(f"/flight/{f}/{s}", time_s, state[:, i])
+        rec.style(f"/flight/{f}/{s}", style.color, name, width=2.0)
+        if reference is not None:
+            rec.scalars(f"/flight/{f}/reference/{s}", time_s, reference[:, i])
+            rec.style(f"/flight/{f}/reference/{s}", (255, 255, 255), f"{name}: reference", width=1.0)
+    for i, s in enumerate(("F", "tau")):
+        rec.scalars(f"/flight/{f}/command/{s}", time_s[:-1], command[:, i])
+        rec.style(f"/flight/{f}/command/{s}", style.color, name, width=1.0)
+    for i, (s, colour) in enumerate((("front", style.color), ("rear", style.faint))):
+        rec.scalars(f"/flight/{f}/rotor/{s}", time_s[:-1], rotors[:, i])
+        rec.style(f"/flight/{f}/rotor/{s}", colour, f"{name} {s}", width=1.0)
+    rec.vehicle(f"/world/flight/{f}", time_s, state, style.color)
+
+
 def write_filter_styles(rec: Recording, names: Iterable[str]) -> None:
     """The plot styles of every filter's series; widths depend on all of ``names`` (see ``filter_style``)."""
     names = list(names)
@@ -309,7 +332,8 @@ def _strip(shown_s: float) -> float:
     return shown_s * LEGEND_STRIP / (1.0 - LEGEND_STRIP)
 
 
-def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: float | None = None) -> rrb.Blueprint:
+def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: float | None = None,
+              flights: Iterable[str] = ()) -> rrb.Blueprint:
     """The layout a recording opens with.
 
     Left: the 3-D side view following the vehicle, gusts and drag, the states u, w, theta and q over the whole run.
@@ -318,8 +342,11 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
     and the position errors in the cursor's window.
 
     ``duration_s`` (the last time of the recording) lets the whole-run plots keep an empty strip before t = 0 for
-    their legend; without it their legend sits in the top-left corner over the data."""
+    their legend; without it their legend sits in the top-left corner over the data. ``flights`` (closed loop: the
+    filters that flew their own vehicle) adds a second tab: each vehicle's p_n and h against its reference, the
+    commanded F and tau, and the rotor thrusts, over the whole run."""
     filters = [entity_part(f) for f in filters]
+    flights = [entity_part(f) for f in flights]
     span_s = WINDOW_BEFORE_S + WINDOW_AFTER_S
     legend = rrb.PlotLegend(corner="LeftTop", visible=True)
     no_legend = rrb.PlotLegend(visible=False)
@@ -384,14 +411,22 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
               for name in STATE_NAMES[2:]]
     left += [rrb.Horizontal(*others[:2]), rrb.Horizontal(*others[2:])]
     left_shares += [1.5, 1.5]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(*left, row_shares=left_shares),
-            rrb.Vertical(*right, row_shares=right_shares),
-            column_shares=[2, 3],
-        ),
-        collapse_panels=True,
-    )
+    estimation = rrb.Horizontal(rrb.Vertical(*left, row_shares=left_shares),
+                                rrb.Vertical(*right, row_shares=right_shares), column_shares=[2, 3],
+                                name="estimation")
+    if not flights:
+        return rrb.Blueprint(estimation, collapse_panels=True)
+    flown = rrb.Vertical(
+        *(rrb.TimeSeriesView(name=f"{s} (m): each filter's vehicle and its reference", origin="/", plot_legend=legend,
+                             contents=[f"/flight/{f}/{s}" for f in flights]
+                             + [f"/flight/{f}/reference/{s}" for f in flights], **whole(True)) for s in MEASURED),
+        rrb.Horizontal(*(rrb.TimeSeriesView(name=title, origin="/", plot_legend=legend, **whole(True),
+                                            contents=[f"/flight/{f}/command/{s}" for f in flights])
+                         for s, title in (("F", "commanded thrust F (N)"), ("tau", "commanded torque tau (N m)")))),
+        rrb.TimeSeriesView(name="rotor thrusts (N), after mixing and clipping", origin="/", plot_legend=legend,
+                           contents=[f"/flight/{f}/rotor/**" for f in flights], **whole(True)),
+        name="closed loop")
+    return rrb.Blueprint(rrb.Tabs(estimation, flown), collapse_panels=True)
 
 
 def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:

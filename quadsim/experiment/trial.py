@@ -426,6 +426,7 @@ class TrialResult:
     truths: dict[str, TruthRecord] = field(default_factory=dict)
     open_loop: bool = True
     flights: dict[str, dict] = field(default_factory=dict)  # closed loop: each filter's ``flight_score``
+    reference_paths: dict[str, np.ndarray] = field(default_factory=dict)  # closed loop: (n + 1, 2) per flight
 
     @property
     def measurement_rmse(self) -> np.ndarray:
@@ -479,7 +480,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
     n = config.timing.n_control_steps(duration_s)
     entries = {name: resolve(name) for name in filters}
     runs = {name: EstimatorRun(name, entries[name], params, config, seed, n) for name, params in filters.items()}
-    truths, sensor_records, flights = {}, {}, {}
+    truths, sensor_records, flights, paths = {}, {}, {}, {}
     if controller.open_loop:
         truth, sensors = fly(config, controller, seed=seed, duration_s=duration_s, progress=progress)
         for run in runs.values():
@@ -490,6 +491,9 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             truths[name], sensor_records[name] = fly(config, flyer, seed=seed, duration_s=duration_s,
                                                      estimator=run, progress=progress, stage=name)
             flights[name] = flight_score(truths[name], flyer, config)
+            reference = getattr(flyer, "reference", None)
+            if reference is not None:  # the path it was asked to fly, at the truth's times (for the recording)
+                paths[name] = np.array([reference.at(float(t)).position for t in truths[name].time_s])
         if not runs:
             truths["none"], sensor_records["none"] = fly(config, make(config), seed=seed, duration_s=duration_s,
                                                          progress=progress)
@@ -516,4 +520,4 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
     return TrialResult(config=config, seed=seed, truth=truth, measurement=sensors["position"].z, filters=records,
                        scores=scores, statuses=statuses, sensors=sensors, truths=truths,
-                       open_loop=controller.open_loop, flights=flights)
+                       open_loop=controller.open_loop, flights=flights, reference_paths=paths)

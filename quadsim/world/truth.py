@@ -37,6 +37,13 @@ class PhysicsHook(Protocol):
     def __call__(self, data: mujoco.MjData, step: int) -> None: ...
 
 
+def mix(thrust_n: float, torque_nm: float, arm_length_m: float) -> tuple[float, float]:
+    """Mix ``(F, tau)`` into (front, rear) thrusts: F = T_f + T_r, tau = l (T_f - T_r) (nose-up positive)."""
+    half = 0.5 * thrust_n
+    diff = 0.5 * torque_nm / arm_length_m
+    return half + diff, half - diff
+
+
 def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Path = MODEL_PATH) -> mujoco.MjModel:
     """Compile the MJCF with the configured mass, inertia, gravity, thrust limits, motor lag and time step."""
     spec = mujoco.MjSpec.from_file(str(model_path))
@@ -110,10 +117,8 @@ class TruthWorld:
                          theta, qvel[self._qvel[2]]])
 
     def rotor_thrusts(self, thrust_n: float, torque_nm: float) -> tuple[float, float]:
-        """Mix ``(F, tau)`` into (front, rear) thrusts: F = T_f + T_r, tau = l (T_f - T_r) (nose-up positive)."""
-        half = 0.5 * thrust_n
-        diff = 0.5 * torque_nm / self.vehicle.arm_length_m
-        return half + diff, half - diff
+        """(front, rear) rotor commands of ``(F, tau)`` (see ``mix``); MuJoCo clips each to [0, max]."""
+        return mix(thrust_n, torque_nm, self.vehicle.arm_length_m)
 
     def step(self, command: np.ndarray, hook: PhysicsHook | None = None) -> None:
         """Hold ``command = (F, tau)`` for one control step; call ``hook`` before each physics step."""
