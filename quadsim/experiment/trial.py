@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -336,7 +337,8 @@ def _truth_check(world: TruthWorld, before: np.ndarray, after: np.ndarray, t_s: 
         # touchdown between the two states, linearly interpolated on h
         t_hit = t_s + dt_s * before[1] / (before[1] - after[1]) if before[1] > 0 else t_s
         return (ExitStatus.CRASHED, t_hit,
-                f"the vehicle reached the ground (h = 0) at t = {t_hit:.2f} s, {abs(after[3]):.1f} m/s")
+                f"the vehicle reached the ground (h = 0) at t = {t_hit:.2f} s, descending at "
+                f"{after[3] * math.cos(after[4]) - after[2] * math.sin(after[4]):.1f} m/s")  # -h' = w cos - u sin
     return ExitStatus.COMPLETE, None, ""
 
 
