@@ -211,13 +211,16 @@ def _main(args) -> int:
     print(f"recording: {out}  (open with: rerun {out})")
     if args.metrics:
         print(f"metrics: {args.metrics}")
-    if truth.status.value != "complete":
-        print(f"{PROG}: {'error' if truth.status.failed else 'warning'}: truth {truth.status.value}: "
-              f"{truth.status_detail}", file=sys.stderr)
+    # open loop one truth; closed loop each filter's own flight
+    flown = {"truth": truth} if result.open_loop else {f"{n}'s vehicle": t for n, t in result.truths.items()}
+    for label, flight in flown.items():
+        if flight.status.value != "complete":
+            print(f"{PROG}: {'error' if flight.status.failed else 'warning'}: {label} {flight.status.value}: "
+                  f"{flight.status_detail}", file=sys.stderr)
     for name, (status, detail, _) in result.statuses.items():
         if status is not FilterStatus.OK:
             print(f"{PROG}: warning: {name} {status.value}: {detail}", file=sys.stderr)
-    return EXIT_FAILED_RUN if truth.status.failed else 0
+    return EXIT_FAILED_RUN if any(flight.status.failed for flight in flown.values()) else 0
 
 
 if __name__ == "__main__":
