@@ -32,9 +32,7 @@ from estimators.pf import ParticlePopulation
 
 KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.seeding import stream
-from quadsim.world.sensors import measure_positions
-from quadsim.experiment.trial import default_filter_params, filter_model, simulate_truth
+from quadsim.experiment.trial import default_filter_params, filter_model, run_trial
 
 
 def make_population(base, name, size, rng):
@@ -121,8 +119,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
-    truth = simulate_truth(config, seed=0, duration_s=args.duration)
-    measurements = measure_positions(truth.state[1:], config.sensors.position_std_m, stream(0, "sensor"))
+    trial = run_trial(config, seed=0, duration_s=args.duration)  # the truth and readings of quadsim.run --seed 0
+    truth, measurements = trial.truth, trial.measurement
     commands, model = truth.command, filter_model(config)
     base = default_filter_params(config)
     n_steps, P = len(commands), args.population

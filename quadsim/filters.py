@@ -20,7 +20,6 @@ import numpy as np
 from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation,
                         RegularisedParticleFilter, RegularisedParticlePopulation, position_measurement)
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
-from estimators.model import STATE_NAMES
 from quadsim.registry import FILTERS
 
 
@@ -98,10 +97,6 @@ class FilterEntry:
         build = (lambda p, m, rng: obj(p, m, rng)) if takes_rng else (lambda p, m, rng: obj(p, m))
         doc = (inspect.getdoc(obj) or "").split("\n")[0]
         return cls(name=name, build=build, description=doc)
-
-    def state_names(self, params: FilterParams, model: Any) -> tuple[str, ...]:
-        """The filter's state layout (its ``state_names``; the vehicle's six when it declares none)."""
-        return tuple(getattr(self.build(params, model, np.random.default_rng(0)), "state_names", STATE_NAMES))
 
     def run_population(self, candidates: Sequence[FilterParams], model: Any, commands: np.ndarray,
                        measurements: np.ndarray, rng: np.random.Generator) -> np.ndarray:

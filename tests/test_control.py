@@ -95,8 +95,9 @@ def test_the_flight_score_measures_the_truth_against_the_reference():
     state[:, 0], state[:, 1], state[:, 4] = 3.0, 10.0 + np.array([0, 0.3, -0.4, 0.0, 0.0]), [0, 0.1, -0.2, 0, 0]
     truth = TruthRecord(time_s=t, state=state, command=np.tile([16.715, 0.5], (4, 1)), status=None,
                         gust=np.zeros((5, 2)), wind_force=np.zeros((4, 2)))
-    controller = type("C", (), {"reference": Hold(3.0, 10.0), "saturation_fraction": 0.25})()
-    score = flight_score(truth, controller, CALM)
+    controller = type("C", (), {"saturation_fraction": 0.25})()
+    path = np.array([Hold(3.0, 10.0).at(float(ti)).position for ti in t])
+    score = flight_score(truth, controller, CALM, path)
     assert score["tracking_rmse"]["p_n"] == 0.0
     assert score["tracking_rmse"]["h"] == pytest.approx(np.sqrt((0.09 + 0.16) / 4))
     assert score["tracking_max"] == pytest.approx(0.4) and score["saturation_fraction"] == 0.25

@@ -16,7 +16,7 @@ class Schedule:
     open_loop = True
 
     def __init__(self, fn: Callable[[float, int], np.ndarray], control_step_s: float):
-        self._fn, self._dt, self._k = fn, control_step_s, 0
+        self._fn, self._dt = fn, control_step_s
 
     def command(self, t_s: float, estimate: np.ndarray | None = None) -> np.ndarray:
         k = int(round(t_s / self._dt))

@@ -439,19 +439,18 @@ class TrialResult:
         return self.truths.get(name, self.truth)
 
 
-def flight_score(truth: TruthRecord, controller, config: ScenarioConfig) -> dict:
+def flight_score(truth: TruthRecord, controller, config: ScenarioConfig, path: np.ndarray | None = None) -> dict:
     """How a closed-loop flight went: the truth's position against the controller's reference (RMS per axis, the
     95th percentile and the largest of the distance, m), the control effort (RMS of F - m g, N, and of tau, N m),
-    the fraction of steps at which the rotors saturated, and the pitch range flown (rad)."""
-    t = truth.time_s[1:]
-    reference = getattr(controller, "reference", None)
+    the fraction of steps at which the rotors saturated, and the pitch range flown (rad). ``path`` (n + 1, 2) is the
+    reference's position at the truth's times (None: no reference)."""
     out = {"saturation_fraction": getattr(controller, "saturation_fraction", None),
            "pitch_min_rad": float(truth.state[:, 4].min()), "pitch_max_rad": float(truth.state[:, 4].max()),
            "effort_thrust_rms_n": float(np.sqrt(np.mean((truth.command[:, 0]
                                                          - config.vehicle.mass_kg * config.vehicle.gravity_mps2) ** 2))),
            "effort_torque_rms_nm": float(np.sqrt(np.mean(truth.command[:, 1] ** 2)))}
-    if reference is not None and len(t):
-        error = truth.state[1:, :2] - np.array([reference.at(float(ti)).position for ti in t])
+    if path is not None and truth.n_steps:
+        error = truth.state[1:, :2] - path[1:]
         distance = np.hypot(error[:, 0], error[:, 1])
         out |= {"tracking_rmse": {"p_n": float(np.sqrt(np.mean(error[:, 0] ** 2))),
                                   "h": float(np.sqrt(np.mean(error[:, 1] ** 2)))},
@@ -492,10 +491,10 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             flyer = make(config)
             truths[name], sensor_records[name] = fly(config, flyer, seed=seed, duration_s=duration_s,
                                                      estimator=run, progress=progress, stage=name)
-            flights[name] = flight_score(truths[name], flyer, config)
             reference = getattr(flyer, "reference", None)
-            if reference is not None:  # the path it was asked to fly, at the truth's times (for the recording)
+            if reference is not None:  # the path it was asked to fly, at the truth's times
                 paths[name] = np.array([reference.at(float(t)).position for t in truths[name].time_s])
+            flights[name] = flight_score(truths[name], flyer, config, paths.get(name))
         if not runs:
             truths["none"], sensor_records["none"] = fly(config, make(config), seed=seed, duration_s=duration_s,
                                                          progress=progress)

@@ -55,10 +55,3 @@ class PositionSensor:
     def measurement_model(self, R: np.ndarray | None = None):
         """``z = [p_n, h]`` with noise covariance ``R`` (default the true one)."""
         return position_measurement(self.R if R is None else R)
-
-
-def measure_positions(state: np.ndarray, std_m: float, rng: np.random.Generator) -> np.ndarray:
-    """Noisy ``[p_n, h]`` of every truth state: ``state`` (n, 6) in, ``(n, 2)`` m out; the same numbers as
-    ``PositionSensor.read`` state by state from the same generator."""
-    state = np.asarray(state)
-    return state[:, :2] + std_m * rng.standard_normal((len(state), 2))

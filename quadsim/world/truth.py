@@ -91,6 +91,8 @@ class TruthWorld:
         step's warning (a bad acceleration makes it reset the state and carry on), so a non-empty result after a
         control step means some physics step of it went wrong, however many there were."""
         counts = self.data.warning.number
+        if not counts.any():  # the usual case, read after every control step
+            return {}
         return {mujoco.mjtWarning(i).name.removeprefix("mjWARN_"): int(c) for i, c in enumerate(counts) if c}
 
     def reset(self, state: np.ndarray) -> None:
