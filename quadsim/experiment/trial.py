@@ -14,6 +14,8 @@ sensor-noise draws (both come from the seed's named streams).
 
 from __future__ import annotations
 
+import collections
+import copy
 import dataclasses
 import enum
 import math
@@ -142,15 +144,25 @@ def _sensor_stream(seed: int, name: str) -> np.random.Generator:
 
 
 class EstimatorRun:
-    """One filter through the estimator moment of the loop, recording what it says after every control step."""
+    """One filter through the estimator moment of the loop, recording what it says after every control step.
+
+    Readings are fused at the end of the control step in which their sample time falls: a reading delivered late
+    (a fix with latency, sampled steps ago) is fused where it belongs, by going back to the filter as it was after
+    that step, updating it there and predicting forward again over the stored commands and readings (the filter
+    is copied after every step, only when a sensor has latency). The estimates recorded at the steps in between
+    stay what the filter said then: a real vehicle flew on them.
+
+    A filter with ``input_sensor = "imu"`` (the strapdown filters) predicts with the mean of that sensor's
+    readings in the step instead of the command, and does not fuse them as measurements; every other filter
+    fuses each sensor's readings through that sensor's measurement model."""
 
     def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
-                 n_steps: int):
+                 n_steps: int, *, sensors: list | None = None):
         self.name = name
+        sensors = sensors_of(config) if sensors is None else sensors  # (tests hand in sensors of their own)
         # How this filter sees each sensor: the position fix with the filter's own (tunable) R, any other sensor
         # with its true noise.
-        self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None)
-                       for s in sensors_of(config)}
+        self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None) for s in sensors}
         try:
             self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
@@ -158,6 +170,11 @@ class EstimatorRun:
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
         #: a filter that is given the true state of each step (the oracle) before its predict and update
         self.wants_truth = bool(getattr(f, "wants_truth", False))
+        #: the sensor whose readings drive this filter's prediction instead of the command (strapdown), or None
+        self.input_sensor = getattr(f, "input_sensor", None)
+        if self.input_sensor is not None and self.input_sensor not in self.models:
+            raise ConfigError("--filter", name, f"predicts with the {self.input_sensor!r} sensor, which the scenario "
+                              f"does not carry (its sensors: {', '.join(self.models)})")
         if "p_n" not in self.state_names or "h" not in self.state_names:
             raise ConfigError("--filter", name, f"its state_names {self.state_names} must include p_n and h (the "
                               "position every filter is scored on)")
@@ -167,9 +184,19 @@ class EstimatorRun:
         n_x = len(self.state_names)
         self.x, self.P = np.full((n_steps, n_x), np.nan), np.full((n_steps, n_x, n_x), np.nan)
         self.y, self.S = np.full((n_steps, 2), np.nan), np.full((n_steps, 2, 2), np.nan)
+        #: per fused sensor, the NIS of its last update in each step (NaN at steps without one)
+        self.nis = {s: np.full(n_steps, np.nan) for s in self.models if s != self.input_sensor}
         self.step_time_s = np.full(n_steps, np.nan)
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
         self.error: str | None = None
+        self.dt_s = config.timing.control_step_s
+        self._input = None  # the last input-sensor reading (held through a step without one)
+        # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
+        latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
+        self._history = None
+        if latency > 0:  # step -1: the filter before the first step
+            self._history = collections.deque([(-1, copy.deepcopy(f), None, [])],
+                                              maxlen=int(math.ceil(latency / self.dt_s)) + 3)
 
     @property
     def estimate(self) -> np.ndarray | None:
@@ -182,23 +209,32 @@ class EstimatorRun:
         return x
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
-        """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
-        model this filter's view of that sensor), record step ``k``; a filter that ``wants_truth`` is first
-        given ``truth``, the true state at ``t_s``."""
+        """Predict with ``command`` (or the input sensor's readings), update with a ``Measurement`` of each
+        ``(sensor, z, sample_time_s)`` of ``readings`` that arrived in control step ``k`` (ending at ``t_s``),
+        record step ``k``; a filter that ``wants_truth`` is first given ``truth``, the true state at ``t_s``."""
         if self.error:
             return
         f = self.filter
         if self.wants_truth:
             f.truth = truth
+        current, late = [], []
+        for sensor, z, sample_s in readings:
+            if sensor == self.input_sensor:
+                continue
+            target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
+            reading = (sensor, Measurement(sample_s, z, self.models[sensor]))
+            (current if target == k else late).append((target, reading))
+        u = self._prediction_input(command, readings)
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
             with np.errstate(all="ignore"):
-                f.predict(command)
-                for sensor, z in readings:
-                    f.update(Measurement(t_s, z, self.models[sensor]))
-                    if sensor == "position":  # the innovation scored (NIS) and recorded is the position fix's
-                        self.y[k], self.S[k] = f.y, f.S
+                fused = [reading for _, reading in current]
+                self._advance(f, u, fused, k)
+                if self._history is not None:
+                    self._history.append((k, copy.deepcopy(f), u, fused))
+                    if late:
+                        f = self.filter = self._fuse_late(late)
         except Exception as err:
             # A numerical breakdown (a covariance no longer positive definite) or a fault in a user's filter ends
             # this filter, not the trial: it is "lost" with the error in its status detail, NaN after.
@@ -208,6 +244,59 @@ class EstimatorRun:
         self.x[k], self.P[k] = f.x, f.P
         if self.ess is not None:
             self.ess[k] = f.ess
+
+    def _step_of(self, time_s: float) -> int:
+        """The control step at whose end a reading of ``time_s`` is fused: the first ending at or after it."""
+        return max(int(math.ceil(time_s / self.dt_s - 1e-9)) - 1, 0)
+
+    def _prediction_input(self, command: np.ndarray, readings: list) -> np.ndarray:
+        if self.input_sensor is None:
+            return command
+        own = [z for sensor, z, _ in readings if sensor == self.input_sensor]
+        if own:
+            self._input = np.mean(own, axis=0)
+        if self._input is None:
+            raise ValueError(f"no {self.input_sensor} reading yet to predict with")
+        return self._input
+
+    def _advance(self, f, u: np.ndarray, readings: list, k: int, *, recorded=None) -> None:
+        """One step of ``f``: predict with ``u``, then an update with each ``(sensor, measurement)``; records the
+        innovations (NIS per sensor) of the updates in ``recorded`` (default all) as step ``k``'s."""
+        f.predict(u)
+        for sensor, m in readings:
+            f.update(m)
+            if recorded is None or any(m is r for r in recorded):
+                self._record_update(f, sensor, k)
+
+    def _record_update(self, f, sensor: str, k: int) -> None:
+        y, S = np.asarray(f.y, dtype=float), np.asarray(f.S, dtype=float)
+        if sensor == "position":  # the innovation scored and recorded with the estimate is the position fix's
+            self.y[k], self.S[k] = y, S
+        if sensor in self.nis:
+            try:
+                self.nis[sensor][k] = float(y @ np.linalg.solve(S, y))
+            except np.linalg.LinAlgError:
+                self.nis[sensor][k] = np.inf
+
+    def _fuse_late(self, late: list):
+        """The filter after fusing the ``late`` ``(step, (sensor, measurement))`` at their own steps and predicting forward
+        again over the stored steps to the last; the history then holds the filter of each step with them."""
+        history = self._history
+        first_step = history[0][0]
+        for target, (sensor, m) in late:
+            if target <= first_step:
+                raise ValueError(f"a {m.model.name} reading of t = {m.time_s:.3f} s arrived later than the "
+                                 f"{len(history) - 1} steps kept for delayed readings")
+            history[target - first_step][3].append((sensor, m))
+        start = min(target for target, _ in late) - first_step
+        f = copy.deepcopy(history[start - 1][1])
+        now = history[-1][0]
+        late_ones = [m for _, (_, m) in late]  # their NIS is this step's: when they were fused
+        for i in range(start, len(history)):
+            k, _, u, fused = history[i]
+            self._advance(f, u, fused, now, recorded=None if k == now else late_ones)
+            history[i] = (k, copy.deepcopy(f), u, fused)
+        return f
 
     def record(self) -> "FilterRecord":
         f, v, e = self.filter, self.vehicle_index, self.estimated
@@ -266,7 +355,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
             if (k + 1) % s.period_steps == 0:
                 readings[i][taken[i]] = z = s.read(x, rngs[i])
                 taken[i] += 1
-                now.append((s.name, z))
+                now.append((s.name, z, (k + 1) * dt))
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
             estimator.step(k, (k + 1) * dt, u, now, truth=x)
             estimate = estimator.estimate
@@ -306,8 +395,8 @@ def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecor
     n = truth.n_steps
     arrivals: list[list] = [[] for _ in range(n)]
     for name, rec in sensors.items():
-        for k, z in zip(rec.step, rec.z):
-            arrivals[k].append((name, z))
+        for k, t, z in zip(rec.step, rec.time_s, rec.z):
+            arrivals[k].append((name, z, t))
     dt = truth.time_s[1] - truth.time_s[0] if n else 0.0
     for k in range(n):
         run.step(k, (k + 1) * dt, truth.command[k], arrivals[k], truth=truth.state[k + 1])

@@ -1,0 +1,138 @@
+"""Multi-rate and delayed fusion: the Kalman filter's answer, whatever the sensors' rates and delays.
+
+On a linear-Gaussian model the EKF and UKF are the Kalman filter, so every fusion schedule has a closed form: the
+posterior of the last state given every reading, from the joint Gaussian of the whole trajectory. A reading that
+arrives late is fused where it belongs (``EstimatorRun``: back to the filter of its own step, forward again), so
+the filter at each step equals one that had every reading delivered on time, less those not yet arrived.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from estimators import EKF, UKF, FilterParams, LinearMeasurement, Measurement, position_measurement
+from quadsim.experiment.trial import EstimatorRun
+from quadsim.filters import FilterEntry
+from tests.test_filters_linear import LinearModel
+
+DT = 0.01
+N = 40
+#: a "gyro" on q and a velocity sensor on [u, w]: the rates and sizes differ from the position fix's
+RATE = LinearMeasurement("rate", np.eye(1, 6, 5), [[0.02**2]])
+VELOCITY = LinearMeasurement("velocity", np.eye(2, 6, 2), np.diag([0.05**2, 0.08**2]))
+
+
+def _params() -> FilterParams:
+    return FilterParams.from_diagonals([1e-6, 1e-6, 1e-4, 2e-4, 1e-5, 3e-4], [0.1**2, 0.15**2],
+                                       x0=np.zeros(6), p0_diag=[0.2, 0.3, 0.1, 0.1, 0.01, 0.02])
+
+
+def _schedule(rng):
+    """Per step, the (model, z) read: the position every 4th step, the rate every step, the velocity every 3rd."""
+    model = LinearModel(DT)
+    x, us, readings = rng.normal(0, 0.2, 6), [], []
+    for k in range(N):
+        u = np.array([0.3 * np.sin(0.5 * k), 0.1 * np.cos(0.3 * k)])
+        x = model.propagate(x, u) + rng.normal(0, 1e-3, 6)
+        now = [(RATE, x[5:6] + rng.normal(0, 0.02, 1))]
+        if k % 4 == 0:
+            now.append((position_measurement(np.diag([0.1**2, 0.15**2])), x[:2] + rng.normal(0, 0.1, 2)))
+        if k % 3 == 1:
+            now.append((VELOCITY, x[2:4] + rng.normal(0, [0.05, 0.08])))
+        us.append(u)
+        readings.append(now)
+    return model, us, readings
+
+
+def closed_form_last(model, params, us, readings):
+    """Mean and covariance of x_N given every reading: the joint Gaussian of x_1..x_N conditioned at once."""
+    n = 6
+    Phi, Gam, Q = model.Phi, model.Gamma, params.Q
+    # x_k = Phi^k x0 + sum Phi^(k-j) (Gam u_j + w_j): mean and covariance of the stacked trajectory
+    mean, blocks = [], []
+    m, T = params.x0.copy(), []
+    A0 = np.eye(n)
+    for k in range(N):
+        m = Phi @ m + Gam @ us[k]
+        mean.append(m)
+        A0 = Phi @ A0
+        T.append(A0)
+    mean = np.concatenate(mean)
+    C = np.zeros((N * n, N * n))
+    for i in range(N):
+        for j in range(N):
+            c = T[i] @ params.P0 @ T[j].T
+            for l in range(min(i, j) + 1):  # the process noises both states share
+                c = c + np.linalg.matrix_power(Phi, i - l) @ Q @ np.linalg.matrix_power(Phi, j - l).T
+            C[i * n:(i + 1) * n, j * n:(j + 1) * n] = c
+    rows, zs, Rs = [], [], []
+    for k, now in enumerate(readings):
+        for sensor, z in now:
+            H = np.zeros((len(z), N * n))
+            H[:, k * n:(k + 1) * n] = sensor.H
+            rows.append(H), zs.append(z), Rs.append(np.asarray(sensor.R))
+    H, z = np.vstack(rows), np.concatenate(zs)
+    R = np.zeros((len(z), len(z)))
+    i = 0
+    for r in Rs:
+        R[i:i + len(r), i:i + len(r)] = r
+        i += len(r)
+    S = H @ C @ H.T + R
+    K = np.linalg.solve(S, H @ C).T
+    post_mean = mean + K @ (z - H @ mean)
+    post_cov = C - K @ H @ C
+    return post_mean[-n:], post_cov[-n:, -n:]
+
+
+@pytest.mark.parametrize("kind", [EKF, UKF])
+def test_multi_rate_kalman_filter_equals_the_closed_form(kind):
+    model, us, readings = _schedule(np.random.default_rng(3))
+    params = _params()
+    f = kind(params, model)
+    for k in range(N):
+        f.predict(us[k])
+        for sensor, z in readings[k]:
+            f.update(Measurement((k + 1) * DT, z, sensor))
+    mean, cov = closed_form_last(model, params, us, readings)
+    # two exact computations of one Gaussian: they differ by rounding only (measured ~1e-15)
+    np.testing.assert_allclose(f.x, mean, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(f.P, cov, rtol=0, atol=1e-10)
+
+
+@dataclass(frozen=True)
+class DelayedFix:
+    """A position fix that describes the vehicle ``latency_s`` before it is delivered."""
+
+    latency_s: float
+    name: str = "fix"
+
+    def measurement_model(self, R=None):
+        return position_measurement(np.diag([0.1**2, 0.15**2]) if R is None else R)
+
+
+@pytest.mark.parametrize("kind", [EKF, UKF])
+def test_a_delayed_fix_is_fused_as_if_it_had_arrived_on_time(kind, hover_config):
+    model, us, _ = _schedule(np.random.default_rng(5))
+    rng = np.random.default_rng(6)
+    params, lag = _params(), 5  # 50 ms latency: delivered five control steps after its sample
+    fixes = {j: rng.normal(0, 0.3, 2) for j in range(0, N, 2)}  # sampled at the end of step j
+    sensor = DelayedFix(latency_s=lag * DT)
+    entry = FilterEntry("linear", lambda p, m, r: kind(p, model))
+    run = EstimatorRun("linear", entry, params, hover_config, 0, N, sensors=[sensor])
+    for k in range(N):
+        arrived = [("fix", fixes[j], (j + 1) * DT) for j in fixes if j + lag == k]
+        run.step(k, (k + 1) * DT, us[k], arrived)
+        # the reference: every fix sampled at least `lag` steps ago, fused at its own step
+        ref = kind(params, model)
+        for i in range(k + 1):
+            ref.predict(us[i])
+            if i in fixes and i + lag <= k:
+                ref.update(Measurement((i + 1) * DT, fixes[i], sensor.measurement_model()))
+        assert run.error is None, run.error
+        np.testing.assert_allclose(run.x[k], ref.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.P[k], ref.P, rtol=0, atol=1e-12)
+    assert run.error is None
+    assert np.isfinite(run.nis["fix"][lag::2]).all()  # each late fix's NIS is recorded when it was fused
