@@ -218,6 +218,7 @@ def flatten_metrics(metrics: dict, name: str) -> dict:
             "measurement_rmse_p_n": metrics["measurement_rmse"]["p_n"],
             "measurement_rmse_h": metrics["measurement_rmse"]["h"],
             "degenerate_updates": f["degenerate_updates"], "underflow_updates": f["underflow_updates"]}
+    row |= {f"nis_mean_{sensor}": v["mean"] for sensor, v in f.get("nis_by_sensor", {}).items()}
     status = metrics.get("status", "complete")
     row |= {"status": _LEGACY_STATUS.get(status, status), "crash_time_s": metrics.get("crash_time_s"),
             "filter_status": f.get("status", "ok"), "status_detail": f.get("status_detail")}

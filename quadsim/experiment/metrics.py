@@ -202,6 +202,15 @@ def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, 
     )
 
 
+def nis_summary(values: np.ndarray, dof: int) -> dict:
+    """One sensor's NIS over a run: its mean over the steps with an update of that sensor, the 95% band of that
+    mean for a consistent filter (chi-square, ``dof`` = the reading's size), and how many updates."""
+    seen = values[~np.isnan(values)]
+    n = int(seen.size)
+    return {"mean": float(np.mean(seen)) if n else math.nan, "dof": dof, "updates": n,
+            "bounds_95": list(chi2_mean_bounds(dof, n)) if n else [math.nan, math.nan]}
+
+
 def _timed(statistic, step_time_s: np.ndarray) -> float:
     """``statistic`` of the finite step times in microseconds (NaN when a filter broke down at its first step)."""
     t = step_time_s[np.isfinite(step_time_s)]
@@ -237,6 +246,7 @@ def metrics_dict(result, duration_s: float) -> dict:
             "step_time_us": {"median": s.step_time_us_median, "p95": s.step_time_us_p95},
             "degenerate_updates": record.n_degenerate_updates,
             "underflow_updates": record.n_underflow_updates,
+            "nis_by_sensor": {sensor: nis_summary(values, m) for sensor, (values, m) in record.nis_by_sensor.items()},
         }
         if not result.open_loop:  # each filter flew its own vehicle: that flight's status
             own = result.truth_of(name)

@@ -313,7 +313,8 @@ class EstimatorRun:
                             n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
                             ess=self.ess, error=self.error, state_names=self.state_names, estimated=e,
                             x_all=self.x,
-                            std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))))
+                            std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))),
+                            nis_by_sensor={s: (v, np.shape(self.models[s].R)[0]) for s, v in self.nis.items()})
 
 
 def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float | None = None,
@@ -489,6 +490,8 @@ class FilterRecord:
     estimated: np.ndarray = field(default_factory=lambda: np.arange(len(STATE_NAMES)))  # vehicle states it has
     x_all: np.ndarray | None = None  # (n, n_x)
     std_all: np.ndarray | None = None  # (n, n_x)
+    #: per sensor it fused: (NIS of its last update in each step (n,), NaN where none; the reading's size m)
+    nis_by_sensor: dict[str, tuple[np.ndarray, int]] = field(default_factory=dict)
 
     @property
     def extra_states(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -596,7 +599,8 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
         record = run.record()
         record = dataclasses.replace(record, **{f: getattr(record, f)[:k] for f in ("x", "P", "y", "S", "step_time_s")},
                                      ess=None if record.ess is None else record.ess[:k],
-                                     x_all=record.x_all[:k], std_all=record.std_all[:k])
+                                     x_all=record.x_all[:k], std_all=record.std_all[:k],
+                                     nis_by_sensor={s: (v[:k], m) for s, (v, m) in record.nis_by_sensor.items()})
         records[name] = record
         z = (sensor_records.get(name, sensors))["position"].z
         with np.errstate(all="ignore"):
