@@ -17,8 +17,9 @@ Filters know only a process model, the commanded input and the measurements; nev
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
-from typing import Protocol, Sequence, runtime_checkable
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
@@ -124,6 +125,10 @@ class FilterParams:
     bandwidth_scale : the regularised PF's kernel bandwidth as a multiple of the optimal bandwidth h_opt for a
         Gaussian density (``estimators.pf``); 0 jitters nothing (the bootstrap filter). Default 1.0; the
         bootstrap PF ignores it.
+    model_settings : name -> value settings of the process model the filter is built on (a number, a list of
+        numbers or a name); the filter applies them with the model's ``with_settings`` (the wind model's gust
+        sigma and correlation-time scales, its drag areas: ``estimators.wind.SETTINGS``). Empty (the default)
+        leaves the model as given; a model without ``with_settings`` takes none.
 
     Arrays are stored as read-only copies. Every check raises ValueError naming the offending field.
     """
@@ -139,6 +144,7 @@ class FilterParams:
     resampling: str = "systematic"
     resample_threshold: float = 0.5
     bandwidth_scale: float = 1.0
+    model_settings: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         Q = np.asarray(self.Q, dtype=float)
@@ -175,6 +181,7 @@ class FilterParams:
             raise ValueError(f"bandwidth_scale must be a finite number >= 0, got {self.bandwidth_scale}")
         for k in ("alpha", "beta", "kappa", "resample_threshold", "bandwidth_scale"):
             set_(k, float(getattr(self, k)))
+        set_("model_settings", _settings(self.model_settings))
 
     @property
     def n_x(self) -> int:
@@ -200,6 +207,29 @@ class FilterParams:
     def replace(self, **changes) -> "FilterParams":
         """A copy with some fields changed (and checked again)."""
         return dataclasses.replace(self, **changes)
+
+
+def _settings(settings) -> MappingProxyType:
+    """``model_settings`` checked (str keys; finite numbers, lists of them, or names) as a read-only mapping in key
+    order, its lists as tuples."""
+    if not isinstance(settings, Mapping):
+        raise ValueError(f"model_settings must be a mapping of name -> value, got {settings!r}")
+    out = {}
+    for key in sorted(settings):
+        value = settings[key]
+        if not isinstance(key, str):
+            raise ValueError(f"model_settings keys must be names, got {key!r}")
+        if isinstance(value, str):
+            out[key] = value
+            continue
+        try:
+            numbers = np.array(value, dtype=float) if not isinstance(value, bool) else np.array(np.nan)
+        except (TypeError, ValueError):
+            numbers = np.array(np.nan)
+        if numbers.ndim > 1 or numbers.size == 0 or not np.all(np.isfinite(numbers)):
+            raise ValueError(f"model setting {key} must be a finite number, a list of them or a name, got {value!r}")
+        out[key] = float(numbers) if numbers.ndim == 0 else tuple(float(v) for v in numbers)
+    return MappingProxyType(out)
 
 
 def _diagonal(name: str, values) -> np.ndarray:
@@ -326,6 +356,20 @@ class FilterLayout:
         return z, self.embedded(default), True
 
 
+def setup_model(params: FilterParams, model: ProcessModel) -> tuple[FilterParams, ProcessModel]:
+    """``(params, model)`` as a filter uses them: ``params.model_settings`` applied to the model (its
+    ``with_settings``), and ``params`` extended to the model's whole state by its ``full_params`` when it has one
+    (the wind model adds the gust blocks to params of the vehicle's six states)."""
+    if params.model_settings:
+        with_settings = getattr(model, "with_settings", None)
+        if with_settings is None:
+            raise ValueError(f"model_settings {dict(params.model_settings)} given, but the process model "
+                             f"{type(model).__name__} takes no settings")
+        model = with_settings(params.model_settings)
+    full = getattr(model, "full_params", None)
+    return (full(params) if full is not None else params), model
+
+
 def check_population(population: Sequence[FilterParams]) -> list[FilterParams]:
     """``population`` as a list, after checking that it is non-empty FilterParams of one size (n, m)."""
     population = list(population)
@@ -353,11 +397,15 @@ class FilterpyFilter(FilterLayout):
 
     name = "filterpy"
 
-    def _setup(self, params: FilterParams, model: ProcessModel) -> None:
-        """State layout and the default (position) measurement; call before building ``kf``."""
+    def _setup(self, params: FilterParams, model: ProcessModel) -> tuple[FilterParams, ProcessModel]:
+        """The model with ``params.model_settings`` applied and params for its whole state (``setup_model``), the
+        state layout and the default (position) measurement; call before building ``kf``. Returns ``(params,
+        model)`` as set up."""
+        params, model = setup_model(params, model)
         self._init_layout(model, params.n_x)
         self.default_measurement = position_measurement(params.R)
         self.model, self.params = model, params
+        return params, model
 
     def _start(self, kf) -> None:
         """Load x0, P0, Q, R into ``kf``; before the first update y = 0 and S = H P0 H^T + R (default sensor)."""

@@ -42,7 +42,7 @@ class EKF(FilterpyFilter):
     name = "ekf"
 
     def __init__(self, params: FilterParams, model: ProcessModel):
-        self._setup(params, model)
+        params, model = self._setup(params, model)
         self._start(_NonlinearPredictEKF(model, params.n_x, params.n_z))
 
     def update(self, measurement) -> None:

@@ -300,14 +300,31 @@ def transition_matrix(x: np.ndarray, dt_s: float, params: QuadrotorParams) -> np
     Fourth-order Taylor series: exactly what one RK4 step does to a linear system, so the EKF's covariance
     propagation matches its RK4 mean propagation to the same order. Cheap and batchable (no expm call).
     """
-    Ad = jacobian(x, params) * dt_s
-    eye = np.eye(N_X)
+    return taylor_transition(jacobian(x, params) * dt_s)
+
+
+def taylor_transition(Ad: np.ndarray) -> np.ndarray:
+    """``I + Ad + Ad^2/2 + Ad^3/6 + Ad^4/24`` of ``Ad = A dt`` ``(..., n, n)``: expm(A dt) to the order of RK4."""
     term = Ad
-    Phi = eye + Ad
+    Phi = np.eye(Ad.shape[-1]) + Ad
     for k in (2, 3, 4):
         term = term @ Ad / k
         Phi = Phi + term
     return Phi
+
+
+def rk4_step(derivative, x: np.ndarray, h: float) -> np.ndarray:
+    """One textbook RK4 step of ``x' = derivative(s, x)``, ``s`` the stage's time offset (0, h/2, h/2, h).
+
+    The reference form of the step ``propagate`` performs (its fast paths equal it to rounding); models whose
+    dynamics extend ``f`` (the wind-augmented model, ``estimators.wind``) integrate with it.
+    """
+    h2 = 0.5 * h
+    k1 = derivative(0.0, x)
+    k2 = derivative(h2, x + h2 * k1)
+    k3 = derivative(h2, x + h2 * k2)
+    k4 = derivative(h, x + h * k3)
+    return x + (h / 6.0) * (((k1 + 2.0 * (k2 + k3)) + k4))
 
 
 

@@ -44,7 +44,7 @@ class UKF(FilterpyFilter):
     name = "ukf"
 
     def __init__(self, params: FilterParams, model: ProcessModel):
-        self._setup(params, model)
+        params, model = self._setup(params, model)
         points = MerweScaledSigmaPoints(params.n_x, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
         kf = BatchedUKF(dim_x=params.n_x, dim_z=params.n_z, dt=model.dt_s,
                         hx=self.embedded(self.default_measurement).h,

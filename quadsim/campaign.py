@@ -72,7 +72,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.experiment.metrics import finite_or_none
-from quadsim.experiment.trial import check_memory, default_filter_params, run_trial
+from quadsim.experiment.trial import check_memory, default_params_for, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.wind import turbulence_params
 
@@ -173,9 +173,9 @@ class CampaignPlan:
         self.configs, self.filters, self.seeds, self.duration_s = list(configs), list(filters), seeds, duration_s
         self._resolved = {}
         for path, config in self.configs:
-            defaults = default_filter_params(config)
             c_hash = scenario_hash(config)
             for name in self.filters:
+                defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 resolved = preset.apply(defaults) if preset is not None else defaults
                 self._resolved[path, name] = label, resolved, c_hash, params_hash(resolved)
@@ -669,8 +669,8 @@ def _main(args) -> int:
             if n_steps < 1:
                 fail(PROG, f"--duration {duration:g} s is shorter than one control step of {path} "
                            f"({config.timing.control_step_s:g} s)")
-            defaults = default_filter_params(config)
             for name in args.filters:
+                defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 check_memory(config, n_steps, {name: preset.apply(defaults) if preset else defaults},
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",

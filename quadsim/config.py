@@ -492,6 +492,8 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
     if tp is str:
         require(isinstance(value, str), key, value, "must be a string")
         return value
+    if tp is typing.Any:  # checked by the dataclass that holds it
+        return value
     raise TypeError(f"unsupported config annotation {tp!r} for {key}")
 
 
@@ -684,6 +686,8 @@ MAX_PARTICLES = 10**7  # 480 MB for each copy of the particle states (6 float64 
 @dataclass(frozen=True)
 class FilterParamsFile:
     """A ``--params`` file: diagonals of Q (6) and R (2) per filter step, and the filter-specific options.
+    ``model`` sets the wind filters' model (``estimators.wind.SETTINGS``): the mismatch between what they assume
+    and the scenario's truth (the defaults are the scenario's values).
 
     Keys left out take the run's defaults (``quadsim.experiment.trial.default_filter_params``). ``filter`` names the
     filter the values were tuned for; the run warns when it differs. Every value is checked when the file is read,
@@ -702,6 +706,9 @@ class FilterParamsFile:
     resampling: str | None = None
     resample_threshold: float | None = None
     bandwidth_scale: float | None = None  # the regularised PF's kernel bandwidth, a multiple of the optimal one
+    # the wind filters' model settings (estimators.wind.SETTINGS): what their model assumes, e.g. cda_x_m2: 0.04,
+    # gust_sigma_scale: [1.0, 1.0], gust_model: dryden
+    model: dict[str, Any] | None = None
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):
@@ -716,6 +723,15 @@ class FilterParamsFile:
         require(self.n_particles is None or self.n_particles <= MAX_PARTICLES, "n_particles", self.n_particles,
                 f"must be at most {MAX_PARTICLES:.0e} (each copy of the particles would take "
                 f"{48 * (self.n_particles or 0) / 1e9:.3g} GB)")
+        if self.model is not None:
+            from estimators.wind import SETTINGS, WindModel
+
+            for key, value in self.model.items():
+                require(key in SETTINGS, f"model.{key}", value, f"is not a model setting (known: {', '.join(SETTINGS)})")
+            try:
+                WindModel().with_settings(self.model)
+            except ValueError as err:
+                raise ConfigError("model", dict(self.model), str(err)) from None
         # Check now, before any work, rather than when a run applies the file to its defaults.
         from estimators import FilterParams
 
@@ -741,6 +757,11 @@ class FilterParamsFile:
                 params = params.replace(**{name: value})
             except ValueError as err:  # one field at a time: the key is known, the text is only the reason
                 raise ConfigError(key, getattr(self, key), str(err), self.source) from None
+        if self.model:
+            try:
+                params = params.replace(model_settings={**params.model_settings, **self.model})
+            except ValueError as err:
+                raise ConfigError("model", dict(self.model), str(err), self.source) from None
         return params
 
 

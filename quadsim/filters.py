@@ -20,6 +20,7 @@ import numpy as np
 from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation,
                         RegularisedParticleFilter, RegularisedParticlePopulation, position_measurement)
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.wind import WindEKF, WindUKF
 from quadsim.registry import FILTERS
 
 
@@ -27,13 +28,14 @@ from quadsim.registry import FILTERS
 class Tunable:
     """One block of a filter's search space: ``size`` numbers, each searched within ``bounds`` (a ``--tuning``
     file overrides the bounds under ``name``); ``get(params) -> (size,)`` reads them, ``put(params, values)``
-    returns new params with them."""
+    returns new params with them; ``file_key`` is where a params file holds it."""
 
     name: str
     bounds: tuple[float, float]
     size: Callable[[FilterParams], int]
     get: Callable[[FilterParams], np.ndarray]
     put: Callable[[FilterParams, np.ndarray], FilterParams]
+    file_key: str | None = None  # its --params file key (default: the name without log10_); "model.X": model_settings
 
 
 def _diagonal(attribute: str) -> Tunable:
@@ -41,6 +43,18 @@ def _diagonal(attribute: str) -> Tunable:
                    size=lambda p: getattr(p, attribute).shape[0],
                    get=lambda p: np.log10(np.diag(getattr(p, attribute))),
                    put=lambda p, v: p.replace(**{attribute: np.diag(10.0 ** np.asarray(v, dtype=float))}))
+
+
+def _model_setting(name: str, bounds: tuple[float, float], size: int, default: float = 1.0) -> Tunable:
+    """A block of ``size`` numbers in ``FilterParams.model_settings[name]`` (``default`` each when absent), written
+    under ``model:`` in a params file."""
+    def get(p):
+        return np.broadcast_to(np.asarray(p.model_settings.get(name, default), dtype=float), (size,)).copy()
+
+    def put(p, v):
+        return p.replace(model_settings={**p.model_settings, name: [float(x) for x in v]})
+
+    return Tunable(name, bounds, size=lambda p: size, get=get, put=put, file_key=f"model.{name}")
 
 
 def _scalar(name: str, bounds: tuple[float, float]) -> Tunable:
@@ -54,6 +68,8 @@ NOISE = (_diagonal("Q"), _diagonal("R"))
 SIGMA_POINTS = (_scalar("alpha", (0.01, 1.0)), _scalar("beta", (0.0, 4.0)), _scalar("kappa", (-3.0, 3.0)))
 #: the regularised PF's kernel bandwidth, a multiple of the optimal one (0: the bootstrap filter)
 BANDWIDTH = (_scalar("bandwidth_scale", (0.0, 2.0)),)
+#: the wind filters' gust model: scales [u, w] of the scenario's gust std sigma and correlation time L / V
+GUST_SCALES = (_model_setting("gust_sigma_scale", (0.2, 5.0), 2), _model_setting("gust_tau_scale", (0.2, 5.0), 2))
 
 
 @dataclass(frozen=True)
@@ -72,6 +88,11 @@ class FilterEntry:
         (tuning then keeps the particle count fixed and writes them to the params file).
     estimator : False for an entry that does not estimate (the oracle, which is given the true state): it is left
         out of ``estimator_names``, what "all filters" means.
+    model_for(config) -> the process model the filter runs on in scenario ``config`` (None: the 6-state analytic
+        model, ``quadsim.experiment.trial.filter_model``).
+    params_for(config) -> its default ``FilterParams`` in ``config`` (None: ``trial.default_filter_params``).
+    A filter whose model needs scenario constants (the wind filters: rho, CdA, the gusts' sigma and L / V) or
+    whose state is not the vehicle's six gives both.
     """
 
     name: str
@@ -82,6 +103,8 @@ class FilterEntry:
     particles: bool = False
     description: str = ""
     estimator: bool = True
+    model_for: Callable[[Any], Any] | None = None
+    params_for: Callable[[Any], FilterParams] | None = None
 
     @classmethod
     def of(cls, name: str, obj: Any) -> "FilterEntry":
@@ -170,3 +193,53 @@ FILTERS.register("rpf", FilterEntry(
     "rpf", lambda p, m, rng: RegularisedParticleFilter(p, m, rng), _batched(RegularisedParticlePopulation),
     tunable=NOISE + BANDWIDTH, colour=(0, 158, 115), particles=True,
     description="regularised particle filter (Gaussian kernel jitter after each resampling)"))
+
+
+def wind_model(config):
+    """The wind filters' process model in scenario ``config``: the vehicle's constants, the scenario's air density,
+    drag areas and mean wind, and its gusts' stationary std and L / V (Gauss-Markov; no gust states in calm air)."""
+    from estimators.wind import WindModel, WindParams
+    from quadsim.experiment.trial import model_params
+    from quadsim.wind import gust_model, turbulence_params
+
+    w = config.wind
+    gusts = {"gust_model": "none"}
+    if w.model != "none":
+        p = turbulence_params(w)
+        sigma = gust_model(w).stationary_std()
+        gusts = {"sigma_u_mps": float(sigma[0]), "sigma_w_mps": float(sigma[1]), "length_u_m": p.length_u_m,
+                 "length_w_m": p.length_w_m, "airspeed_mps": p.airspeed_mps}
+    return WindModel(WindParams(vehicle=model_params(config), air_density_kgpm3=w.air_density_kgpm3,
+                                cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2, mean_wind_mps=w.mean_wind_mps, **gusts),
+                     dt_s=config.timing.control_step_s)
+
+
+#: The wind filters' vehicle Q: the 6-state default's unmodelled acceleration scaled by this fraction. Their model
+#: carries the drag, so what is left is the mismatch of the gust model (a Gauss-Markov process against the truth's
+#: Von Karman spectrum) and of the drag's within-step variation.
+WIND_RESIDUAL_FRACTION = 0.3
+
+
+def wind_params(config) -> FilterParams:
+    """The wind filters' default params: those of the vehicle's six states (``trial.default_filter_params``) with
+    the unmodelled acceleration cut to ``WIND_RESIDUAL_FRACTION``; the gust blocks come from the model."""
+    from estimators import default_params
+    from quadsim.experiment.trial import default_filter_params, unmodelled_wind
+
+    base = default_filter_params(config)
+    wind = unmodelled_wind(config)
+    floor = 0.01  # m/s^2, as unmodelled_wind's floor in calm air
+    for axis in ("accel_x_mps2", "accel_z_mps2"):
+        wind[axis] = max(WIND_RESIDUAL_FRACTION * wind[axis], floor)
+    q = default_params(config.timing.control_step_s, **wind, measurement_var_m2=1.0).Q
+    return base.replace(Q=q)
+
+
+FILTERS.register("ekf_wind", FilterEntry(
+    "ekf_wind", lambda p, m, rng: WindEKF(p, m), tunable=NOISE + GUST_SCALES, colour=(213, 94, 0),
+    model_for=wind_model, params_for=wind_params,
+    description="EKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
+FILTERS.register("ukf_wind", FilterEntry(
+    "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES, colour=(0, 114, 178),
+    model_for=wind_model, params_for=wind_params,
+    description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))

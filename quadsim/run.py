@@ -29,7 +29,7 @@ from quadsim.filters import estimator_names, filter_option
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
-from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
+from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, run_trial
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -157,9 +157,9 @@ def _main(args) -> int:
     names = filter_names(args.filter)
     with reported_errors(PROG):
         config = load_scenario(args.config)
-        defaults = default_filter_params(config)
         preset = load_filter_params(args.params) if args.params else None
-        params = {name: preset.apply(defaults) if preset else defaults for name in names}
+        defaults = {name: default_params_for(name, config) for name in names}
+        params = {name: preset.apply(defaults[name]) if preset else defaults[name] for name in names}
     with reported_errors(PROG):
         controller = config.control.build(config, args.controller, args.reference)
     if args.reference is not None and controller.open_loop:

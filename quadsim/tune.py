@@ -41,7 +41,7 @@ from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
-from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, filter_model, run_trial
+from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, model_of, run_trial
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",
@@ -66,6 +66,8 @@ class TuningConfig:
     beta: tuple[float, ...] | None = None
     kappa: tuple[float, ...] | None = None
     bandwidth_scale: tuple[float, ...] | None = None  # the regularised PF's kernel bandwidth (rpf)
+    gust_sigma_scale: tuple[float, ...] | None = None  # the wind filters' gust std, a multiple of the scenario's
+    gust_tau_scale: tuple[float, ...] | None = None  # the wind filters' gust correlation time, a multiple of L / V
     holdout_seeds: int = 3  # seeds after the tuning seeds on which the result is reported
 
     def __post_init__(self):
@@ -75,7 +77,8 @@ class TuningConfig:
         for name in ("mutation_rate", "crossover_probability"):
             require(0.0 <= getattr(self, name) <= 1.0, name, getattr(self, name), "must be in [0, 1]")
         require(self.tolerance >= 0.0, "tolerance", self.tolerance, "must be >= 0")
-        for name in ("log10_q", "log10_r", "alpha", "beta", "kappa", "bandwidth_scale"):
+        for name in ("log10_q", "log10_r", "alpha", "beta", "kappa", "bandwidth_scale", "gust_sigma_scale",
+                     "gust_tau_scale"):
             bounds = getattr(self, name)
             require(bounds is None or len(bounds) == 2 and bounds[0] < bounds[1], name,
                     None if bounds is None else list(bounds), "must be [low, high] with low < high")
@@ -84,6 +87,9 @@ class TuningConfig:
                 "must stay above -n = -6")
         require(self.bandwidth_scale is None or self.bandwidth_scale[0] >= 0, "bandwidth_scale",
                 self.bandwidth_scale and list(self.bandwidth_scale), "must be >= 0")
+        for name in ("gust_sigma_scale", "gust_tau_scale"):
+            bounds = getattr(self, name)
+            require(bounds is None or bounds[0] > 0, name, bounds and list(bounds), "must be positive")
 
 
 class SearchSpace:
@@ -133,8 +139,8 @@ def population_costs(filter_name: str, candidates: Sequence[FilterParams], data:
     """Cost (J1 or J2) of every candidate averaged over the trajectories, ``(P,)``; one batched pass per trajectory.
     The particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s`` (common random
     numbers), so a candidate's cost is deterministic."""
-    model = filter_model(data.config)
     entry = resolve(filter_name)
+    model = model_of(entry, data.config)
     total = np.zeros(len(candidates))
     for trial in data.trials:
         est = entry.run_population(candidates, model, trial.truth.command, trial.measurement,
@@ -213,11 +219,14 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
 
 
 def params_file_key(block) -> str | None:
-    """The ``--params`` file key a search-space block is written under (``log10_q`` -> ``q``), or None."""
+    """The ``--params`` file key a search-space block is written under (``log10_q`` -> ``q``; a model setting
+    ``model.<name>``), or None."""
     from quadsim.config import FilterParamsFile
 
-    key = block.name.removeprefix("log10_")
-    return key if key in {f.name for f in dataclasses.fields(FilterParamsFile)} - {"source", "filter"} else None
+    key = getattr(block, "file_key", None) or block.name.removeprefix("log10_")
+    if key.startswith("model.") and len(key) > len("model."):
+        return key
+    return key if key in {f.name for f in dataclasses.fields(FilterParamsFile)} - {"source", "filter", "model"} else None
 
 
 def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
@@ -230,7 +239,13 @@ def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:
         if key in ("q", "r"):
             continue  # written above, as variances
         values = block.get(params)
-        data[key] = float(values[0]) if len(values) == 1 else [float(v) for v in values]
+        value = float(values[0]) if len(values) == 1 else [float(v) for v in values]
+        if key.startswith("model."):
+            data.setdefault("model", {})[key.removeprefix("model.")] = value
+        else:
+            data[key] = value
+    for name, value in params.model_settings.items():  # settings not searched (a params file's mismatch) are kept
+        data.setdefault("model", {}).setdefault(name, list(value) if isinstance(value, tuple) else value)
     if resolve(filter_name).particles:
         data.update(n_particles=params.n_particles, resampling=params.resampling,
                     resample_threshold=params.resample_threshold)
@@ -327,7 +342,7 @@ def _main(args) -> int:
         overrides = {k: v for k, v in (("generations", args.generations), ("population", args.population))
                      if v is not None}
         tuning = dataclasses.replace(tuning, **overrides)
-        defaults = default_filter_params(config)
+        defaults = default_params_for(args.filter, config)
         starts = {"default": defaults}
         preset_name = PRESETS.get((args.filter, args.cost))
         if preset_name:

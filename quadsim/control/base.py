@@ -20,7 +20,8 @@ class ClosedLoop:
     """Base of the closed-loop controllers: ``open_loop`` is False; ``n_saturated`` counts the control steps whose
     command the rotors could not give as asked (see :meth:`saturate`), ``n_steps`` all commands given, both since
     the last :meth:`reset` (the trial resets the controller at the start of every flight). ``internal`` is the
-    controller's own state (an integral), a flat array."""
+    controller's own state (an integral), a flat array; ``disturbance_accel`` the estimated drag acceleration, when
+    the flying filter gives one."""
 
     open_loop = False
 
@@ -34,11 +35,15 @@ class ClosedLoop:
         self.n_saturated = 0
         self.n_steps = 0
         self.internal = np.zeros(0)
+        #: the flying filter's estimate of the drag acceleration [north, up] (m/s^2) after its last update, set by
+        #: the trial before each ``command`` when the filter provides one (``disturbance_accel``); None otherwise
+        self.disturbance_accel: np.ndarray | None = None
 
     def reset(self) -> None:
-        """Start a new flight: no internal state, no steps counted."""
+        """Start a new flight: no internal state, no steps counted, no disturbance known."""
         self.internal = np.zeros_like(self.internal)
         self.n_saturated = self.n_steps = 0
+        self.disturbance_accel = None
 
     @property
     def saturation_fraction(self) -> float:

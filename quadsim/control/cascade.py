@@ -1,7 +1,7 @@
 """A cascaded controller with the structure of PX4's multicopter position and attitude controllers.
 
 position (P) -> velocity setpoint (+ the reference's velocity) -> velocity (PI) -> acceleration setpoint (+ the
-reference's acceleration) -> thrust vector -> pitch setpoint, within a tilt limit -> pitch (P) -> pitch-rate setpoint
+reference's acceleration, minus the estimated drag acceleration when the filter gives one) -> thrust vector -> pitch setpoint, within a tilt limit -> pitch (P) -> pitch-rate setpoint
 -> pitch rate (P) -> torque.
 
 As in PX4, the thrust vector keeps a minimum upward component (``min_thrust_fraction`` of the weight) and its
@@ -38,6 +38,9 @@ class CascadeGains:
     pitch_p: float = 8.0  # 1/s: pitch-rate setpoint per rad of pitch error
     max_rate_rps: float = 4.0  # the pitch-rate setpoint's bound
     rate_p: float = 20.0  # 1/s: angular acceleration (per J) per rad/s of rate error
+    # Disturbance feed-forward: the fraction of the flying filter's estimated drag acceleration subtracted from the
+    # acceleration setpoint (1: all of it, 0: off). Used only with a filter that estimates it (ekf_wind, ukf_wind).
+    feed_forward: float = 1.0
 
     def __post_init__(self):
         for name in ("position_p", "max_velocity_mps", "velocity_p", "tilt_max_rad", "pitch_p", "max_rate_rps",
@@ -49,6 +52,8 @@ class CascadeGains:
             raise ValueError(f"velocity_i must be a non-negative finite number, got {self.velocity_i!r}")
         if not self.tilt_max_rad < math.pi / 2:
             raise ValueError(f"tilt_max_rad must be below pi/2 (90 deg), got {self.tilt_max_rad!r}")
+        if not 0 <= self.feed_forward <= 1:
+            raise ValueError(f"feed_forward must be between 0 and 1, got {self.feed_forward!r}")
         if not 0 < self.min_thrust_fraction < 1:
             raise ValueError(f"min_thrust_fraction must be between 0 and 1, got {self.min_thrust_fraction!r}")
 
@@ -76,6 +81,9 @@ class Cascade(ClosedLoop):
         self.internal = np.clip(self.internal + k.velocity_i * self.dt_s * error, -k.max_integral_mps2,
                                 k.max_integral_mps2)
         a_sp = k.velocity_p * error + self.internal + ref.acceleration
+        d = self.disturbance_accel
+        if d is not None and k.feed_forward:  # the thrust need not give what the air already gives
+            a_sp = a_sp - k.feed_forward * d
         # thrust per unit mass in world (north, up); its direction is (-sin theta, cos theta)
         up = max(a_sp[1] + g, k.min_thrust_fraction * g)
         side = math.tan(k.tilt_max_rad) * up

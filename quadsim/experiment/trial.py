@@ -152,7 +152,7 @@ class EstimatorRun:
         self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None)
                        for s in sensors_of(config)}
         try:
-            self.filter = f = entry.build(params, filter_model(config), stream(seed, name))
+            self.filter = f = entry.build(params, model_of(entry, config), stream(seed, name))
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
             raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
@@ -180,6 +180,15 @@ class EstimatorRun:
         x = np.full(len(STATE_NAMES), np.nan)
         x[self.estimated] = np.asarray(self.filter.x)[self.vehicle_index]
         return x
+
+    @property
+    def disturbance_accel(self) -> np.ndarray | None:
+        """The filter's estimated drag acceleration [north, up] (m/s^2) of the last step, for a controller's
+        feed-forward: None when the filter gives none (no ``disturbance_accel``), broke down, or it is not finite."""
+        if self.error or not hasattr(self.filter, "disturbance_accel"):
+            return None
+        d = np.asarray(self.filter.disturbance_accel, dtype=float)
+        return d if d.shape == (2,) and np.all(np.isfinite(d)) else None
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
         """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
@@ -270,6 +279,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
             estimator.step(k, (k + 1) * dt, u, now, truth=x)
             estimate = estimator.estimate
+            if hasattr(controller, "disturbance_accel"):  # a controller that can feed the air's push forward
+                controller.disturbance_accel = estimator.disturbance_accel
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
         if status is not ExitStatus.COMPLETE:
@@ -373,6 +384,19 @@ def default_filter_params(config: ScenarioConfig) -> FilterParams:
 def filter_model(config: ScenarioConfig) -> QuadrotorModel:
     """The analytic model the filters use: one RK4 step per filter step."""
     return QuadrotorModel(params=model_params(config), dt_s=config.timing.control_step_s)
+
+
+def model_of(entry: FilterEntry, config: ScenarioConfig):
+    """The process model filter ``entry`` runs on in ``config``: its own (``FilterEntry.model_for``) or the
+    analytic 6-state model."""
+    return entry.model_for(config) if entry.model_for is not None else filter_model(config)
+
+
+def default_params_for(name: str, config: ScenarioConfig) -> FilterParams:
+    """The default params of filter ``name`` in ``config``: its entry's (``FilterEntry.params_for``) or
+    ``default_filter_params``."""
+    entry = resolve(name)
+    return entry.params_for(config) if entry.params_for is not None else default_filter_params(config)
 
 
 # --- results ---------------------------------------------------------------------------------------------------
