@@ -218,6 +218,10 @@ def flatten_metrics(metrics: dict, name: str) -> dict:
             "measurement_rmse_p_n": metrics["measurement_rmse"]["p_n"],
             "measurement_rmse_h": metrics["measurement_rmse"]["h"],
             "degenerate_updates": f["degenerate_updates"], "underflow_updates": f["underflow_updates"]}
+    # a filter with gust states: its wind RMSE per axis, and the true gusts' RMS (None for the others)
+    wind, gust = f.get("wind_rmse") or {}, metrics.get("gust_rms") or {}
+    row |= {f"wind_rmse_{axis}": wind.get(axis) for axis in ("u_g", "w_g")}
+    row |= {f"gust_rms_{axis}": gust.get(axis) for axis in ("u_g", "w_g")}
     status = metrics.get("status", "complete")
     row |= {"status": _LEGACY_STATUS.get(status, status), "crash_time_s": metrics.get("crash_time_s"),
             "filter_status": f.get("status", "ok"), "status_detail": f.get("status_detail")}

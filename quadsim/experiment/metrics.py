@@ -221,7 +221,10 @@ def metrics_dict(result, duration_s: float) -> dict:
            "duration_s": duration_s, "status": truth.status.value, "status_detail": truth.status_detail,
            "simulated_s": float(truth.time_s[-1]),
            "crash_time_s": truth.event_time_s if truth.status.value == "crashed" else None,
-           "measurement_rmse": {"p_n": float(m_rmse[0]), "h": float(m_rmse[1])}, "filters": {}}
+           "measurement_rmse": {"p_n": float(m_rmse[0]), "h": float(m_rmse[1])},
+           # RMS of the true gusts over the steps scored: the scale of a filter's wind_rmse
+           "gust_rms": {axis: float(np.sqrt(np.mean(truth.gust[1:, i] ** 2))) for i, axis in enumerate(("u_g", "w_g"))},
+           "filters": {}}
     for name, s in result.scores.items():
         record = result.filters[name]
         status, detail, _ = result.statuses[name]
@@ -238,6 +241,11 @@ def metrics_dict(result, duration_s: float) -> dict:
             "degenerate_updates": record.n_degenerate_updates,
             "underflow_updates": record.n_underflow_updates,
         }
+        extra = record.extra_states
+        if "u_g" in extra and "w_g" in extra:  # a filter with gust states: its wind against the truth's gusts
+            gust = result.truth_of(name).gust[1:len(record.x) + 1]
+            out["filters"][name]["wind_rmse"] = {
+                axis: float(np.sqrt(np.mean((extra[axis][0] - gust[:, i]) ** 2))) for i, axis in enumerate(("u_g", "w_g"))}
         if not result.open_loop:  # each filter flew its own vehicle: that flight's status
             own = result.truth_of(name)
             out["filters"][name]["flight"] = {

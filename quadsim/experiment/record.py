@@ -32,6 +32,7 @@ MEASUREMENT_COLOR = (150, 150, 150)
 WIND_COLOR = (80, 200, 255)
 FORCE_COLOR = (255, 170, 40)
 WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
+GUST_STATES = ("u_g", "w_g")  # the gusts a filter's state may carry (the wind filters'), named as the truth's
 FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
 WINDOW_BEFORE_S, WINDOW_AFTER_S = 3.0, 1.0  # the position plots' window around the time cursor
 LEGEND_STRIP = 0.25  # share of a plot's time axis left empty for its legend
@@ -148,8 +149,8 @@ def write_wind(rec: Recording, time_s: np.ndarray, gust: np.ndarray, force: np.n
     start; ``state`` (n + 1, 6) places the arrows.
     """
     # Short legend names: the views' titles carry the units and the signs.
-    rec.style("/wind/u_g", WIND_COLOR, "u_g")
-    rec.style("/wind/w_g", (40, 120, 255), "w_g")
+    rec.style("/wind/u_g", TRUTH_COLOR, "truth u_g")  # beside the filters' gust estimates, as the truth elsewhere
+    rec.style("/wind/w_g", TRUTH_COLOR, "truth w_g")
     rec.style("/wind/force/x", FORCE_COLOR, "x")
     rec.style("/wind/force/z", (255, 110, 40), "z")
     rec.scalars("/wind/u_g", time_s, gust[:, 0])
@@ -272,6 +273,8 @@ def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray,
     for state, (values, sigma) in (extra or {}).items():
         rec.scalars(f"/estimate/{f}/{entity_part(state)}", time_s, values)
         rec.scalars(f"/estimate/{f}/std/{entity_part(state)}", time_s, sigma)
+        for side, sign in (("upper", 1.0), ("lower", -1.0)):
+            rec.scalars(f"/estimate/{f}/{entity_part(state)}/band/{side}", time_s, values + sign * BAND_SIGMAS * sigma)
     for i, state in enumerate(MEASURED):
         rec.scalars(f"/error/{f}/{state}", time_s, x[:, i] - truth[:, i])
     for quantity, values in (("nees", nees), ("nis", nis)):
@@ -319,6 +322,10 @@ def write_filter_styles(rec: Recording, names: Iterable[str]) -> None:
             rec.style(f"/estimate/{f}/std/{state}", style.faint, f"{name} 1σ", width=BAND_WIDTH)
             for side in ("upper", "lower"):
                 # One name for every filter's band: one legend entry that shows or hides all bands at once.
+                rec.style(f"/estimate/{f}/{state}/band/{side}", style.faint, BAND_NAME, width=BAND_WIDTH)
+        for state in GUST_STATES:  # a filter with gust states: beside the true gusts (written only if it has them)
+            rec.style(f"/estimate/{f}/{state}", style.color, f"{name} {state}", width=style.dense_width)
+            for side in ("upper", "lower"):
                 rec.style(f"/estimate/{f}/{state}/band/{side}", style.faint, BAND_NAME, width=BAND_WIDTH)
         for state in MEASURED:
             rec.style(f"/error/{f}/{state}", style.color, name, width=style.width)
@@ -400,9 +407,11 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
                               eye_controls=camera, line_grid=SIDE_GRID)]
     left_shares = [3.0]
     if wind:
-        left.append(rrb.TimeSeriesView(name="gust (m/s): u_g along north, w_g positive down", origin="/",
-                                       contents=["/wind/u_g", "/wind/w_g"],
-                                       plot_legend=legend, **whole(True)))
+        # the true gusts, and the estimates of the filters that carry gust states, each with its 2-sigma band
+        left.append(rrb.Horizontal(*(rrb.TimeSeriesView(
+            name=f"{g} (m/s){', along north' if g == 'u_g' else ', positive down'}: truth and estimates", origin="/",
+            contents=[f"/wind/{g}"] + [f"/estimate/{f}/{g}/**" for f in filters], plot_legend=legend, **whole(True))
+            for g in GUST_STATES)))
         left.append(rrb.TimeSeriesView(name="drag force (N, world frame, z up)", origin="/wind/force",
                                        plot_legend=legend, **whole(True)))
         left_shares += [1.5, 1.5]
