@@ -35,15 +35,15 @@ or dask-jobqueue). Workers need this package installed; they receive the loaded 
 
 from __future__ import annotations
 
-import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
 if __name__ == "__mp_main__":
     # A worker process of the command's local cluster: multiprocessing's spawn imports the command's module first
     # thing. Ctrl-C reaches the whole process group and is the command's to handle (it stops the trials and closes
-    # the cluster); ignored from here, before the heavy imports, a worker cannot print a KeyboardInterrupt
+    # the cluster); ignored from here, before any other import, a worker cannot print a KeyboardInterrupt
     # traceback while it starts.
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+import quadsim.cli  # noqa: F401,E402  (first: an interrupt during the slower imports below is one line)
 
 import dataclasses
 import functools
@@ -72,7 +72,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
                             load_scenario)
 from quadsim.experiment.metrics import finite_or_none
-from quadsim.experiment.trial import check_memory, default_filter_params, run_trial
+from quadsim.experiment.trial import check_memory, default_params_for, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.wind import turbulence_params
 
@@ -173,9 +173,9 @@ class CampaignPlan:
         self.configs, self.filters, self.seeds, self.duration_s = list(configs), list(filters), seeds, duration_s
         self._resolved = {}
         for path, config in self.configs:
-            defaults = default_filter_params(config)
             c_hash = scenario_hash(config)
             for name in self.filters:
+                defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 resolved = preset.apply(defaults) if preset is not None else defaults
                 self._resolved[path, name] = label, resolved, c_hash, params_hash(resolved)
@@ -219,6 +219,10 @@ def flatten_metrics(metrics: dict, name: str) -> dict:
             "measurement_rmse_h": metrics["measurement_rmse"]["h"],
             "degenerate_updates": f["degenerate_updates"], "underflow_updates": f["underflow_updates"]}
     row |= {f"nis_mean_{sensor}": v["mean"] for sensor, v in f.get("nis_by_sensor", {}).items()}
+    # a filter with gust states: its wind RMSE per axis, and the true gusts' RMS (None for the others)
+    wind, gust = f.get("wind_rmse") or {}, metrics.get("gust_rms") or {}
+    row |= {f"wind_rmse_{axis}": wind.get(axis) for axis in ("u_g", "w_g")}
+    row |= {f"gust_rms_{axis}": gust.get(axis) for axis in ("u_g", "w_g")}
     status = metrics.get("status", "complete")
     row |= {"status": _LEGACY_STATUS.get(status, status), "crash_time_s": metrics.get("crash_time_s"),
             "filter_status": f.get("status", "ok"), "status_detail": f.get("status_detail")}
@@ -670,8 +674,8 @@ def _main(args) -> int:
             if n_steps < 1:
                 fail(PROG, f"--duration {duration:g} s is shorter than one control step of {path} "
                            f"({config.timing.control_step_s:g} s)")
-            defaults = default_filter_params(config)
             for name in args.filters:
+                defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 check_memory(config, n_steps, {name: preset.apply(defaults) if preset else defaults},
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",

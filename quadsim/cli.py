@@ -14,9 +14,25 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
-from tqdm import tqdm
 
-from quadsim.config import ConfigError
+def _quiet_interrupts(kind, value, traceback, _default=sys.excepthook):
+    """An interrupt that escapes a command before its ``handled_signals`` (during its imports, say) is one line
+    too; Python still exits by the signal (status 130 in a shell)."""
+    if issubclass(kind, KeyboardInterrupt):
+        command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
+        print(f"\npython -m quadsim.{command}: interrupted", file=sys.stderr)
+        return
+    _default(kind, value, traceback)
+
+
+if sys.excepthook is sys.__excepthook__:
+    sys.excepthook = _quiet_interrupts
+
+
+# the hook is installed before the slower imports: an interrupt while they load is one line too
+from tqdm import tqdm  # noqa: E402
+
+from quadsim.config import ConfigError  # noqa: E402
 
 EXIT_USAGE = 2
 EXIT_FAILED_RUN = 3
@@ -95,19 +111,6 @@ def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]]) -> Non
         seen[resolved] = option
         check_writable(prog, path / ".probe-dir" if not suffix else path)
 
-
-def _quiet_interrupts(kind, value, traceback, _default=sys.excepthook):
-    """An interrupt that escapes a command before its ``handled_signals`` (during its imports, say) is one line
-    too; Python still exits by the signal (status 130 in a shell)."""
-    if issubclass(kind, KeyboardInterrupt):
-        command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
-        print(f"\npython -m quadsim.{command}: interrupted", file=sys.stderr)
-        return
-    _default(kind, value, traceback)
-
-
-if sys.excepthook is sys.__excepthook__:
-    sys.excepthook = _quiet_interrupts
 
 
 class Terminated(BaseException):
