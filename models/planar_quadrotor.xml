@@ -8,6 +8,11 @@
   body that the analytic model describes. Geometry is visual only (contype = conaffinity = 0, no mass).
   Two rotors, front and rear, push along the body z axis (up in this frame); quadsim.sim mixes (F, tau) into them.
   Thrust limits and the optional first-order motor lag are set from the configuration through MjSpec.
+
+  The IMU: the site "imu" at the centre of mass, its frame the paper's body frame (x forward, y right, z down: the
+  body frame turned 180 degrees about x), carries MuJoCo's accelerometer (specific force, m/s^2) and gyro (rad/s),
+  so that [f_x, f_z] = accelerometer[0, 2] and q = gyro[1]. Hovering level, the accelerometer reads f_z = -g.
+  quadsim.world.truth.TruthWorld.imu reads them; they do not change the dynamics.
 -->
 <mujoco model="planar_quadrotor">
   <compiler angle="radian" inertiafromgeom="false"/>
@@ -44,6 +49,7 @@
       <geom name="rear_rotor" type="cylinder" pos="-0.2 0 0.03" size="0.09 0.004" material="rear"/>
       <site name="front_rotor" pos="0.2 0 0"/>
       <site name="rear_rotor" pos="-0.2 0 0"/>
+      <site name="imu" pos="0 0 0" quat="0 1 0 0"/>
     </body>
   </worldbody>
 
@@ -51,4 +57,9 @@
     <motor name="front_rotor" site="front_rotor" gear="0 0 1 0 0 0"/>
     <motor name="rear_rotor" site="rear_rotor" gear="0 0 1 0 0 0"/>
   </actuator>
+
+  <sensor>
+    <accelerometer name="imu_accelerometer" site="imu"/>
+    <gyro name="imu_gyro" site="imu"/>
+  </sensor>
 </mujoco>

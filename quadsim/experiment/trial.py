@@ -37,7 +37,7 @@ from quadsim.registry import CONTROLLERS, SENSORS
 from quadsim.seeding import stream
 from quadsim.wind import gust_model, turbulence_params
 from quadsim.world.aero import WindForce, gust_to_world_wind
-from quadsim.world.sensors import SensorRecord
+from quadsim.world.sensors import NOISE_CHUNK, Sample, SensorRecord
 from quadsim.world.truth import TruthWorld
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
@@ -141,6 +141,82 @@ def _sensor_stream(seed: int, name: str) -> np.random.Generator:
     return stream(seed, "sensor" if name == "position" else f"sensor/{name}")
 
 
+class _SensorChannel:
+    """One sensor through one flight: its sample steps and times, when each reading is delivered, which are lost,
+    its noise, and the readings taken so far.
+
+    A sensor of this package (``quadsim.world.sensors.Sensor``) samples at its ``sample_steps`` and draws its noise
+    from ``noise_source``; a plug-in sensor with only ``period_steps`` and ``read(state, rng)`` reads the state at
+    the end of every ``period_steps``-th control step, as before rates existed."""
+
+    def __init__(self, sensor, seed: int, n: int, substeps: int, dt_s: float, physics_step_s: float):
+        self.sensor = s = sensor
+        self.rng = _sensor_stream(seed, s.name)
+        self.legacy = not hasattr(s, "sample_steps")
+        n_physics = n * substeps
+        if self.legacy:
+            steps = (np.arange(s.period_steps - 1, n, s.period_steps) + 1) * substeps
+        else:
+            steps = s.sample_steps(n_physics, physics_step_s)
+        self.steps = steps.tolist()
+        # sample times on the truth's grid: a sample at the end of control step k is at exactly truth.time_s[k + 1]
+        self.times = ((steps // substeps) * dt_s + (steps % substeps) * physics_step_s).tolist()
+        latency = float(getattr(s, "latency_s", 0.0))
+        taken_in = (steps - 1) // substeps  # the control step during which each sample is taken
+        if latency > 0:
+            # the first control step whose end (k + 1) dt is at or after t + latency
+            due = np.ceil((np.asarray(self.times) + latency) / dt_s - 1e-9).astype(np.int64) - 1
+            self.deliver = np.maximum(due, taken_in).tolist()
+        else:
+            self.deliver = taken_in.tolist()
+        self.lost = ([False] * len(self.steps) if self.legacy
+                     else s.dropped(np.asarray(self.times), stream(seed, f"sensor/{s.name}/dropout")).tolist())
+        self.noise = None if self.legacy else s.noise_source(self.rng)
+        self._buffer, self._used = np.empty((0, s.size)), 0
+        self.needs_imu = bool(getattr(s, "needs_imu", False))
+        self.needs_air = bool(getattr(s, "needs_air", False))
+        self.i = 0  # the next sample
+        self.z: list[np.ndarray] = []
+        self.t: list[float] = []
+        self.due: list[int] = []
+        self.delivered = 0
+
+    @property
+    def next_step(self) -> int | None:
+        return self.steps[self.i] if self.i < len(self.steps) else None
+
+    def _next_noise(self) -> np.ndarray:
+        if self._used == len(self._buffer):
+            self._buffer, self._used = self.noise.take(NOISE_CHUNK), 0
+        self._used += 1
+        return self._buffer[self._used - 1]
+
+    def take(self, sample: Sample) -> None:
+        """The reading of the current sample (whose step has been reached), kept unless it is lost."""
+        i = self.i
+        self.i += 1
+        z = self.sensor.read(sample.state, self.rng) if self.legacy else self.sensor.read(sample, self._next_noise())
+        if not self.lost[i]:
+            self.z.append(z)
+            self.t.append(self.times[i])
+            self.due.append(self.deliver[i])
+
+    def arrivals(self, k: int) -> list:
+        """``(name, z, sample_time_s)`` of each reading delivered after control step ``k``, oldest first."""
+        out = []
+        while self.delivered < len(self.due) and self.due[self.delivered] <= k:
+            j = self.delivered
+            out.append((self.sensor.name, self.z[j], self.t[j]))
+            self.delivered += 1
+        return out
+
+    def record(self) -> SensorRecord:
+        """The readings delivered (those due after the flight's last step are not)."""
+        k, s = self.delivered, self.sensor
+        return SensorRecord(s.name, np.array(self.due[:k], dtype=np.int64), np.array(self.t[:k], dtype=float),
+                            np.array(self.z[:k], dtype=float).reshape(k, s.size))
+
+
 class EstimatorRun:
     """One filter through the estimator moment of the loop, recording what it says after every control step."""
 
@@ -182,7 +258,8 @@ class EstimatorRun:
         return x
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
-        """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z)`` of ``readings`` (its
+        """Predict with ``command``, update with a ``Measurement`` of each ``(sensor, z, sample_time_s)`` of
+        ``readings`` (its
         model this filter's view of that sensor), record step ``k``; a filter that ``wants_truth`` is first
         given ``truth``, the true state at ``t_s``."""
         if self.error:
@@ -195,7 +272,7 @@ class EstimatorRun:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
             with np.errstate(all="ignore"):
                 f.predict(command)
-                for sensor, z in readings:
+                for sensor, z, _sample_time_s in readings:
                     f.update(Measurement(t_s, z, self.models[sensor]))
                     if sensor == "position":  # the innovation scored (NIS) and recorded is the position fix's
                         self.y[k], self.S[k] = f.y, f.S
@@ -231,7 +308,12 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         estimator: EstimatorRun | None = None, progress: Progress | None = None,
         stage: str = "truth") -> tuple[TruthRecord, dict[str, SensorRecord]]:
     """The loop for one vehicle: world -> sensors -> estimator (if any) -> controller, every control step, from the
-    configured initial state in the wind of ``seed``; stops early when the truth crashes or breaks down."""
+    configured initial state in the wind of ``seed``; stops early when the truth crashes or breaks down.
+
+    Every sensor samples at its own physics steps (``quadsim.world.sensors``), those inside a control step as the
+    world reaches them; a reading is delivered to the estimator after the first control step whose end is at or
+    after its sample time plus the sensor's latency, as ``(name, z, sample_time_s)``, the oldest first. Returns the
+    truth and each sensor's delivered readings (``SensorRecord``)."""
     timing = config.timing
     n = timing.n_control_steps(duration_s)
     dt = timing.control_step_s
@@ -244,11 +326,29 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         hook = WindForce(world, gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps),
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
-    sensors = sensors_of(config)
-    rngs = [_sensor_stream(seed, s.name) for s in sensors]
-    due = [np.arange(s.period_steps - 1, n, s.period_steps) for s in sensors]  # steps after which each reads
-    readings = [np.full((len(d), s.size), np.nan) for s, d in zip(sensors, due)]
-    taken = [0] * len(sensors)
+    substeps, h = world.substeps, timing.physics_step_s
+    channels = [_SensorChannel(s, seed, n, substeps, dt, h) for s in sensors_of(config)]
+    wind_x, wind_z = (hook._wind_x, hook._wind_z) if hook is not None else (None, None)
+
+    def sample(j: int, x: np.ndarray | None = None) -> None:
+        """Every sensor that samples at physics step j reads the world now."""
+        due = [c for c in channels if c.next_step == j]
+        if not due:
+            return
+        if x is None:
+            x = world.state()
+        imu = world.imu() if any(c.needs_imu for c in due) else None
+        air = (0.0, 0.0)
+        if any(c.needs_air for c in due):
+            vx, vz = world.world_velocity()
+            air = (vx - wind_x[j], vz - wind_z[j]) if wind_x is not None else (vx, vz)
+        now = Sample(j * h if j % substeps else (j // substeps) * dt, x, air, imu)
+        for c in due:
+            c.take(now)
+
+    # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)
+    inner = sorted({j for c in channels for j in c.steps if j % substeps})
+    next_inner = 0
     states = np.empty((n + 1, 6))
     commands = np.empty((n, 2))
     states[0] = world.state()
@@ -258,18 +358,24 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         controller.reset()
     for k in range(n):
         commands[k] = u = controller.command(k * dt, estimate)  # controller: the command of this step
-        world.step(u, hook)  # world: physics substeps under the wind's force
+        end = (k + 1) * substeps
+        first = next_inner
+        while next_inner < len(inner) and inner[next_inner] < end:
+            next_inner += 1
+        # world: physics substeps under the wind's force, stopping where a sensor samples
+        world.step(u, hook, stops=inner[first:next_inner], at=sample)
         states[k + 1] = x = world.state()
         status, event_time_s, detail = _truth_check(world, states[k], x, k * dt, dt)
-        now = []
-        for i, s in enumerate(sensors):  # sensors: those due after this step
-            if (k + 1) % s.period_steps == 0:
-                readings[i][taken[i]] = z = s.read(x, rngs[i])
-                taken[i] += 1
-                now.append((s.name, z))
+        sample(end, x)  # sensors: those that sample at the end of this step
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
+            now = [r for c in channels for r in c.arrivals(k)]
+            if len(now) > 1:
+                now.sort(key=lambda r: r[2])  # oldest first; one instant's in the order of the sensors
             estimator.step(k, (k + 1) * dt, u, now, truth=x)
             estimate = estimator.estimate
+        else:
+            for c in channels:
+                c.arrivals(k)
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
         if status is not ExitStatus.COMPLETE:
@@ -283,10 +389,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
     truth = TruthRecord(time_s=time_s, state=states, command=commands, status=status, gust=gust_at_steps,
                         wind_force=force, event_time_s=event_time_s, status_detail=detail)
-    records = {}
-    for s, d, z, count in zip(sensors, due, readings, taken):
-        records[s.name] = SensorRecord(s.name, d[:count], time_s[d[:count] + 1], z[:count])
-    return truth, records
+    return truth, {c.sensor.name: c.record() for c in channels}
 
 
 def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,
@@ -306,8 +409,11 @@ def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecor
     n = truth.n_steps
     arrivals: list[list] = [[] for _ in range(n)]
     for name, rec in sensors.items():
-        for k, z in zip(rec.step, rec.z):
-            arrivals[k].append((name, z))
+        for k, z, t in zip(rec.step.tolist(), rec.z, rec.time_s.tolist()):
+            arrivals[k].append((name, z, t))
+    for now in arrivals:
+        if len(now) > 1:
+            now.sort(key=lambda r: r[2])  # as fly delivers them: oldest first
     dt = truth.time_s[1] - truth.time_s[0] if n else 0.0
     for k in range(n):
         run.step(k, (k + 1) * dt, truth.command[k], arrivals[k], truth=truth.state[k + 1])
@@ -322,6 +428,20 @@ def run_filter(name: str, params: FilterParams, config: ScenarioConfig, truth: T
     steps = np.arange(truth.n_steps)
     replay(run, truth, {"position": SensorRecord("position", steps, truth.time_s[1:], measurement)})
     return run.record()
+
+
+def fix_per_step(record: SensorRecord, n: int, dt_s: float) -> np.ndarray:
+    """The position fix ``(n, 2)`` at the control steps' ends ``dt ... n dt``: each reading at the step whose end
+    is its sample time, NaN at steps without one (a slower, dropped or off-grid fix). The paper's fix, one reading
+    per step without latency, is its own record's array."""
+    k = len(record.step)
+    if k == n and np.array_equal(record.step, np.arange(n)) and np.array_equal(record.time_s, np.arange(1, n + 1) * dt_s):
+        return record.z
+    out = np.full((n, record.z.shape[1] if record.z.ndim == 2 else 2), np.nan)
+    index = np.rint(record.time_s / dt_s).astype(np.int64) - 1
+    on_grid = np.isclose(index + 1, record.time_s / dt_s, rtol=0, atol=1e-6) & (index >= 0) & (index < n)
+    out[index[on_grid]] = record.z[on_grid]
+    return out
 
 
 def _truth_check(world: TruthWorld, before: np.ndarray, after: np.ndarray, t_s: float, dt_s: float):
@@ -501,6 +621,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
         first = next(iter(truths))
         truth, sensors = truths[first], sensor_records[first]
     records, scores, statuses = {}, {}, {}
+    fix = config.sensors.position_fix
     for name, run in runs.items():
         own_truth = truths.get(name, truth)
         k = own_truth.n_steps
@@ -509,7 +630,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
                                      ess=None if record.ess is None else record.ess[:k],
                                      x_all=record.x_all[:k], std_all=record.std_all[:k])
         records[name] = record
-        z = (sensor_records.get(name, sensors))["position"].z
+        z = fix_per_step(sensor_records.get(name, sensors)[fix], own_truth.n_steps, config.timing.control_step_s)
         with np.errstate(all="ignore"):
             scores[name] = score(record.x, record.P, record.y, record.S, own_truth.state[1:], z[:k],
                                  record.step_time_s, estimated=record.estimated)
@@ -519,6 +640,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
                                            dt_s=config.timing.control_step_s, ess=record.ess)
         if record.error is not None:
             statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
-    return TrialResult(config=config, seed=seed, truth=truth, measurement=sensors["position"].z, filters=records,
+    measurement = fix_per_step(sensors[fix], truth.n_steps, config.timing.control_step_s)
+    return TrialResult(config=config, seed=seed, truth=truth, measurement=measurement, filters=records,
                        scores=scores, statuses=statuses, sensors=sensors, truths=truths,
                        open_loop=controller.open_loop, flights=flights, reference_paths=paths)

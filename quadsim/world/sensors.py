@@ -1,27 +1,57 @@
 """Sensors of the truth world, registered in ``quadsim.registry.SENSORS``.
 
-A sensor reads the truth state after a control step, every ``period_steps`` control steps (its own rate), and
-adds its noise from its own random stream. ``measurement_model(R)`` is how a filter sees it (an
-``estimators.measurement.MeasurementModel``: h, its Jacobian and the noise covariance the filter assumes, by
-default the sensor's true one), so every filter fuses every registered sensor without a line of its own.
+Every sensor samples the truth at its own times, on the physics-step grid: sample ``i = 1, 2, ...`` at physics
+step ``round(i / (rate_hz * physics_step_s))`` (``sample_steps``; a rate that does not divide the physics rate is
+rounded to the nearest physics step), the first one period after the start, as the paper's position fix (its first
+reading is at the end of the first control step). A reading describes the vehicle at its sample time ``t`` and is
+delivered to the estimator ``latency_s`` later: at the first control step whose end is at or after
+``t + latency_s`` (``quadsim.experiment.trial.fly``). A dropped reading (``dropped``) is never delivered.
 
-The paper's only sensor is ``position``: ``z = [p_n, h] + v``, ``v ~ N(0, std^2 I)``, at every control step.
+A reading is ``clean(sample) + noise``, clipped where the sensor has a range: ``clean`` is the true value of what
+it measures at one ``Sample`` of the truth, and the noise comes from its own random stream through
+``noise_source(rng)``, drawn in order, sample after sample (white noise and, for the IMU and the barometer, a
+drifting bias). ``R`` is the covariance of the white part of one reading; ``measurement_model(R)`` is how a filter
+sees the sensor (an ``estimators.measurement.MeasurementModel`` of the vehicle state, by default with the true
+``R``), so that every filter fuses every sensor that has one.
+
+Sensors here:
+
+- ``position`` (the paper's): ``z = [p_n, h] + v``, ``v ~ N(0, diag(std_p_n^2, std_h^2))``, by default every control
+  step with 0.1 m on each axis and no latency;
+- ``gnss``: the same fix as a GNSS receiver gives it: 10 Hz, 0.5 m horizontal and 1 m vertical, 0.1 s latency;
+- ``barometer``: ``z = [h + b + k |v_air|^2] + v``, a bias ``b`` drifting as a random walk (or Gauss-Markov) and an
+  optional error from the air's dynamic pressure;
+- ``imu``: ``z = [f_x, f_z, q]`` from MuJoCo's accelerometer and gyro at the centre of mass, each axis with white
+  noise and a drifting bias, clipped to the device's range.
+
+Bias processes, per axis, between samples ``dt`` apart, with ``sigma_b`` the bias random walk density and ``xi``
+standard normal: a random walk ``b += sigma_b sqrt(dt) xi``; with a correlation time ``tau``, first-order
+Gauss-Markov ``b = exp(-dt/tau) b + sigma_b sqrt(tau/2 (1 - exp(-2 dt/tau))) xi``, which behaves as the random walk
+for lags much shorter than ``tau`` and settles at the standard deviation ``sigma_b sqrt(tau/2)``. A white noise
+density ``N`` (per root hertz) becomes the standard deviation ``N sqrt(rate_hz)`` of one sample.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from estimators.measurement import position_measurement
+from estimators.measurement import LinearMeasurement, position_measurement
 from quadsim.registry import SENSORS
+
+#: Draws of noise taken from a sensor's stream at a time during a flight (the order of the draws does not depend on
+#: it: a stream is read sample after sample, each sample's numbers in a row).
+NOISE_CHUNK = 4096
 
 
 @dataclass(frozen=True)
 class SensorRecord:
-    """Every reading of one sensor in a run: ``step[i]`` is the control step after which reading ``i`` was taken,
-    at ``time_s[i]``; ``z`` is ``(k, m)``."""
+    """Every reading of one sensor that reached the estimator in a run: ``step[i]`` is the control step after which
+    reading ``i`` was delivered, ``time_s[i]`` the time it describes (its sample time); ``z`` is ``(k, m)``.
+    A dropped reading is absent."""
 
     name: str
     step: np.ndarray  # (k,) int
@@ -29,29 +59,302 @@ class SensorRecord:
     z: np.ndarray  # (k, m)
 
 
+class Sample(NamedTuple):
+    """What a sensor can see of the truth at one physics step: ``state`` ``[p_n, h, u, w, theta, q]``,
+    ``air_velocity`` the world-frame ``[x, z]`` velocity of the vehicle through the air (m/s, vehicle minus wind),
+    and ``imu`` ``[f_x, f_z, q]`` (``TruthWorld.imu``; None unless a sensor that ``needs_imu`` samples there)."""
+
+    time_s: float
+    state: np.ndarray
+    air_velocity: tuple[float, float]
+    imu: np.ndarray | None
+
+
+def sample_steps(rate_hz: float, n_physics: int, physics_step_s: float) -> np.ndarray:
+    """Physics steps ``j`` (time ``j * physics_step_s``) at which a sensor of ``rate_hz`` samples within
+    ``n_physics`` physics steps: one period after the start, then every period, each rounded to the nearest physics
+    step."""
+    period = 1.0 / (rate_hz * physics_step_s)  # in physics steps
+    count = int(math.floor(n_physics / period + 1e-9))
+    steps = np.rint(np.arange(1, count + 1) * period).astype(np.int64)
+    return steps[(steps >= 1) & (steps <= n_physics)]
+
+
+def _bias_factors(dt_s: float, walk: np.ndarray, tau_s: float | None) -> tuple[float, np.ndarray]:
+    """(phi, std of the increment) of one step of the bias process (module docstring)."""
+    if tau_s is None:
+        return 1.0, walk * math.sqrt(dt_s)
+    phi = math.exp(-dt_s / tau_s)
+    return phi, walk * math.sqrt(0.5 * tau_s * -math.expm1(-2.0 * dt_s / tau_s))
+
+
+class NoiseSource:
+    """The noise of one sensor over a flight, drawn sample after sample from ``rng``: white noise of standard
+    deviation ``white_std`` (m,) plus, where ``bias_walk`` (m,) is given, a bias process started at
+    ``N(0, bias_std^2)`` (module docstring). ``take(count)`` gives the next ``count`` samples' noise (count, m)."""
+
+    def __init__(self, rng: np.random.Generator, white_std: np.ndarray, *, dt_s: float = 1.0,
+                 bias_walk: np.ndarray | None = None, bias_std: np.ndarray | None = None,
+                 bias_tau_s: float | None = None):
+        self.rng = rng
+        self.white_std = np.asarray(white_std, dtype=float)
+        self.m = len(self.white_std)
+        self.has_bias = bias_walk is not None
+        if self.has_bias:
+            self.phi, self.step_std = _bias_factors(dt_s, np.asarray(bias_walk, dtype=float), bias_tau_s)
+            initial = np.zeros(self.m) if bias_std is None else np.asarray(bias_std, dtype=float)
+            self.bias = initial * rng.standard_normal(self.m)
+        self.bias_history: list[np.ndarray] = []  # filled only by take(..., keep_bias=True)
+
+    def take(self, count: int, *, keep_bias: bool = False) -> np.ndarray:
+        if not self.has_bias:
+            return self.white_std * self.rng.standard_normal((count, self.m))
+        draws = self.rng.standard_normal((count, 2 * self.m))  # each sample: its white noise, then its bias step
+        white = self.white_std * draws[:, : self.m]
+        bias = np.empty((count, self.m))
+        b = self.bias
+        phi, step = self.phi, self.step_std
+        for i in range(count):  # a recursion: one row at a time
+            bias[i] = b
+            b = phi * b + step * draws[i, self.m:]
+        self.bias = b
+        if keep_bias:
+            self.bias_history.append(bias)
+        return white + bias
+
+
+class Sensor:
+    """What every sensor here has: ``rate_hz`` and ``latency_s`` (s), ``dropout_probability`` (each reading lost
+    independently with this probability, from the stream ``sensor/<name>/dropout``, so that the noise draws do not
+    depend on it) and ``outages_s`` (``((start, end), ...)``: every reading sampled in ``[start, end)`` is lost).
+    Subclasses give ``name``, ``size``, ``R``, ``clean``, ``noise_source`` and ``measurement_model``."""
+
+    needs_imu = False  # it reads MuJoCo's accelerometer and gyro (a forward pass at each of its samples)
+    needs_air = False  # it reads the air-relative velocity (the wind at its samples)
+    range: np.ndarray | None = None  # (m,) readings are clipped to [-range, range] per axis
+
+    def sample_steps(self, n_physics: int, physics_step_s: float) -> np.ndarray:
+        return sample_steps(self.rate_hz, n_physics, physics_step_s)
+
+    def dropped(self, time_s: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(k,) bool: which of the readings sampled at ``time_s`` are lost."""
+        time_s = np.asarray(time_s, dtype=float)
+        lost = np.zeros(len(time_s), dtype=bool)
+        if self.dropout_probability > 0:
+            lost |= rng.random(len(time_s)) < self.dropout_probability
+        for start, end in self.outages_s:
+            lost |= (time_s >= start) & (time_s < end)
+        return lost
+
+    def read(self, sample: Sample, noise: np.ndarray) -> np.ndarray:
+        """One reading ``(m,)``: the true value at ``sample`` plus ``noise``, clipped to the range."""
+        z = self.clean(sample) + noise
+        return z if self.range is None else np.clip(z, -self.range, self.range)
+
+
+def _config_value(value, default):
+    return default if value is None else value
+
+
 @SENSORS.register("position")
 @dataclass(frozen=True)
-class PositionSensor:
-    """Noisy ``[p_n, h]`` (m): the true position plus white Gaussian noise of ``std_m`` per axis."""
+class PositionSensor(Sensor):
+    """Noisy ``[p_n, h]`` (m): the true position plus white Gaussian noise of ``std_p_n_m`` and ``std_h_m``, at
+    ``rate_hz`` (the paper's: every control step, 0.1 m on both axes, no latency). ``std_m`` sets both axes."""
 
     std_m: float = 0.1
-    period_steps: int = 1
+    rate_hz: float = 100.0
+    std_h_m: float | None = None  # default std_m
+    latency_s: float = 0.0
+    dropout_probability: float = 0.0
+    outages_s: tuple[tuple[float, float], ...] = ()
     name: str = "position"
     size: int = 2
 
     @classmethod
     def from_config(cls, config) -> "PositionSensor":
-        return cls(std_m=config.sensors.position_std_m)
+        """From the scenario's ``sensors.<name>`` section (``quadsim.config.PositionConfig``; absent: its
+        defaults): a standard deviation left out is ``sensors.position_std_m``, a rate left out the control
+        rate."""
+        s = config.sensors
+        section = s.section(cls.name)
+        std = _config_value(section.std_p_n_m, s.position_std_m)
+        return cls(std_m=std, std_h_m=_config_value(section.std_h_m, std),
+                   rate_hz=_config_value(section.rate_hz, 1.0 / config.timing.control_step_s),
+                   latency_s=section.latency_s, dropout_probability=section.dropout_probability,
+                   outages_s=section.outages_s)
+
+    @property
+    def std(self) -> np.ndarray:
+        """(2,) standard deviation of ``[p_n, h]``, m."""
+        return np.array([self.std_m, _config_value(self.std_h_m, self.std_m)])
 
     @property
     def R(self) -> np.ndarray:
         """(2, 2) the true noise covariance, m^2."""
-        return self.std_m**2 * np.eye(2)
+        if self.std_h_m is None or self.std_h_m == self.std_m:
+            return self.std_m**2 * np.eye(2)
+        return np.diag(self.std**2)
 
-    def read(self, state: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """One reading ``(2,)`` of the truth ``state`` (6,)."""
-        return state[:2] + self.std_m * rng.standard_normal(2)
+    def clean(self, sample: Sample) -> np.ndarray:
+        return sample.state[:2]
+
+    def noise_source(self, rng: np.random.Generator) -> NoiseSource:
+        # ``std * N(0, 1)`` per axis, in the order the paper's sensor always drew them: its readings stay bit for bit
+        return NoiseSource(rng, self.std)
 
     def measurement_model(self, R: np.ndarray | None = None):
         """``z = [p_n, h]`` with noise covariance ``R`` (default the true one)."""
         return position_measurement(self.R if R is None else R)
+
+
+@SENSORS.register("gnss")
+@dataclass(frozen=True)
+class GnssSensor(PositionSensor):
+    """A GNSS receiver's position fix, ``[p_n, h]`` (m), as ``position`` with a receiver's rate, noise and delay:
+    by default 10 Hz, 0.5 m horizontal and 1 m vertical (standard deviations of the fast, white part of the error
+    of a consumer u-blox M8/M9 receiver, whose datasheets give 2.5 m and 1.5 m CEP for the whole, mostly slowly
+    varying, error), delivered 0.1 s after the instant it describes."""
+
+    std_m: float = 0.5
+    rate_hz: float = 10.0
+    std_h_m: float | None = 1.0
+    latency_s: float = 0.1
+    name: str = "gnss"
+
+
+@SENSORS.register("barometer")
+@dataclass(frozen=True)
+class BarometerSensor(Sensor):
+    """Barometric altitude ``[h]`` (m): the true altitude plus a drifting bias, white noise, and an optional error
+    from the dynamic pressure of the air flowing past the static port, ``dynamic_pressure_m_per_mps2 |v_air|^2``
+    (``v_air`` the vehicle's velocity through the air: the gusts' part of it is what the filters do not know)."""
+
+    rate_hz: float = 50.0
+    std_m: float = 0.1
+    bias_walk_m_per_rts: float = 0.02  # m/sqrt(s): the bias wanders about 0.5 m over 10 minutes
+    bias_std_m: float = 0.0  # of the bias at the start
+    bias_time_constant_s: float | None = None  # None: a random walk; else first-order Gauss-Markov
+    dynamic_pressure_m_per_mps2: float = 0.0
+    latency_s: float = 0.0
+    dropout_probability: float = 0.0
+    outages_s: tuple[tuple[float, float], ...] = ()
+    name: str = "barometer"
+    size: int = 1
+
+    @property
+    def needs_air(self) -> bool:
+        return self.dynamic_pressure_m_per_mps2 != 0.0
+
+    @classmethod
+    def from_config(cls, config) -> "BarometerSensor":
+        c = config.sensors.section("barometer")
+        return cls(rate_hz=c.rate_hz, std_m=c.std_m, bias_walk_m_per_rts=c.bias_walk_m_per_rts,
+                   bias_std_m=c.bias_std_m, bias_time_constant_s=c.bias_time_constant_s,
+                   dynamic_pressure_m_per_mps2=c.dynamic_pressure_m_per_mps2, latency_s=c.latency_s,
+                   dropout_probability=c.dropout_probability, outages_s=c.outages_s)
+
+    @property
+    def R(self) -> np.ndarray:
+        """(1, 1) the white noise's variance, m^2 (the bias is not in it)."""
+        return np.array([[self.std_m**2]])
+
+    def clean(self, sample: Sample) -> np.ndarray:
+        h = sample.state[1]
+        if self.dynamic_pressure_m_per_mps2:
+            vx, vz = sample.air_velocity
+            h = h + self.dynamic_pressure_m_per_mps2 * (vx * vx + vz * vz)
+        return np.array([h])
+
+    def noise_source(self, rng: np.random.Generator) -> NoiseSource:
+        return NoiseSource(rng, [self.std_m], dt_s=1.0 / self.rate_hz, bias_walk=[self.bias_walk_m_per_rts],
+                           bias_std=[self.bias_std_m], bias_tau_s=self.bias_time_constant_s)
+
+    def measurement_model(self, R: np.ndarray | None = None):
+        """``z = [h]`` with noise covariance ``R`` (default the white part's; the bias and the dynamic-pressure
+        error are what a filter must carry itself)."""
+        return LinearMeasurement("barometer", [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]], self.R if R is None else R)
+
+
+@SENSORS.register("imu")
+@dataclass(frozen=True)
+class ImuSensor(Sensor):
+    """The planar IMU: ``[f_x, f_z, q]``, the specific force along body x and body z (m/s^2, the paper's body frame,
+    z **down**: level hover reads ``f_z = -g``) from MuJoCo's accelerometer, and the pitch rate (rad/s, nose-up
+    positive) from its gyro, both at the centre of mass (``TruthWorld.imu``). The accelerometer feels the thrust
+    and the wind's drag, as a real one does, never gravity.
+
+    Each axis has white noise of a density, a bias random walk (or Gauss-Markov, with ``bias_time_constant_s``)
+    and clipping to the device's range. Defaults: TDK InvenSense ICM-42688-P datasheet (DS-000347), low-noise
+    mode: accelerometer noise 70 ug/sqrt(Hz) (6.87e-4 m/s^2/sqrt(Hz)), gyro noise 2.8 mdps/sqrt(Hz)
+    (4.89e-5 rad/s/sqrt(Hz)), ranges +-16 g and +-2000 dps. The datasheet gives no bias random walk; the defaults
+    (1e-4 m/s^3/sqrt(Hz), 1e-5 rad/s^2/sqrt(Hz): about 0.8 mm/s^2 and 0.004 deg/s of drift over a minute) are of
+    the order that consumer MEMS IMUs show in an Allan deviation.
+
+    ``measurement_model`` is the gyro's only (``z[2] = q``, rows ``model_rows``): the specific force depends on the
+    thrust and the drag, not on the 6-state vehicle alone, so no measurement model of the state describes it; a
+    filter that uses it takes it as the input of its prediction (strapdown) or models the forces itself.
+    """
+
+    rate_hz: float = 250.0
+    accel_noise_mps2_per_rthz: float = 6.87e-4
+    gyro_noise_rps_per_rthz: float = 4.89e-5
+    accel_bias_walk_mps3_per_rthz: float = 1e-4
+    gyro_bias_walk_rps2_per_rthz: float = 1e-5
+    accel_bias_std_mps2: float = 0.0  # of the bias at the start
+    gyro_bias_std_rps: float = 0.0
+    bias_time_constant_s: float | None = None  # None: random walks; else first-order Gauss-Markov
+    accel_range_mps2: float | None = 156.9  # +-16 g; None: no clipping
+    gyro_range_rps: float | None = 34.9  # +-2000 deg/s
+    latency_s: float = 0.0
+    dropout_probability: float = 0.0
+    outages_s: tuple[tuple[float, float], ...] = ()
+    name: str = "imu"
+    size: int = 3
+    needs_imu = True
+    #: the rows of z that ``measurement_model`` describes (the gyro's q)
+    model_rows = (2,)
+
+    @classmethod
+    def from_config(cls, config) -> "ImuSensor":
+        c = config.sensors.section("imu")
+        return cls(**{f: getattr(c, f) for f in ("rate_hz", "accel_noise_mps2_per_rthz", "gyro_noise_rps_per_rthz",
+                                                 "accel_bias_walk_mps3_per_rthz", "gyro_bias_walk_rps2_per_rthz",
+                                                 "accel_bias_std_mps2", "gyro_bias_std_rps", "bias_time_constant_s",
+                                                 "accel_range_mps2", "gyro_range_rps", "latency_s",
+                                                 "dropout_probability", "outages_s")})
+
+    @property
+    def white_std(self) -> np.ndarray:
+        """(3,) standard deviation of one sample's white noise: density times sqrt(rate)."""
+        root = math.sqrt(self.rate_hz)
+        a, g = self.accel_noise_mps2_per_rthz * root, self.gyro_noise_rps_per_rthz * root
+        return np.array([a, a, g])
+
+    @property
+    def R(self) -> np.ndarray:
+        """(3, 3) the white noise's covariance of ``[f_x, f_z, q]`` ((m/s^2)^2, (rad/s)^2; the biases are not in
+        it)."""
+        return np.diag(self.white_std**2)
+
+    @property
+    def range(self) -> np.ndarray | None:
+        if self.accel_range_mps2 is None and self.gyro_range_rps is None:
+            return None
+        a = math.inf if self.accel_range_mps2 is None else self.accel_range_mps2
+        g = math.inf if self.gyro_range_rps is None else self.gyro_range_rps
+        return np.array([a, a, g])
+
+    def clean(self, sample: Sample) -> np.ndarray:
+        return sample.imu
+
+    def noise_source(self, rng: np.random.Generator) -> NoiseSource:
+        a, g = self.accel_bias_walk_mps3_per_rthz, self.gyro_bias_walk_rps2_per_rthz
+        return NoiseSource(rng, self.white_std, dt_s=1.0 / self.rate_hz, bias_walk=[a, a, g],
+                           bias_std=[self.accel_bias_std_mps2, self.accel_bias_std_mps2, self.gyro_bias_std_rps],
+                           bias_tau_s=self.bias_time_constant_s)
+
+    def measurement_model(self, R: np.ndarray | None = None):
+        """The gyro: ``z[2] = q`` with noise variance ``R`` (1, 1) (default the white part's). The accelerometer
+        has none (class docstring)."""
+        return LinearMeasurement("gyro", [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], self.R[2:, 2:] if R is None else R)

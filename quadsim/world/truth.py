@@ -7,7 +7,15 @@ docs/reference.md, "Conventions").
 
 A command ``(F, tau)`` is mixed into the front and rear rotor thrusts, held for one control step of
 ``substeps`` physics steps, and a hook may write an external wrench into ``data.xfrc_applied`` before each
-physics step (that is how wind enters).
+physics step (that is how wind enters). Sensors that sample between control steps are called at their physics
+steps (``step(..., stops=, at=)``).
+
+IMU timing. MuJoCo computes ``sensordata`` in the forward pass at the *start* of ``mj_step``: after a step it
+describes the state the step started from, under the forces of that step. ``imu()`` instead runs a forward pass at
+the current state, with the control and the applied wrench still those of the physics step that has just ended: the
+reading at time t is the state at t with the forces held over the physics step that ends at t (the left limit). So
+a sample at the end of a control step sees the thrust of that step's command, never the next one, which does not
+exist yet: what a flight computer reads before it sends its next command.
 """
 
 from __future__ import annotations
@@ -35,6 +43,13 @@ class PhysicsHook(Protocol):
     """Called before every physics step with the step index since reset; writes ``data.xfrc_applied``."""
 
     def __call__(self, data: mujoco.MjData, step: int) -> None: ...
+
+
+class PhysicsStop(Protocol):
+    """Called when the world has reached physics step ``j`` (time ``j * physics_step_s``), after the physics step
+    that ends there and before the hook of the next one; it may read the world (``state()``, ``imu()``)."""
+
+    def __call__(self, j: int) -> None: ...
 
 
 def mix(thrust_n: float, torque_nm: float, arm_length_m: float) -> tuple[float, float]:
@@ -80,6 +95,8 @@ class TruthWorld:
         self._qpos = [self.model.joint(n).qposadr[0] for n in ("x", "z", "pitch")]
         self._qvel = [self.model.joint(n).dofadr[0] for n in ("x", "z", "pitch")]
         self._rotors = [self.model.actuator(n).id for n in ROTORS]
+        self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
+        self._gyro = int(self.model.sensor("imu_gyro").adr[0])
         self.physics_step = 0
 
     @property
@@ -118,24 +135,56 @@ class TruthWorld:
         return np.array([qpos[self._qpos[0]], qpos[self._qpos[1]], vx * c + vz * s, vx * s - vz * c,
                          theta, qvel[self._qvel[2]]])
 
+    def world_velocity(self) -> tuple[float, float]:
+        """``(p_n', h')``, m/s: the vehicle's velocity in the world frame (x north, z up)."""
+        qvel = self.data.qvel
+        return float(qvel[self._qvel[0]]), float(qvel[self._qvel[1]])
+
+    def imu(self) -> np.ndarray:
+        """``[f_x, f_z, q]`` at the current time: MuJoCo's accelerometer (specific force, m/s^2, in the paper's
+        body frame: x forward, z **down**, so a level hover reads ``f_z = -g``) and gyro (pitch rate, rad/s,
+        nose-up positive) at the ``imu`` site, the centre of mass. A forward pass at the current state with the
+        control and applied wrench of the physics step that has just ended (the left limit; module docstring):
+        the state is not changed, and the next physics step recomputes everything it needs."""
+        mujoco.mj_forward(self.model, self.data)
+        data = self.data.sensordata
+        a = self._accelerometer
+        return np.array([data[a], data[a + 2], data[self._gyro + 1]])
+
     def rotor_thrusts(self, thrust_n: float, torque_nm: float) -> tuple[float, float]:
         """(front, rear) rotor commands of ``(F, tau)`` (see ``mix``); MuJoCo clips each to [0, max]."""
         return mix(thrust_n, torque_nm, self.vehicle.arm_length_m)
 
-    def step(self, command: np.ndarray, hook: PhysicsHook | None = None) -> None:
-        """Hold ``command = (F, tau)`` for one control step; call ``hook`` before each physics step."""
+    def step(self, command: np.ndarray, hook: PhysicsHook | None = None, *, stops=(),
+             at: PhysicsStop | None = None) -> None:
+        """Hold ``command = (F, tau)`` for one control step; call ``hook`` before each physics step and ``at(j)``
+        when the world reaches each physics step ``j`` of ``stops`` (ascending, strictly inside this control step:
+        its end is the caller's, after this returns). Without a hook MuJoCo steps from one stop to the next in one
+        call (``nstep``), as a whole control step when there are none."""
         front, rear = self.rotor_thrusts(command[0], command[1])
         ctrl = self.data.ctrl
         ctrl[self._rotors[0]], ctrl[self._rotors[1]] = front, rear
         if self.data.act.size and self.physics_step == 0:
             self.data.act[:] = ctrl  # the rotors start spun up to the first command
-        if hook is None:
-            mujoco.mj_step(self.model, self.data, nstep=self.substeps)
-            self.physics_step += self.substeps
-            return
         model, data, mj_step = self.model, self.data, mujoco.mj_step
-        k = self.physics_step
-        for k in range(k, k + self.substeps):
+        start = self.physics_step
+        end = start + self.substeps
+        if hook is None:
+            j = start
+            for stop in stops:
+                mj_step(model, data, nstep=stop - j)
+                self.physics_step = j = stop
+                at(j)
+            mj_step(model, data, nstep=end - j)
+            self.physics_step = end
+            return
+        stops = iter(stops)
+        stop = next(stops, None)
+        for k in range(start, end):
             hook(data, k)
             mj_step(model, data)
-        self.physics_step = k + 1
+            if k + 1 == stop:
+                self.physics_step = stop
+                at(stop)
+                stop = next(stops, None)
+        self.physics_step = end
