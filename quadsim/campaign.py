@@ -69,8 +69,8 @@ from estimators import FilterParams
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outputs, fail, handled_signals,
                          progress_bar,
                          reported_errors, written_atomically)
-from quadsim.config import (CONFIG_DIR, MODEL_PATH, ConfigError, ScenarioConfig, load_filter_params,
-                            load_scenario)
+from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
+                            load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
 from quadsim.experiment.trial import check_memory, default_filter_params, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
@@ -593,6 +593,9 @@ def parse_args(argv: list[str] | None):
                    help="Dask scheduler address (e.g. tcp://host:8786) instead of local processes")
     p.add_argument("--out", type=Path, default=Path("runs/campaign"), metavar="DIR",
                    help="output directory (default: runs/campaign)")
+    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
+                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: each "
+                        "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     names = [n.strip() for n in args.filters.split(",") if n.strip()]
@@ -655,7 +658,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(args) -> int:
     with reported_errors(PROG):
-        configs = [(str(path), load_scenario(path)) for path in args.config]
+        configs = [(str(path), with_sensor_preset(load_scenario(path), args.sensors)) for path in args.config]
         names = [c.name for _, c in configs]
         if len(set(names)) != len(names):
             raise ConfigError("--config", [str(p) for p in args.config], "two scenarios share a name")

@@ -656,6 +656,18 @@ class ScenarioConfig:
                         f"{self.timing.physics_step_s:g})")
 
 
+def with_sensor_preset(config: ScenarioConfig, preset: str | None) -> ScenarioConfig:
+    """``config`` carrying the sensors of ``preset`` (:data:`SENSOR_PRESETS`, the commands' ``--sensors``) instead
+    of its own, named ``<name>+<preset>`` so that its results stand apart from the file's own; None: unchanged."""
+    if preset is None:
+        return config
+    try:
+        sensors = SensorConfig(preset=preset)
+        return dataclasses.replace(config, name=f"{config.name}+{preset}", sensors=sensors)
+    except ConfigError as err:
+        raise ConfigError("--sensors", preset, err.reason) from None
+
+
 # --- generic loading -------------------------------------------------------------------------------------------
 
 
@@ -670,7 +682,12 @@ def _convert(value: Any, tp: Any, key: str) -> Any:
         return _convert(value, inner, key)
     if dataclasses.is_dataclass(tp):
         if isinstance(value, str) and "preset" in {f.name for f in dataclasses.fields(tp)}:
-            value = {"preset": value}  # ``sensors: px4_like``
+            try:  # ``sensors: px4_like``
+                return build(tp, {"preset": value}, prefix=key)
+            except ConfigError as err:
+                if err.key == f"{key}.preset":  # the user wrote no ``preset:`` key
+                    raise ConfigError(key, value, err.reason) from None
+                raise
         return build(tp, value, prefix=key)
     if origin is dict:
         key_tp, item_tp = typing.get_args(tp)

@@ -24,7 +24,8 @@ from quadsim.experiment import record
 from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
-from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
+from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
+                            with_sensor_preset)
 from quadsim.filters import estimator_names, filter_option
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
@@ -63,6 +64,9 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--reference", default=None, choices=tuple(REFERENCES), metavar="KIND",
                    help=f"what a closed-loop controller tracks: {', '.join(REFERENCES)} (default: the scenario's "
                         "control.reference, else hold the initial position)")
+    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
+                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
+                        "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -156,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args) -> int:
     names = filter_names(args.filter)
     with reported_errors(PROG):
-        config = load_scenario(args.config)
+        config = with_sensor_preset(load_scenario(args.config), args.sensors)
         defaults = default_filter_params(config)
         preset = load_filter_params(args.params) if args.params else None
         params = {name: preset.apply(defaults) if preset else defaults for name in names}

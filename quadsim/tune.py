@@ -35,8 +35,8 @@ import yaml
 from estimators import FilterParams
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically, written_atomically)
-from quadsim.config import (CONFIG_DIR, ScenarioConfig, load, load_filter_params, load_scenario,
-                            require)
+from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ScenarioConfig, load, load_filter_params, load_scenario,
+                            require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
@@ -295,6 +295,9 @@ def parse_args(argv):
                    "(default: the preset's or 5000)")
     p.add_argument("--out", type=Path, default=None, metavar="PATH.yaml",
                    help="params file to write (default runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
+    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
+                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
+                        "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true")
     args = p.parse_args(argv)
     if not resolve(args.filter).tunable:  # the oracle: given the true state, it has nothing to tune
@@ -322,7 +325,7 @@ def main(argv=None) -> int:
 
 def _main(args) -> int:
     with reported_errors(PROG):
-        config = load_scenario(args.config)
+        config = with_sensor_preset(load_scenario(args.config), args.sensors)
         tuning = load(TuningConfig, args.tuning) if args.tuning else TuningConfig()
         overrides = {k: v for k, v in (("generations", args.generations), ("population", args.population))
                      if v is not None}

@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from scipy.signal import lfilter
 
 from estimators.measurement import LinearMeasurement, position_measurement
 from quadsim.registry import SENSORS
@@ -104,23 +105,20 @@ class NoiseSource:
             self.phi, self.step_std = _bias_factors(dt_s, np.asarray(bias_walk, dtype=float), bias_tau_s)
             initial = np.zeros(self.m) if bias_std is None else np.asarray(bias_std, dtype=float)
             self.bias = initial * rng.standard_normal(self.m)
-        self.bias_history: list[np.ndarray] = []  # filled only by take(..., keep_bias=True)
 
-    def take(self, count: int, *, keep_bias: bool = False) -> np.ndarray:
+    def take(self, count: int) -> np.ndarray:
         if not self.has_bias:
             return self.white_std * self.rng.standard_normal((count, self.m))
         draws = self.rng.standard_normal((count, 2 * self.m))  # each sample: its white noise, then its bias step
         white = self.white_std * draws[:, : self.m]
-        bias = np.empty((count, self.m))
-        b = self.bias
-        phi, step = self.phi, self.step_std
-        for i in range(count):  # a recursion: one row at a time
-            bias[i] = b
-            b = phi * b + step * draws[i, self.m:]
-        self.bias = b
-        if keep_bias:
-            self.bias_history.append(bias)
-        return white + bias
+        # the bias of each sample, b[0] the one carried in, b[i + 1] = phi b[i] + step xi[i]
+        terms = np.concatenate([self.bias[None, :], self.step_std * draws[:, self.m:]])
+        if self.phi == 1.0:
+            walk = np.cumsum(terms, axis=0)
+        else:
+            walk = lfilter([1.0], [1.0, -self.phi], terms, axis=0)
+        self.bias = walk[-1]
+        return white + walk[:-1]
 
 
 class Sensor:
