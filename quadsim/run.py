@@ -30,7 +30,7 @@ from quadsim.filters import estimator_names, filter_option
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
-from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial
+from quadsim.experiment.trial import TrialResult, check_memory, default_filter_params, run_trial, sensors_of
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -94,6 +94,9 @@ def write_recording(path: Path, result: TrialResult) -> Path:
             record.write_wind(rec, t, truth.gust, truth.wind_force, truth.state)
         if result.filters:
             record.write_measurements(rec, t[1:], result.measurement)
+        fields = {s.name: record.sensor_fields(s.name, s.size, getattr(s, "fields", ()))
+                  for s in sensors_of(result.config)}
+        record.write_sensors(rec, result.sensors, fields)
         for name, f in result.filters.items():
             own = result.truth_of(name).state[1:]  # closed loop: the vehicle this filter flew
             with np.errstate(all="ignore"):  # a lost filter's NaN are its record, not a warning
@@ -110,8 +113,10 @@ def write_recording(path: Path, result: TrialResult) -> Path:
                 record.write_flight(rec, name, own.time_s, own.state, own.command, rotors,
                                     result.reference_paths.get(name))
         flights = () if result.open_loop else tuple(result.filters)
+        # the paper's position fix is the estimation tab's measurement; any other sensor has a tab of its own
+        shown = fields if set(fields) != {"position"} else None
         return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
-                                          flights=flights))
+                                          flights=flights, sensors=shown))
     except BaseException:
         rec.abandon()
         raise

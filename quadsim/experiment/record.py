@@ -224,6 +224,52 @@ def write_measurements(rec: Recording, time_s: np.ndarray, measurement: np.ndarr
         rec.scalars(f"/measurement/{name}", time_s, measurement[:, i])
 
 
+#: Each sensor's points in the recording; a sensor not listed takes a colour from its name's hash.
+SENSOR_COLORS = {"position": MEASUREMENT_COLOR, "gnss": (255, 200, 80), "barometer": (120, 220, 120),
+                 "imu": (230, 120, 230)}
+#: Units of the sensors' fields, for the views' titles, and the truth series each one measures.
+FIELD_UNITS = {"p_n": "m", "h": "m", "f_x": "m/s^2, body x", "f_z": "m/s^2, body z down", "q": "rad/s"}
+
+
+def sensor_fields(name: str, size: int, fields=()) -> tuple[str, ...]:
+    """The entity names of a sensor's components: its own ``fields``, else ``z0, z1, ...``."""
+    return tuple(fields) if len(fields) == size else tuple(f"z{i}" for i in range(size))
+
+
+def write_sensors(rec: Recording, readings: dict, fields: dict[str, tuple[str, ...]]) -> None:
+    """``/sensor/<name>/<field>``: every delivered reading of each sensor as points at the time it describes (its
+    sample time, not its arrival), in the sensor's colour. ``readings`` maps a name to its ``SensorRecord``,
+    ``fields`` to the names of its components."""
+    for name, r in readings.items():
+        s = entity_part(name)
+        color = SENSOR_COLORS.get(name) or _fallback_color(name)
+        for i, field in enumerate(fields[name]):
+            entity = f"/sensor/{s}/{entity_part(field)}"
+            rec.points_style(entity, color, name)
+            rec.scalars(entity, r.time_s, r.z[:, i])
+
+
+def sensors_tab(fields: dict[str, tuple[str, ...]], duration_s: float | None) -> rrb.Container:
+    """A tab with one plot per sensor component over the whole run, beside the truth it measures where the truth
+    has it (the accelerometer's specific force has none)."""
+    views = []
+    for name, names in fields.items():
+        s = entity_part(name)
+        for field in names:
+            contents = [f"/sensor/{s}/{entity_part(field)}"] + ([f"/truth/{field}"] if field in STATE_NAMES else [])
+            unit = FIELD_UNITS.get(field)
+            options = {}
+            if duration_s is not None:
+                options["axis_x"] = rrb.TimeAxis(view_range=rrb.TimeRange(
+                    start=rrb.TimeRangeBoundary.absolute(seconds=-_strip(duration_s)),
+                    end=rrb.TimeRangeBoundary.absolute(seconds=duration_s * (1.0 + END_MARGIN))))
+            views.append(rrb.TimeSeriesView(name=f"{name} {field}" + (f" ({unit})" if unit else ""), origin="/",
+                                            contents=contents, plot_legend=rrb.PlotLegend(corner="LeftTop",
+                                                                                          visible=True), **options))
+    columns = 2 if len(views) > 3 else 1
+    return rrb.Grid(*views, grid_columns=columns, name="sensors")
+
+
 def log10_clamped(values: np.ndarray) -> np.ndarray:
     """``log10(values)`` clamped to ``LOG10_RANGE`` (0 and inf included); NaN stays NaN."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -333,7 +379,7 @@ def _strip(shown_s: float) -> float:
 
 
 def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: float | None = None,
-              flights: Iterable[str] = ()) -> rrb.Blueprint:
+              flights: Iterable[str] = (), sensors: dict[str, tuple[str, ...]] | None = None) -> rrb.Blueprint:
     """The layout a recording opens with.
 
     Left: the 3-D side view following the vehicle, gusts and drag, the states u, w, theta and q over the whole run.
@@ -414,9 +460,18 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
     estimation = rrb.Horizontal(rrb.Vertical(*left, row_shares=left_shares),
                                 rrb.Vertical(*right, row_shares=right_shares), column_shares=[2, 3],
                                 name="estimation")
-    if not flights:
+    tabs = [estimation]
+    if flights:
+        tabs.append(_flights_tab(flights, legend, whole))
+    if sensors:
+        tabs.append(sensors_tab(sensors, duration_s))
+    if len(tabs) == 1:
         return rrb.Blueprint(estimation, collapse_panels=True)
-    flown = rrb.Vertical(
+    return rrb.Blueprint(rrb.Tabs(*tabs), collapse_panels=True)
+
+
+def _flights_tab(flights: list[str], legend, whole) -> rrb.Container:
+    return rrb.Vertical(
         *(rrb.TimeSeriesView(name=f"{s} (m): each filter's vehicle and its reference", origin="/", plot_legend=legend,
                              contents=[f"/flight/{f}/{s}" for f in flights]
                              + [f"/flight/{f}/reference/{s}" for f in flights], **whole(True)) for s in MEASURED),
@@ -426,7 +481,6 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
         rrb.TimeSeriesView(name="rotor thrusts (N), after mixing and clipping", origin="/", plot_legend=legend,
                            contents=[f"/flight/{f}/rotor/**" for f in flights], **whole(True)),
         name="closed loop")
-    return rrb.Blueprint(rrb.Tabs(estimation, flown), collapse_panels=True)
 
 
 def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:

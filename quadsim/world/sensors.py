@@ -127,6 +127,7 @@ class Sensor:
     depend on it) and ``outages_s`` (``((start, end), ...)``: every reading sampled in ``[start, end)`` is lost).
     Subclasses give ``name``, ``size``, ``R``, ``clean``, ``noise_source`` and ``measurement_model``."""
 
+    fields: tuple[str, ...] = ()  # what each component of a reading is (recording: /sensor/<name>/<field>)
     needs_imu = False  # it reads MuJoCo's accelerometer and gyro (a forward pass at each of its samples)
     needs_air = False  # it reads the air-relative velocity (the wind at its samples)
     range: np.ndarray | None = None  # (m,) readings are clipped to [-range, range] per axis
@@ -168,6 +169,7 @@ class PositionSensor(Sensor):
     outages_s: tuple[tuple[float, float], ...] = ()
     name: str = "position"
     size: int = 2
+    fields = ("p_n", "h")
 
     @classmethod
     def from_config(cls, config) -> "PositionSensor":
@@ -239,6 +241,7 @@ class BarometerSensor(Sensor):
     outages_s: tuple[tuple[float, float], ...] = ()
     name: str = "barometer"
     size: int = 1
+    fields = ("h",)
 
     @property
     def needs_air(self) -> bool:
@@ -309,6 +312,7 @@ class ImuSensor(Sensor):
     outages_s: tuple[tuple[float, float], ...] = ()
     name: str = "imu"
     size: int = 3
+    fields = ("f_x", "f_z", "q")
     needs_imu = True
     #: the rows of z that ``measurement_model`` describes (the gyro's q)
     model_rows = (2,)
