@@ -348,6 +348,22 @@ def test_barometer_dynamic_pressure_error_grows_with_the_air_speed_squared():
     assert baro.needs_air and not BarometerSensor().needs_air
 
 
+def test_barometer_in_flight_reads_the_dynamic_pressure_of_the_gusts():
+    exact = dataclasses.replace(BarometerSensor(std_m=0.0, bias_walk_m_per_rts=0.0, dynamic_pressure_m_per_mps2=0.01),
+                                name="exact_barometer")
+    with carrying(SEVERE, exact) as config:
+        truth, records = hover(config, 1.0, seed=3)
+    baro = records["exact_barometer"]
+    n_physics = truth.n_steps * 10
+    wind = gust_to_world_wind(gust_model(SEVERE.wind).generate(n_physics + 1, 0.001, stream(3, "wind")))
+    k = np.rint(baro.time_s / 0.01).astype(int)  # 50 Hz: every sample at the end of a control step
+    p_n, h, u, w, theta, q = truth.state[k].T
+    vx, vz = u * np.cos(theta) + w * np.sin(theta), u * np.sin(theta) - w * np.cos(theta)
+    air2 = (vx - wind[k * 10, 0]) ** 2 + (vz - wind[k * 10, 1]) ** 2
+    np.testing.assert_allclose(baro.z[:, 0] - h, 0.01 * air2, rtol=1e-9, atol=1e-12)
+    assert air2.mean() > 1.0  # the gusts are felt
+
+
 # --- configuration ----------------------------------------------------------------------------------------------
 
 

@@ -90,6 +90,16 @@ BYTES_PER_FILTER_STEP = 1000
 BYTES_PER_PARTICLE = 800
 
 
+def sensor_bytes_per_step(config: ScenarioConfig) -> float:
+    """Bytes the sensors' readings take per control step: each reading's values, time and delivery step."""
+    dt = config.timing.control_step_s
+    total = 0.0
+    for s in sensors_of(config):
+        per_step = s.rate_hz * dt if hasattr(s, "rate_hz") else 1.0 / s.period_steps
+        total += per_step * 8 * (s.size + 2)
+    return total
+
+
 def available_memory_bytes() -> int:
     """Memory the system can give without swapping (``MemAvailable``), or all physical memory if unknown."""
     try:
@@ -109,7 +119,7 @@ def check_memory(config: ScenarioConfig, n_steps: int, filters: dict[str, Filter
     MemoryError (or swapping) half-way through."""
     available = available_memory_bytes() if available_bytes is None else available_bytes
     steps = n_steps * (config.timing.substeps * BYTES_PER_PHYSICS_STEP
-                       + copies * len(filters) * BYTES_PER_FILTER_STEP)
+                       + copies * len(filters) * BYTES_PER_FILTER_STEP + sensor_bytes_per_step(config))
     particles = copies * max((p.n_particles * BYTES_PER_PARTICLE for name, p in filters.items()
                               if resolve(name).particles), default=0)
     need = steps + particles
@@ -176,9 +186,9 @@ class _SensorChannel:
         self.needs_imu = bool(getattr(s, "needs_imu", False))
         self.needs_air = bool(getattr(s, "needs_air", False))
         self.i = 0  # the next sample
-        self.z: list[np.ndarray] = []
-        self.t: list[float] = []
-        self.due: list[int] = []
+        count = len(self.steps)  # the kept readings, in the order taken: their values, times and delivery steps
+        self.z, self.t, self.due = np.empty((count, s.size)), np.empty(count), np.empty(count, dtype=np.int64)
+        self.kept = 0
         self.delivered = 0
 
     @property
@@ -197,24 +207,23 @@ class _SensorChannel:
         self.i += 1
         z = self.sensor.read(sample.state, self.rng) if self.legacy else self.sensor.read(sample, self._next_noise())
         if not self.lost[i]:
-            self.z.append(z)
-            self.t.append(self.times[i])
-            self.due.append(self.deliver[i])
+            j = self.kept
+            self.z[j], self.t[j], self.due[j] = z, self.times[i], self.deliver[i]
+            self.kept = j + 1
 
     def arrivals(self, k: int) -> list:
         """``(name, z, sample_time_s)`` of each reading delivered after control step ``k``, oldest first."""
         out = []
-        while self.delivered < len(self.due) and self.due[self.delivered] <= k:
+        while self.delivered < self.kept and self.due[self.delivered] <= k:
             j = self.delivered
-            out.append((self.sensor.name, self.z[j], self.t[j]))
+            out.append((self.sensor.name, self.z[j], float(self.t[j])))
             self.delivered += 1
         return out
 
     def record(self) -> SensorRecord:
         """The readings delivered (those due after the flight's last step are not)."""
-        k, s = self.delivered, self.sensor
-        return SensorRecord(s.name, np.array(self.due[:k], dtype=np.int64), np.array(self.t[:k], dtype=float),
-                            np.array(self.z[:k], dtype=float).reshape(k, s.size))
+        k = self.delivered
+        return SensorRecord(self.sensor.name, self.due[:k].copy(), self.t[:k].copy(), self.z[:k].copy())
 
 
 class EstimatorRun:
@@ -320,15 +329,15 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     world = TruthWorld(config.vehicle, timing)
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
-    hook, w = None, config.wind
+    hook, wind_xz, w = None, None, config.wind
     if w.model != "none" or w.mean_wind_mps != 0.0:  # calm air: no hook, MuJoCo steps a control step at a time
         gust = gust_model(w).generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
-        hook = WindForce(world, gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps),
+        wind_xz = gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps)  # world [x, z] at each physics step
+        hook = WindForce(world, wind_xz,
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
     substeps, h = world.substeps, timing.physics_step_s
     channels = [_SensorChannel(s, seed, n, substeps, dt, h) for s in sensors_of(config)]
-    wind_x, wind_z = (hook._wind_x, hook._wind_z) if hook is not None else (None, None)
 
     def sample(j: int, x: np.ndarray | None = None) -> None:
         """Every sensor that samples at physics step j reads the world now."""
@@ -341,7 +350,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         air = (0.0, 0.0)
         if any(c.needs_air for c in due):
             vx, vz = world.world_velocity()
-            air = (vx - wind_x[j], vz - wind_z[j]) if wind_x is not None else (vx, vz)
+            air = (vx - wind_xz[j, 0], vz - wind_xz[j, 1]) if wind_xz is not None else (vx, vz)
         now = Sample(j * h if j % substeps else (j // substeps) * dt, x, air, imu)
         for c in due:
             c.take(now)
@@ -552,8 +561,10 @@ class TrialResult:
 
     @property
     def measurement_rmse(self) -> np.ndarray:
-        """(2,) RMSE of the raw measurements against the true position, m."""
-        return rmse(self.measurement, self.truth.state[1:len(self.measurement) + 1, :2])
+        """(2,) RMSE of the raw measurements against the true position, m (over the steps that have one)."""
+        truth = self.truth.state[1:len(self.measurement) + 1, :2]
+        has = ~np.isnan(self.measurement).any(axis=1)
+        return rmse(self.measurement, truth) if has.all() else rmse(self.measurement[has], truth[has])
 
     def truth_of(self, name: str) -> TruthRecord:
         return self.truths.get(name, self.truth)
