@@ -326,7 +326,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     timing = config.timing
     n = timing.n_control_steps(duration_s)
     dt = timing.control_step_s
-    world = TruthWorld(config.vehicle, timing)
+    sensors = sensors_of(config)
+    world = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors))
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
     hook, wind_xz, w = None, None, config.wind
@@ -337,7 +338,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
                          cop_offset_m=w.cop_offset_m)
     substeps, h = world.substeps, timing.physics_step_s
-    channels = [_SensorChannel(s, seed, n, substeps, dt, h) for s in sensors_of(config)]
+    channels = [_SensorChannel(s, seed, n, substeps, dt, h) for s in sensors]
 
     def sample(j: int, x: np.ndarray | None = None) -> None:
         """Every sensor that samples at physics step j reads the world now."""

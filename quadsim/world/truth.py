@@ -59,9 +59,14 @@ def mix(thrust_n: float, torque_nm: float, arm_length_m: float) -> tuple[float, 
     return half + diff, half - diff
 
 
-def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Path = MODEL_PATH) -> mujoco.MjModel:
-    """Compile the MJCF with the configured mass, inertia, gravity, thrust limits, motor lag and time step."""
+def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Path = MODEL_PATH,
+                imu: bool = True) -> mujoco.MjModel:
+    """Compile the MJCF with the configured mass, inertia, gravity, thrust limits, motor lag and time step;
+    without ``imu`` its accelerometer and gyro are left out (MuJoCo would compute them at every physics step)."""
     spec = mujoco.MjSpec.from_file(str(model_path))
+    if not imu:
+        for sensor in list(spec.sensors):
+            spec.delete(sensor)
     spec.option.timestep = physics_step_s
     spec.option.gravity = [0.0, 0.0, -vehicle.gravity_mps2]
     body = spec.body(BODY)
@@ -86,17 +91,20 @@ def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Pa
 class TruthWorld:
     """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates."""
 
-    def __init__(self, vehicle: VehicleConfig, timing: TimingConfig, *, model_path: Path = MODEL_PATH):
+    def __init__(self, vehicle: VehicleConfig, timing: TimingConfig, *, model_path: Path = MODEL_PATH,
+                 imu: bool = True):
         self.vehicle = vehicle
-        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path)
+        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path, imu=imu)
         self.data = mujoco.MjData(self.model)
         self.substeps = compute_substeps(timing.control_step_s, self.model.opt.timestep)
         self.body_id = self.model.body(BODY).id
         self._qpos = [self.model.joint(n).qposadr[0] for n in ("x", "z", "pitch")]
         self._qvel = [self.model.joint(n).dofadr[0] for n in ("x", "z", "pitch")]
         self._rotors = [self.model.actuator(n).id for n in ROTORS]
-        self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
-        self._gyro = int(self.model.sensor("imu_gyro").adr[0])
+        self._accelerometer = self._gyro = None
+        if imu:
+            self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
+            self._gyro = int(self.model.sensor("imu_gyro").adr[0])
         self.physics_step = 0
 
     @property
@@ -146,6 +154,8 @@ class TruthWorld:
         nose-up positive) at the ``imu`` site, the centre of mass. A forward pass at the current state with the
         control and applied wrench of the physics step that has just ended (the left limit; module docstring):
         the state is not changed, and the next physics step recomputes everything it needs."""
+        if self._accelerometer is None:
+            raise RuntimeError("this world was built without its IMU (TruthWorld(..., imu=True))")
         mujoco.mj_forward(self.model, self.data)
         data = self.data.sensordata
         a = self._accelerometer
