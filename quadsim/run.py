@@ -24,12 +24,13 @@ from quadsim.experiment import record
 from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
-from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
+from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
+                            with_sensor_preset)
 from quadsim.filters import estimator_names, filter_option
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
-from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, run_trial
+from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, run_trial, sensors_of
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -63,6 +64,9 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--reference", default=None, choices=tuple(REFERENCES), metavar="KIND",
                    help=f"what a closed-loop controller tracks: {', '.join(REFERENCES)} (default: the scenario's "
                         "control.reference, else hold the initial position)")
+    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
+                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
+                        "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -90,6 +94,9 @@ def write_recording(path: Path, result: TrialResult) -> Path:
             record.write_wind(rec, t, truth.gust, truth.wind_force, truth.state)
         if result.filters:
             record.write_measurements(rec, t[1:], result.measurement)
+        fields = {s.name: record.sensor_fields(s.name, s.size, getattr(s, "fields", ()))
+                  for s in sensors_of(result.config)}
+        record.write_sensors(rec, result.sensors, fields)
         for name, f in result.filters.items():
             own = result.truth_of(name).state[1:]  # closed loop: the vehicle this filter flew
             with np.errstate(all="ignore"):  # a lost filter's NaN are its record, not a warning
@@ -106,8 +113,10 @@ def write_recording(path: Path, result: TrialResult) -> Path:
                 record.write_flight(rec, name, own.time_s, own.state, own.command, rotors,
                                     result.reference_paths.get(name))
         flights = () if result.open_loop else tuple(result.filters)
+        # the paper's position fix is the estimation tab's measurement; any other sensor has a tab of its own
+        shown = fields if set(fields) != {"position"} else None
         return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
-                                          flights=flights))
+                                          flights=flights, sensors=shown))
     except BaseException:
         rec.abandon()
         raise
@@ -156,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args) -> int:
     names = filter_names(args.filter)
     with reported_errors(PROG):
-        config = load_scenario(args.config)
+        config = with_sensor_preset(load_scenario(args.config), args.sensors)
         preset = load_filter_params(args.params) if args.params else None
         defaults = {name: default_params_for(name, config) for name in names}
         params = {name: preset.apply(defaults[name]) if preset else defaults[name] for name in names}
