@@ -34,7 +34,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from .ekf import EKF
 from .model import STATE_NAMES
+from .ukf import UKF
 
 STRAPDOWN_STATE_NAMES = STATE_NAMES + ("b_fx", "b_fz", "b_q")
 N_STRAPDOWN = len(STRAPDOWN_STATE_NAMES)
@@ -127,3 +129,17 @@ def strapdown_q_diagonal(noise: ImuNoise, dt_s: float, *, position_var_m2: float
     Ba, Bg = noise.accel_bias_random_walk, noise.gyro_bias_random_walk
     return np.array([position_var_m2, position_var_m2, Na**2 * dt_s, Na**2 * dt_s, Ng**2 * dt_s, Ng**2 / dt_s,
                      Ba**2 * dt_s, Ba**2 * dt_s, Bg**2 * dt_s])
+
+
+class StrapdownEKF(EKF):
+    """The EKF on ``StrapdownModel``: predicts with the IMU's mean reading over each step (``input_sensor``)."""
+
+    name = "ekf_strapdown"
+    input_sensor = "imu"
+
+
+class StrapdownUKF(UKF):
+    """The UKF on ``StrapdownModel``: predicts with the IMU's mean reading over each step (``input_sensor``)."""
+
+    name = "ukf_strapdown"
+    input_sensor = "imu"

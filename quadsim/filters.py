@@ -20,6 +20,7 @@ import numpy as np
 from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation,
                         RegularisedParticleFilter, RegularisedParticlePopulation, position_measurement)
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.strapdown import StrapdownEKF, StrapdownUKF
 from estimators.wind import WindEKF, WindUKF
 from quadsim.registry import FILTERS
 
@@ -93,6 +94,8 @@ class FilterEntry:
     params_for(config) -> its default ``FilterParams`` in ``config`` (None: ``trial.default_filter_params``).
     A filter whose model needs scenario constants (the wind filters: rho, CdA, the gusts' sigma and L / V) or
     whose state is not the vehicle's six gives both.
+    needs_sensor : a sensor the scenario must carry for this filter (the strapdown filters' ``imu``); "all
+        filters" of a scenario without it leave the filter out.
     """
 
     name: str
@@ -105,6 +108,7 @@ class FilterEntry:
     estimator: bool = True
     model_for: Callable[[Any], Any] | None = None
     params_for: Callable[[Any], FilterParams] | None = None
+    needs_sensor: str | None = None
 
     @classmethod
     def of(cls, name: str, obj: Any) -> "FilterEntry":
@@ -243,3 +247,57 @@ FILTERS.register("ukf_wind", FilterEntry(
     "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES, colour=(0, 114, 178),
     model_for=wind_model, params_for=wind_params,
     description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
+
+
+def _scenario_imu(config):
+    """The scenario's IMU sensor, or a one-line ConfigError naming the option that would give one."""
+    from quadsim.config import ConfigError
+    from quadsim.experiment.trial import sensors_of
+
+    imu = next((s for s in sensors_of(config) if s.name == "imu"), None)
+    if imu is None:
+        raise ConfigError("--filter", "strapdown", "predicts with an IMU, which this scenario does not carry (its "
+                          f"sensors: {', '.join(s.name for s in sensors_of(config))}); give it one: --sensors "
+                          "px4_like, or an imu entry in its sensors: section", config.source)
+    return imu
+
+
+def strapdown_model(config):
+    """The strapdown filters' process model: the IMU integrated over each control step."""
+    from estimators.strapdown import StrapdownModel
+
+    return StrapdownModel(dt_s=config.timing.control_step_s, gravity_mps2=config.vehicle.gravity_mps2)
+
+
+#: Floors of the strapdown filters' initial bias std when the IMU's turn-on bias is 0 (P0 must be positive):
+#: 1 mm/s^2 and 0.1 mrad/s, well inside what the fixes resolve in a few seconds.
+STRAPDOWN_BIAS_STD_FLOOR = (1e-3, 1e-4)
+
+
+def strapdown_params(config) -> FilterParams:
+    """The strapdown filters' default params: Q from the scenario IMU's datasheet densities (white noise and bias
+    random walks, ``estimators.strapdown.strapdown_q_diagonal``), P0 of the biases from its turn-on bias std (at
+    least ``STRAPDOWN_BIAS_STD_FLOOR``), R, x0 and the vehicle's P0 as every filter's
+    (``trial.default_filter_params``)."""
+    from estimators.strapdown import ImuNoise, strapdown_q_diagonal
+    from quadsim.experiment.trial import default_filter_params
+
+    imu = _scenario_imu(config)
+    base = default_filter_params(config)
+    noise = ImuNoise(imu.accel_noise_mps2_per_rthz, imu.gyro_noise_rps_per_rthz, imu.accel_bias_walk_mps3_per_rthz,
+                     imu.gyro_bias_walk_rps2_per_rthz)
+    a0 = max(imu.accel_bias_std_mps2, STRAPDOWN_BIAS_STD_FLOOR[0])
+    g0 = max(imu.gyro_bias_std_rps, STRAPDOWN_BIAS_STD_FLOOR[1])
+    p0 = np.concatenate([np.diag(base.P0), [a0**2, a0**2, g0**2]])
+    return base.replace(Q=np.diag(strapdown_q_diagonal(noise, config.timing.control_step_s)),
+                        x0=np.concatenate([base.x0, np.zeros(3)]), P0=np.diag(p0))
+
+
+FILTERS.register("ekf_strapdown", FilterEntry(
+    "ekf_strapdown", lambda p, m, rng: StrapdownEKF(p, m), colour=(240, 228, 66), model_for=strapdown_model,
+    params_for=strapdown_params, needs_sensor="imu",
+    description="EKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
+FILTERS.register("ukf_strapdown", FilterEntry(
+    "ukf_strapdown", lambda p, m, rng: StrapdownUKF(p, m), tunable=NOISE + SIGMA_POINTS, colour=(153, 153, 153),
+    model_for=strapdown_model, params_for=strapdown_params, needs_sensor="imu",
+    description="UKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))

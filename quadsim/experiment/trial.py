@@ -248,6 +248,8 @@ class EstimatorRun:
         # How this filter sees each sensor: the position fix with the filter's own (tunable) R, any other sensor
         # with its true noise.
         self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None) for s in sensors}
+        #: the components of a sensor's reading that its measurement model explains (the IMU's: the gyro), if not all
+        self.rows = {s.name: np.asarray(s.model_rows) for s in sensors if getattr(s, "model_rows", None) is not None}
         try:
             self.filter = f = entry.build(params, model_of(entry, config), stream(seed, name))
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
@@ -316,7 +318,8 @@ class EstimatorRun:
             if sensor == self.input_sensor:
                 continue
             target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
-            reading = (sensor, Measurement(sample_s, z, self.models[sensor]))
+            rows = self.rows.get(sensor)
+            reading = (sensor, Measurement(sample_s, z if rows is None else z[rows], self.models[sensor]))
             (current if target == k else late).append((target, reading))
         u = self._prediction_input(command, readings)
         t0 = time.perf_counter()
