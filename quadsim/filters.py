@@ -167,9 +167,12 @@ def resolve(name: str) -> FilterEntry:
     return FilterEntry.of(name, FILTERS.resolve(name))
 
 
-def estimator_names() -> tuple[str, ...]:
-    """The registered filters that estimate, in registration order: every one but the oracle."""
-    return tuple(name for name in FILTERS.names() if resolve(name).estimator)
+def estimator_names(config=None) -> tuple[str, ...]:
+    """The registered filters that estimate, in registration order: every one but the oracle; given a scenario
+    ``config``, those it can run (a filter that needs a sensor the scenario does not carry is left out)."""
+    carried = None if config is None else set(config.sensors.names)
+    return tuple(name for name in FILTERS.names() if resolve(name).estimator
+                 and (carried is None or resolve(name).needs_sensor in (None, *carried)))
 
 
 def filter_option(value: str) -> str:

@@ -42,7 +42,7 @@ def parse_args(argv: list[str] | None):
                        "`rerun FILE.rrd`).")
     p.add_argument("--filter", default="ukf", type=lambda v: v if v in ("all", "none") else filter_option(v),
                    metavar="NAME",
-                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered estimator, the oracle "
+                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered estimator the scenario can run, the oracle "
                         "aside, on the same truth and measurements; with a closed-loop controller each flies its own "
                         "vehicle), none (truth only), or module:attribute (a filter class of your own, "
                         "see README 'Your own filter'); default: ukf")
@@ -78,8 +78,9 @@ def parse_args(argv: list[str] | None):
     return args
 
 
-def filter_names(choice: str) -> tuple[str, ...]:
-    return estimator_names() if choice == "all" else () if choice == "none" else (choice,)
+def filter_names(choice: str, config=None) -> tuple[str, ...]:
+    """The filters of ``--filter``: "all" is every estimator the scenario ``config`` can run."""
+    return estimator_names(config) if choice == "all" else () if choice == "none" else (choice,)
 
 
 def write_recording(path: Path, result: TrialResult) -> Path:
@@ -163,9 +164,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args) -> int:
-    names = filter_names(args.filter)
     with reported_errors(PROG):
         config = with_sensor_preset(load_scenario(args.config), args.sensors)
+        names = filter_names(args.filter, config)
         preset = load_filter_params(args.params) if args.params else None
         defaults = {name: default_params_for(name, config) for name in names}
         params = {name: preset.apply(defaults[name]) if preset else defaults[name] for name in names}

@@ -186,17 +186,19 @@ def score(estimate: np.ndarray, covariance: np.ndarray, innovation: np.ndarray, 
     error = estimate - truth
     nees = nees_per_step(error, covariance, estimated)
     dof = truth.shape[1] if estimated is None else len(estimated)
-    nis = normalised_squared(innovation, innovation_cov)
+    # the position fix's innovations: a fix slower than the control rate (GNSS) leaves steps without one (NaN)
+    updated = np.isfinite(innovation).all(axis=1)
+    nis = normalised_squared(innovation[updated], innovation_cov[updated])
     n = len(truth)
     return FilterScore(
         rmse=rmse(estimate, truth),
         rmse_position=float(np.sqrt(np.mean(np.sum(error[:, :2] ** 2, axis=1)))),
         nees_mean=float(np.mean(nees)),
-        nis_mean=float(np.mean(nis)),
+        nis_mean=float(np.mean(nis)) if nis.size else math.nan,
         nees_bounds=chi2_mean_bounds(dof, n),
-        nis_bounds=chi2_mean_bounds(measurement.shape[1], n),
+        nis_bounds=chi2_mean_bounds(measurement.shape[1], nis.size) if nis.size else (math.nan, math.nan),
         cost_j1=float(cost_j1(estimate[:, :2], truth[:, :2])),
-        cost_j2=float(cost_j2(estimate[:, :2], measurement)),
+        cost_j2=float(_cost_j2_of_fixes(estimate[:, :2], measurement)),
         step_time_us_median=_timed(np.median, step_time_s),
         step_time_us_p95=_timed(lambda t: np.percentile(t, 95), step_time_s),
     )
@@ -209,6 +211,18 @@ def nis_summary(values: np.ndarray, dof: int) -> dict:
     n = int(seen.size)
     return {"mean": float(np.mean(seen)) if n else math.nan, "dof": dof, "updates": n,
             "bounds_95": list(chi2_mean_bounds(dof, n)) if n else [math.nan, math.nan]}
+
+
+def _cost_j2_of_fixes(est_pos: np.ndarray, meas_pos: np.ndarray) -> float:
+    """J2 with the residual over the steps that have a fix (NaN rows of ``meas_pos`` are steps without one) and
+    the roughness over every step; the paper's fix at every step is ``cost_j2`` itself."""
+    has_fix = np.isfinite(meas_pos).all(axis=1)
+    if has_fix.all():
+        return cost_j2(est_pos, meas_pos)
+    w = J2_WEIGHTS
+    residual = rmse(est_pos[has_fix], meas_pos[has_fix])
+    roughness = np.sum(np.abs(np.diff(est_pos, axis=0)), axis=0)
+    return w["b1"] * residual[0] + w["b2"] * residual[1] + w["a1"] * roughness[0] + w["a2"] * roughness[1]
 
 
 def _timed(statistic, step_time_s: np.ndarray) -> float:

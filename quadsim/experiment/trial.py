@@ -277,6 +277,7 @@ class EstimatorRun:
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
         self.error: str | None = None
         self.dt_s = config.timing.control_step_s
+        self.fix = config.sensors.position_fix  # the sensor every filter is scored on (position or gnss)
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
         latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
@@ -367,7 +368,7 @@ class EstimatorRun:
 
     def _record_update(self, f, sensor: str, k: int) -> None:
         y, S = np.asarray(f.y, dtype=float), np.asarray(f.S, dtype=float)
-        if sensor == "position":  # the innovation scored and recorded with the estimate is the position fix's
+        if sensor == self.fix:  # the innovation scored and recorded with the estimate is the position fix's
             self.y[k], self.S[k] = y, S
         if sensor in self.nis:
             try:
@@ -541,6 +542,12 @@ def run_filter(name: str, params: FilterParams, config: ScenarioConfig, truth: T
     steps = np.arange(truth.n_steps)
     replay(run, truth, {"position": SensorRecord("position", steps, truth.time_s[1:], measurement)})
     return run.record()
+
+
+def fix_std_m(config: ScenarioConfig) -> float:
+    """The position fix's noise (m, its larger axis): what "lost" is measured in (``filter_status``)."""
+    fix = next(s for s in sensors_of(config) if s.name == config.sensors.position_fix)
+    return float(np.sqrt(np.max(np.diag(fix.R))))
 
 
 def fix_per_step(record: SensorRecord, n: int, dt_s: float) -> np.ndarray:
@@ -767,7 +774,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
                                  record.step_time_s, estimated=record.estimated)
             e = record.estimated
             statuses[name] = filter_status((record.x - own_truth.state[1:])[:, e], record.P[:, e[:, None], e],
-                                           position_std_m=config.sensors.position_std_m,
+                                           position_std_m=fix_std_m(config),
                                            dt_s=config.timing.control_step_s, ess=record.ess)
         if record.error is not None:
             statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
