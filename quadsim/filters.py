@@ -216,13 +216,15 @@ def wind_model(config):
 
 #: The wind filters' vehicle Q: the 6-state default's unmodelled acceleration scaled by this fraction. Their model
 #: carries the drag, so what is left is the mismatch of the gust model (a Gauss-Markov process against the truth's
-#: Von Karman spectrum) and of the drag's within-step variation.
-WIND_RESIDUAL_FRACTION = 0.3
+#: Von Karman spectrum), the drag's variation within a step and, for the EKF, its linearisation of |v_air| v_air
+#: (over-confident where the air speed crosses zero). Chosen on seeds 0-3 of the paper's scenario (20 s) for a
+#: vehicle NEES near 6: the UKF's 0.1 gives 5.2 (0.3: 4.2), the EKF's 0.5 gives 7.8 (0.3: 15, 0.1: 46).
+WIND_RESIDUAL_FRACTION = {"ekf_wind": 0.5, "ukf_wind": 0.1}
 
 
-def wind_params(config) -> FilterParams:
+def wind_params(config, fraction: float) -> FilterParams:
     """The wind filters' default params: those of the vehicle's six states (``trial.default_filter_params``) with
-    the unmodelled acceleration cut to ``WIND_RESIDUAL_FRACTION``; the gust blocks come from the model."""
+    the unmodelled acceleration cut to ``fraction`` of it; the gust blocks come from the model."""
     from estimators import default_params
     from quadsim.experiment.trial import default_filter_params, unmodelled_wind
 
@@ -230,16 +232,16 @@ def wind_params(config) -> FilterParams:
     wind = unmodelled_wind(config)
     floor = 0.01  # m/s^2, as unmodelled_wind's floor in calm air
     for axis in ("accel_x_mps2", "accel_z_mps2"):
-        wind[axis] = max(WIND_RESIDUAL_FRACTION * wind[axis], floor)
+        wind[axis] = max(fraction * wind[axis], floor)
     q = default_params(config.timing.control_step_s, **wind, measurement_var_m2=1.0).Q
     return base.replace(Q=q)
 
 
 FILTERS.register("ekf_wind", FilterEntry(
     "ekf_wind", lambda p, m, rng: WindEKF(p, m), tunable=NOISE + GUST_SCALES, colour=(213, 94, 0),
-    model_for=wind_model, params_for=wind_params,
+    model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ekf_wind"]),
     description="EKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 FILTERS.register("ukf_wind", FilterEntry(
     "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES, colour=(0, 114, 178),
-    model_for=wind_model, params_for=wind_params,
+    model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ukf_wind"]),
     description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))

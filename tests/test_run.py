@@ -11,7 +11,8 @@ import pytest
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.experiment.metrics import metrics_dict
 from quadsim.experiment.record import read_scalars
-from quadsim.experiment.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import default_filter_params, default_params_for, run_trial
+from quadsim.filters import estimator_names
 
 STATES = ("p_n", "h", "u", "w", "theta", "q")
 
@@ -76,6 +77,8 @@ def test_recording_holds_every_spec_entity(all_filters_run):
     for f in ("ekf", "ukf", "pf", "rpf"):
         expected += [f"/estimate/{f}/{s}" for s in STATES] + [f"/estimate/{f}/std/{s}" for s in STATES]
         expected += [f"/error/{f}/p_n", f"/error/{f}/h", f"/consistency/{f}/nees", f"/consistency/{f}/nis"]
+    for f in ("ekf_wind", "ukf_wind"):  # the wind filters' gusts, beside the truth's
+        expected += [f"/estimate/{f}/{g}" for g in ("u_g", "w_g")] + [f"/estimate/{f}/std/{g}" for g in ("u_g", "w_g")]
     missing = [e for e in expected if e not in series]
     assert not missing
     assert len(series["/estimate/ukf/h"][0]) == 500
@@ -94,12 +97,11 @@ def test_metrics_file_table_and_trial_agree(all_filters_run):
     data = json.loads((out / "metrics.json").read_text())
     assert data["seed"] == 3 and data["duration_s"] == 5.0 and "hurricane_cat5" in data["config"]
     assert data["status"] == "complete" and data["crash_time_s"] is None and data["simulated_s"] == 5.0
-    assert set(data["filters"]) == {"ekf", "ukf", "pf", "rpf"}
+    assert set(data["filters"]) == set(estimator_names())  # "all": every registered estimator
     # the file holds what the trial computed (the same seed gives the same numbers, timings apart)
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
-    params = default_filter_params(config)
-    trial = metrics_dict(run_trial(config, seed=3, duration_s=5.0, filters={n: params for n in data["filters"]}),
-                         5.0)
+    trial = metrics_dict(run_trial(config, seed=3, duration_s=5.0,
+                                   filters={n: default_params_for(n, config) for n in data["filters"]}), 5.0)
     for name, f in data["filters"].items():
         assert set(f["rmse"]) == set(STATES) and f["status"] == "ok"
         timing = f.pop("step_time_us")
