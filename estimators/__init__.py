@@ -17,6 +17,11 @@ input ``u = [F, tau]`` and the measurements (``estimators.measurement``), never 
         f.update(Measurement(t, z, gps))  # f.update(z) is the same: a bare z is read by f.default_measurement
         f.x, f.P, f.y, f.S
 
+The wind-augmented filters (``estimators.wind``: ``WindEKF``, ``WindUKF`` on a ``WindModel``) carry the gusts
+``[u_g, w_g]`` as states of a shaping filter (Gauss-Markov or Dryden) and their quadratic drag in the dynamics; they
+take params of the vehicle's six states (the gust blocks come from the model) and give ``disturbance_accel``, the
+drag acceleration of their estimate.
+
 Every filter fuses any ``MeasurementModel`` (h, jacobian and R on the vehicle state): several updates per
 step, one per sensor reading, each with its own innovation ``y`` and ``S``. ``f.state_names`` is the filter's
 state layout and ``f.vehicle_index`` where the vehicle's ``[p_n, h, u, w, theta, q]`` sit in it.
@@ -30,8 +35,9 @@ from .ekf import EKF
 from .measurement import LinearMeasurement, Measurement, MeasurementModel, position_measurement
 from .pf import ParticleFilter, ParticlePopulation, RegularisedParticleFilter, RegularisedParticlePopulation
 from .ukf import UKF
+from .wind import WindEKF, WindModel, WindParams, WindUKF
 
 __all__ = ["EKF", "Filter", "FilterParams", "LinearMeasurement", "Measurement", "MeasurementModel",
            "ParticleFilter", "ParticlePopulation", "ProcessModel", "RESAMPLING_SCHEMES",
-           "RegularisedParticleFilter", "RegularisedParticlePopulation", "UKF", "default_params",
-           "default_q_diagonal", "position_measurement"]
+           "RegularisedParticleFilter", "RegularisedParticlePopulation", "UKF", "WindEKF", "WindModel",
+           "WindParams", "WindUKF", "default_params", "default_q_diagonal", "position_measurement"]

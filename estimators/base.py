@@ -112,7 +112,8 @@ class FilterParams:
     Q : (n, n) process-noise covariance, added once per step (for the quadrotor n = 6, units of x squared).
     R : (m, m) noise covariance of the default measurement, the position [p_n, h] (m^2): what a bare ``z``
         given to a filter's ``update`` is assumed to carry (other sensors bring their own R).
-    x0 : (n,) initial state in the filter's own layout; default ``DEFAULT_X0`` (hover at 10 m) when n = 6.
+    x0 : (n,) initial state in the filter's own layout; default ``DEFAULT_X0`` (hover at 10 m) when n = 6. A model
+        with ``full_params`` (the wind model) also takes params of the vehicle's six states and adds its own blocks.
     P0 : (n, n) initial covariance; default ``diag(DEFAULT_P0_DIAG)`` when n = 6.
     alpha, beta, kappa : UKF scaled sigma points (van der Merwe). The default alpha = 1, beta = 2, kappa = 0
         puts the sigma points at +-sqrt(n) sigma with non-negative covariance weights (W_c0 = 2), which keeps
