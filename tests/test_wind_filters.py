@@ -299,3 +299,23 @@ def test_tune_cli_runs_on_a_wind_filter(tmp_path):
     tuned = load_filter_params(out)
     assert tuned.filter == "ekf_wind" and set(tuned.model) == {"gust_sigma_scale", "gust_tau_scale"}
     assert len(tuned.q) == 6 and all(len(v) == 2 for v in tuned.model.values())
+
+
+def test_metrics_give_the_wind_rmse_of_filters_with_gust_states():
+    from quadsim.campaign import flatten_metrics
+    from quadsim.experiment.metrics import metrics_dict
+    from quadsim.experiment.trial import default_params_for, run_trial
+
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    result = run_trial(config, seed=2, duration_s=1.0,
+                       filters={n: default_params_for(n, config) for n in ("ukf", "ukf_wind")})
+    m = metrics_dict(result, 1.0)
+    record, gust = result.filters["ukf_wind"], result.truth.gust[1:]
+    i = record.state_names.index("w_g")
+    assert m["filters"]["ukf_wind"]["wind_rmse"]["w_g"] == pytest.approx(
+        np.sqrt(np.mean((record.x_all[:, i] - gust[:, 1]) ** 2)), rel=1e-12)
+    assert m["gust_rms"]["u_g"] == pytest.approx(np.sqrt(np.mean(gust[:, 0] ** 2)), rel=1e-12)
+    assert "wind_rmse" not in m["filters"]["ukf"]
+    assert flatten_metrics(m, "ukf")["wind_rmse_u_g"] is None
+    row = flatten_metrics(m, "ukf_wind")
+    assert row["wind_rmse_u_g"] == m["filters"]["ukf_wind"]["wind_rmse"]["u_g"] and row["gust_rms_w_g"] > 0
