@@ -108,8 +108,8 @@ class TrialSpec:
     """One (scenario, seed, filter) with everything a worker needs to run it.
 
     ``config_path`` and ``params_path`` ("default" for the filter's defaults, ``default_params_for``) are labels for
-    the table; the worker uses the loaded ``config`` and ``params``. ``config_hash`` and ``params_hash`` are computed when not
-    given; a plan passes them in, so that hashing a scenario costs once per campaign, not once per trial.
+    the table; the worker uses the loaded ``config`` and ``params``. ``config_hash`` and ``params_hash`` are computed
+    when not given; a plan passes them in, so that hashing a scenario costs once per campaign, not once per trial.
     """
 
     config: ScenarioConfig

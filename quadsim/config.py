@@ -727,7 +727,8 @@ class FilterParamsFile:
             from estimators.wind import SETTINGS, WindModel
 
             for key, value in self.model.items():
-                require(key in SETTINGS, f"model.{key}", value, f"is not a model setting (known: {', '.join(SETTINGS)})")
+                require(key in SETTINGS, f"model.{key}", value,
+                        f"is not a model setting (known: {', '.join(SETTINGS)})")
             try:
                 WindModel().with_settings(self.model)
             except ValueError as err:

@@ -226,7 +226,8 @@ def params_file_key(block) -> str | None:
     key = getattr(block, "file_key", None) or block.name.removeprefix("log10_")
     if key.startswith("model.") and len(key) > len("model."):
         return key
-    return key if key in {f.name for f in dataclasses.fields(FilterParamsFile)} - {"source", "filter", "model"} else None
+    keys = {f.name for f in dataclasses.fields(FilterParamsFile)} - {"source", "filter", "model"}
+    return key if key in keys else None
 
 
 def params_yaml(filter_name: str, params: FilterParams, *, comment: str) -> str:

@@ -1,8 +1,9 @@
 """A cascaded controller with the structure of PX4's multicopter position and attitude controllers.
 
 position (P) -> velocity setpoint (+ the reference's velocity) -> velocity (PI) -> acceleration setpoint (+ the
-reference's acceleration, minus the estimated drag acceleration when the filter gives one) -> thrust vector -> pitch setpoint, within a tilt limit -> pitch (P) -> pitch-rate setpoint
--> pitch rate (P) -> torque.
+reference's acceleration, minus ``feed_forward`` times the estimated drag acceleration when the flying filter gives
+one) -> thrust vector -> pitch setpoint, within a tilt limit -> pitch (P) -> pitch-rate setpoint -> pitch rate (P)
+-> torque.
 
 As in PX4, the thrust vector keeps a minimum upward component (``min_thrust_fraction`` of the weight) and its
 horizontal part is cut to the tilt limit, so holding height has priority over moving sideways; the collective is

@@ -244,8 +244,8 @@ def metrics_dict(result, duration_s: float) -> dict:
         extra = record.extra_states
         if "u_g" in extra and "w_g" in extra:  # a filter with gust states: its wind against the truth's gusts
             gust = result.truth_of(name).gust[1:len(record.x) + 1]
-            out["filters"][name]["wind_rmse"] = {
-                axis: float(np.sqrt(np.mean((extra[axis][0] - gust[:, i]) ** 2))) for i, axis in enumerate(("u_g", "w_g"))}
+            out["filters"][name]["wind_rmse"] = {axis: float(np.sqrt(np.mean((extra[axis][0] - gust[:, i]) ** 2)))
+                                                 for i, axis in enumerate(("u_g", "w_g"))}
         if not result.open_loop:  # each filter flew its own vehicle: that flight's status
             own = result.truth_of(name)
             out["filters"][name]["flight"] = {
