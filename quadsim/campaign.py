@@ -144,7 +144,8 @@ class TrialSpec:
             "config_hash": self.config_hash, "filter": self.filter, "params_path": self.params_path,
             "params_hash": self.params_hash, "seed": self.seed, "duration_s": float(self.duration_s),
             "n_steps": self.config.timing.n_control_steps(self.duration_s),
-            "control_step_s": self.config.timing.control_step_s, "wind_model": wind.model,
+            "control_step_s": self.config.timing.control_step_s, "controller": self.config.control.controller,
+            "wind_model": wind.model,
             "w20_mps": wind.w20_mps,
             "sigma_u_mps": turbulence.sigma_u_mps if turbulence else 0.0,
             "sigma_w_mps": turbulence.sigma_w_mps if turbulence else 0.0,
@@ -226,6 +227,18 @@ def flatten_metrics(metrics: dict, name: str) -> dict:
     status = metrics.get("status", "complete")
     row |= {"status": _LEGACY_STATUS.get(status, status), "crash_time_s": metrics.get("crash_time_s"),
             "filter_status": f.get("status", "ok"), "status_detail": f.get("status_detail")}
+    row["closed_loop"] = "flight" in f
+    if "flight" in f:  # closed loop: how the filter's own vehicle flew (the flight envelope of the report)
+        flight = f["flight"]
+        tracking = flight.get("tracking_rmse") or {}
+        crashed = flight["status"] == "crashed"
+        row |= {"tracking_rmse_position": flight.get("tracking_rmse_position"),
+                "tracking_rmse_p_n": tracking.get("p_n"), "tracking_rmse_h": tracking.get("h"),
+                "tracking_p95": flight.get("tracking_p95"), "tracking_max": flight.get("tracking_max"),
+                # time aloft: until the (interpolated) touchdown, else the whole flight
+                "flight_time_s": flight["crash_time_s"] if crashed else flight["simulated_s"],
+                **{key: flight.get(key) for key in ("saturation_fraction", "pitch_min_rad", "pitch_max_rad",
+                                                    "effort_thrust_rms_n", "effort_torque_rms_nm")}}
     return row
 
 

@@ -23,7 +23,7 @@ from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore,
                               scenario_hash)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
 from quadsim.run import metrics_dict
-from quadsim.experiment.trial import run_trial
+from quadsim.experiment.trial import default_filter_params, run_trial
 
 CAT5 = CONFIG_DIR / "hurricane_cat5.yaml"
 
@@ -223,6 +223,41 @@ def test_flatten_metrics_reads_the_statuses_when_present_and_defaults_otherwise(
                                      filter={"status": "lost", "status_detail": "error above 37 sigma"}), "ekf")
     assert (after["status"], after["crash_time_s"], after["filter_status"], after["status_detail"]) == (
         "crashed", 4.5, "lost", "error above 37 sigma")
+
+
+def test_flatten_metrics_gives_the_flight_of_a_closed_loop_trial():
+    assert flatten_metrics(_metrics(status="complete"), "ekf")["closed_loop"] is False
+    flight = {"status": "crashed", "status_detail": "ground", "simulated_s": 12.001, "crash_time_s": 12.0004,
+              "saturation_fraction": 0.25, "pitch_min_rad": -0.5, "pitch_max_rad": 0.4, "effort_thrust_rms_n": 3.0,
+              "effort_torque_rms_nm": 0.2, "tracking_rmse": {"p_n": 0.3, "h": 0.4}, "tracking_rmse_position": 0.5,
+              "tracking_p95": 0.8, "tracking_max": 1.1}
+    row = flatten_metrics(_metrics(status="crashed", crash_time_s=12.0004, filter={"flight": flight}), "ekf")
+    assert row["closed_loop"] is True
+    assert (row["tracking_rmse_position"], row["tracking_rmse_p_n"], row["tracking_rmse_h"], row["tracking_p95"],
+            row["tracking_max"]) == (0.5, 0.3, 0.4, 0.8, 1.1)
+    assert row["flight_time_s"] == 12.0004  # a crash: aloft until the touchdown
+    assert (row["saturation_fraction"], row["pitch_min_rad"], row["pitch_max_rad"]) == (0.25, -0.5, 0.4)
+    flight |= {"status": "complete", "simulated_s": 60.0, "crash_time_s": None}
+    assert flatten_metrics(_metrics(filter={"flight": flight}), "ekf")["flight_time_s"] == 60.0
+
+
+def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):
+    out = tmp_path / "envelope"
+    config = CONFIG_DIR / "hold_cat5.yaml"
+    result = campaign_cli("--filters", "oracle,ekf", "--seeds", "2", "--duration", "2", "--config", config,
+                          "--workers", "1", "--out", out)
+    assert result.returncode == 0, result.stderr
+    table = pd.read_parquet(out / "trials.parquet")
+    assert table.closed_loop.all() and (table.controller == "cascade").all()
+    scenario = load_scenario(config)
+    for row in table.itertuples():
+        serial = run_trial(scenario, seed=int(row.seed), duration_s=2.0,
+                           filters={row.filter: default_filter_params(scenario)})
+        assert row.tracking_rmse_position == serial.flights[row.filter]["tracking_rmse_position"]
+        assert row.flight_time_s == serial.truths[row.filter].time_s[-1] == 2.0
+    text = (out / "report.md").read_text()
+    assert "## The flight envelope" in text and (out / "envelope.png").is_file()
+    assert "| hold_cat5 | 70 | ORACLE | 2 / 2 | 100% [34%, 100%] |" in text  # Wilson, 2 of 2
 
 
 def test_code_digest_covers_subpackages_and_skips_the_excluded_modules(tmp_path):

@@ -1,5 +1,5 @@
 """The campaign report on built tables of trials: which trials count, what a claim says when it cannot be tested,
-and the status counts."""
+the status counts, and the flight envelope of closed-loop trials."""
 
 import re
 
@@ -7,8 +7,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from quadsim.report import (accuracy_rows, claim_lines, normalised, paired_ratio, status_counts, status_text,
-                            timing_rows, write_report)
+from quadsim.experiment.statistics import wilson_interval
+from quadsim.report import (accuracy_rows, claim_lines, envelope_stops, envelope_table, normalised, paired_ratio,
+                            status_counts, status_text, timing_rows, write_report)
 
 SCENARIOS = {"calm": 0.0, "storm": 20.0}
 #: Position RMSE and median step time of each filter relative to the EKF.
@@ -169,3 +170,113 @@ def test_claim_lines_default_to_the_filters_in_the_table(filters):
 
 def test_an_empty_table_gives_a_short_report(tmp_path):
     assert "No trial has finished yet" in write_report(trials().iloc[:0], tmp_path).read_text()
+
+
+# --- the flight envelope ---------------------------------------------------------------------------------------
+
+#: Closed-loop wind levels: alphabetical order (cat1, cat5, mil_light) is not the order of W20.
+LEVELS = {"hold_cat1": 33.0, "hold_cat5": 70.0, "hold_mil_light": 7.7}
+#: Seeds whose vehicle crashes, and when, per (level, filter); the others fly the whole 60 s.
+CRASHES = {("hold_cat1", "ekf"): ({0, 1}, 30.0), ("hold_cat1", "ukf"): ({0, 1, 2, 3, 4, 5}, 10.0),
+           ("hold_cat5", "oracle"): ({0, 1, 2, 3}, 45.0), ("hold_cat5", "ekf"): ({0, 1, 2, 3, 4, 5, 6}, 40.0),
+           ("hold_cat5", "ukf"): ({0, 1, 2, 3, 4, 5, 6, 7}, 10.0)}
+#: Tracking RMSE of each filter's vehicle relative to the oracle's at the same seed.
+TRACKING_FACTOR = {"oracle": 1.0, "ekf": 1.3, "ukf": 1.5}
+
+
+def closed_loop_trials(seeds=range(10)) -> pd.DataFrame:
+    """Closed-loop trials of the oracle, EKF and UKF shaped like the campaign's rows. A crashed flight's tracking
+    RMSE is 99 m: counted, it would swamp every mean and ratio."""
+    rng = np.random.default_rng(5)
+    frame = trials(("ekf", "ukf"), seeds).iloc[:0]
+    rows = []
+    for s in seeds:
+        for scenario, w20 in LEVELS.items():
+            oracle = 0.01 * (1 + w20 / 10) * rng.lognormal(0, 0.3)
+            for name in ("oracle", "ekf", "ukf"):
+                crashed_seeds, at = CRASHES.get((scenario, name), (set(), None))
+                crashed = s in crashed_seeds
+                rows.append({
+                    "trial_id": f"{scenario}_{name}_seed{s}", "scenario": scenario, "config_path": f"{scenario}.yaml",
+                    "filter": name, "params_path": "default", "seed": s, "duration_s": 60.0, "w20_mps": w20,
+                    "sigma_u_mps": w20 / 5, "sigma_w_mps": w20 / 10, "wind_model": "von_karman",
+                    "n_particles": None, "rmse_position": 0.0 if name == "oracle" else 0.02 * rng.lognormal(0, 0.1),
+                    "nees_mean": 6.0, "nees_lo_95": 5.5, "nees_hi_95": 6.5, "measurement_rmse_p_n": 0.1,
+                    "measurement_rmse_h": 0.1, "step_time_us_median": 30.0, "wall_time_s": 1.0,
+                    "truth_digest": f"{scenario}{s}", "code_digest": "abc",
+                    "status": "crashed" if crashed else "complete", "crash_time_s": at if crashed else None,
+                    "filter_status": "ok", "status_detail": None, "error": None, "closed_loop": True,
+                    "tracking_rmse_position": 99.0 if crashed else
+                    oracle * TRACKING_FACTOR[name] * rng.lognormal(0, 0.02),
+                    "flight_time_s": at if crashed else 60.0})
+    return pd.concat([frame, pd.DataFrame(rows)], ignore_index=True)
+
+
+def test_envelope_survival_is_counted_per_level_by_wind_with_wilson_intervals():
+    table = envelope_table(closed_loop_trials())
+    assert list(dict.fromkeys(table.scenario)) == ["hold_mil_light", "hold_cat1", "hold_cat5"]  # by W20
+    assert list(table["filter"][:3]) == ["oracle", "ekf", "ukf"]  # the ceiling first
+    for row in table.itertuples():
+        crashed = len(CRASHES.get((row.scenario, row.filter), ((), None))[0])
+        assert (row.flown, row.survived, row.crashes) == (10, 10 - crashed, crashed)
+        assert (row.survival_lo, row.survival_hi) == wilson_interval(10 - crashed, 10)
+    # 2 of 10: Wilson 95% interval 5.7% to 51.0% (Wilson 1927, z = 1.96)
+    cat5_ukf = table[(table.scenario == "hold_cat5") & (table["filter"] == "ukf")].iloc[0]
+    assert cat5_ukf.survival_lo == pytest.approx(0.0567, abs=5e-4) and cat5_ukf.survival_hi == pytest.approx(
+        0.5098, abs=5e-4)
+    # time aloft: 2 survivors at 60 s, 8 crashes at 10 s
+    assert cat5_ukf.time_aloft_s == pytest.approx((2 * 60 + 8 * 10) / 10)
+    assert (cat5_ukf.crash_median_s, cat5_ukf.crash_first_s) == (10.0, 10.0)
+    stops = envelope_stops(table)
+    assert stops["oracle"] is None  # 6 of 10 survive at Category 5: not below half
+    assert stops["ekf"]["scenario"] == "hold_cat5"  # 8 of 10 at cat1, 3 of 10 at cat5
+    assert stops["ukf"]["scenario"] == "hold_cat1"  # 4 of 10 at cat1
+
+
+def test_envelope_tracking_counts_only_the_survivors_and_pairs_each_filter_with_the_oracle():
+    frame = closed_loop_trials()
+    table = envelope_table(frame).set_index(["scenario", "filter"])
+    for (scenario, name), row in table.iterrows():
+        block = frame[(frame.scenario == scenario) & (frame["filter"] == name)]
+        kept = block[block.status == "complete"].tracking_rmse_position
+        assert row.tracking_mean == pytest.approx(kept.mean(), rel=1e-12)  # no crashed 99 m among them
+        assert kept.min() <= row.tracking_lo < row.tracking_hi <= kept.max()
+        if name == "oracle":
+            assert row.vs_oracle is None
+            continue
+        # by hand: the geometric mean of the per-seed ratios at the seeds where both vehicles survived
+        both = pd.merge(block[block.status == "complete"], frame[(frame.scenario == scenario)
+                        & (frame["filter"] == "oracle") & (frame.status == "complete")], on="seed")
+        ratios = both.tracking_rmse_position_x / both.tracking_rmse_position_y
+        assert row.vs_oracle.n == len(both)
+        assert row.vs_oracle.value == pytest.approx(np.exp(np.log(ratios).mean()), rel=1e-12)
+        # 2% lognormal noise on the factor: a 95% t-interval from >= 2 pairs brackets it and excludes 1
+        assert row.vs_oracle.lo < TRACKING_FACTOR[name] < row.vs_oracle.hi and row.vs_oracle.lo > 1
+
+
+def test_the_report_gives_the_envelope_where_it_stops_and_who_stays_aloft_longest(tmp_path):
+    text = write_report(closed_loop_trials(), tmp_path, filters=["oracle", "ekf", "ukf"]).read_text()
+    section = text.split("\n## The flight envelope\n")[1].split("\n## ")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| hold_")]
+    assert [r.split(" | ")[0][2:] for r in rows[::3]] == ["hold_mil_light", "hold_cat1", "hold_cat5"]
+    assert "| hold_cat5 | 70 | UKF | 2 / 10 | 20% [6%, 51%] | 20 [" in section
+    assert "Wilson" in section and "over the trials that survived only" in section
+    assert "- ORACLE: it does not stop within the levels flown" in section
+    assert "- EKF: at hold_cat5 (W20 70 m/s): 3 of 10 survived" in section
+    assert "- UKF: at hold_cat1 (W20 33 m/s): 4 of 10 survived" in section and "it flew hold_mil_light and below" in section
+    # EKF crashes later and less often than the UKF, at every level where either crashes
+    longest = next(line for line in section.splitlines() if line.startswith("**Longest aloft**"))
+    assert "(hold_cat1, hold_cat5)" in longest and longest.index("EKF") < longest.index("UKF")
+    assert re.search(r"time aloft EKF / UKF, paired per seed .*: EKF keeping its vehicle aloft longer holds", section)
+    assert (tmp_path / "envelope.png").stat().st_size > 10_000 and "![flight envelope](envelope.png)" in section
+    # the oracle flies, but has no estimate to score
+    table = text.split("\n## Per scenario and filter\n")[1].split("\n## ")[0]
+    assert "| EKF |" in table and "ORACLE" not in table
+    # crashes at one level are one line, each seed with its time
+    assert "- UKF at hold_cat1: 6 of 10 trials, crashed (seeds 0 at 10 s, 1 at 10 s, 2 at 10 s" in text
+
+
+def test_an_open_loop_campaign_has_no_envelope(tmp_path):
+    text = write_report(trials(), tmp_path).read_text()
+    assert "flight envelope" not in text.lower() and not (tmp_path / "envelope.png").exists()
+    assert len(envelope_table(trials())) == 0
