@@ -111,8 +111,10 @@ def write_recording(path: Path, result: TrialResult) -> Path:
                 # the rotor thrusts MuJoCo flew: the mixing, then each rotor clipped to its range
                 rotors = np.clip(np.array([mix(F, tau, v.arm_length_m) for F, tau in own.command]).reshape(-1, 2),
                                  0.0, v.max_rotor_thrust_n)
+                fixes = result.flight_sensors.get(name, {}).get("position")
                 record.write_flight(rec, name, own.time_s, own.state, own.command, rotors,
-                                    result.reference_paths.get(name))
+                                    result.reference_paths.get(name),
+                                    None if fixes is None else (fixes.time_s, fixes.z))
         flights = () if result.open_loop else tuple(result.filters)
         # the paper's position fix is the estimation tab's measurement; any other sensor has a tab of its own
         shown = fields if set(fields) != {"position"} else None

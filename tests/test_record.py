@@ -223,3 +223,36 @@ def test_an_abandoned_recording_leaves_no_file_and_the_earlier_one_untouched(tmp
     record.write_truth(rec, t, truth)
     rec.abandon()
     assert earlier.read_bytes() == b"an earlier recording" and list(tmp_path.iterdir()) == [earlier]
+
+
+def test_closed_loop_each_estimate_is_drawn_against_its_own_vehicle_and_its_reference(tmp_path):
+    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.experiment.trial import default_filter_params, run_trial
+    from quadsim.run import write_recording
+
+    config = load_scenario(CONFIG_DIR / "figure8_mil_moderate.yaml")
+    params = default_filter_params(config)
+    result = run_trial(config, seed=0, duration_s=0.5, filters={"ekf": params, "ukf": params})
+    path = write_recording(tmp_path / "closed.rrd", result)
+    series = record.read_scalars(path)
+    own = result.truths["ukf"]
+    for i, state in enumerate(STATE_NAMES):
+        np.testing.assert_array_equal(series[f"/flight/ukf/{state}"][1], own.state[:, i])
+    assert not np.array_equal(series["/flight/ukf/p_n"][1], series["/truth/p_n"][1])  # /truth: the EKF's vehicle
+    np.testing.assert_array_equal(series["/flight/ukf/measurement/h"][1], result.flight_sensors["ukf"]["position"].z[:, 1])
+    entities = set(series) | {c.entity_path for c in rr.chunk.RrdReader(str(path)).stream()}
+    assert {"/world/flight/ukf/reference/path", "/world/flight/ukf/reference/setpoint"} <= entities
+    views = dict(expressions(record.blueprint(filters=("ekf", "ukf"), wind=True, duration_s=0.5,
+                                              flights=("ekf", "ukf")).root_container))
+    for view, contents in views.items():
+        for expression in contents:
+            if not expression.startswith("- "):
+                assert any(matches(expression, e) for e in entities), (view.name, expression)
+    for state, title in (("p_n", "p_n (m), 4 s window"), ("theta", "theta (rad)")):
+        shown = next(c for v, c in views.items() if v.name == title)
+        assert f"/truth/{state}" not in shown and {f"/flight/ekf/{state}", f"/flight/ukf/{state}"} <= set(shown)
+    p_n = next(c for v, c in views.items() if v.name == "p_n (m), 4 s window")
+    assert "/flight/ukf/measurement/p_n" in p_n and "/measurement/p_n" not in p_n
+    (scene,) = [v for v in views if isinstance(v, rrb.Spatial3DView)]
+    assert "- /world/truth/**" in views[scene]  # the first vehicle once, as its flight
+    assert arrow(scene.properties["EyeControls3D"].tracking_entity) == ["/world/flight/ekf/body/frame"]

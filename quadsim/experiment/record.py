@@ -31,6 +31,7 @@ TRUTH_COLOR = (235, 235, 235)
 MEASUREMENT_COLOR = (150, 150, 150)
 WIND_COLOR = (80, 200, 255)
 FORCE_COLOR = (255, 170, 40)
+REFERENCE_COLOR = (255, 255, 255)  # closed loop: what a vehicle was asked to fly
 WIND_ARROW_M_PER_MPS = 0.1  # 3-D wind arrow: 0.1 m per m/s of gust
 GUST_STATES = ("u_g", "w_g")  # the gusts a filter's state may carry (the wind filters'), named as the truth's
 FORCE_ARROW_M_PER_N = 0.1  # 3-D drag arrow: 0.1 m per newton
@@ -333,20 +334,43 @@ def write_estimate(rec: Recording, name: str, time_s: np.ndarray, x: np.ndarray,
     rec.vehicle(f"/world/estimate/{f}", time_s, np.where(np.isnan(x), 0.0, x), filter_style(name).color)
 
 
+def vehicle_colour(name: str) -> tuple[int, int, int]:
+    """The colour of the truth of the vehicle filter ``name`` flew (closed loop): its colour, lightened towards the
+    truth's white, so that beside the estimate in the same plot the two tell apart."""
+    return tuple(int(round(c + 0.55 * (t - c))) for c, t in zip(filter_style(name).color, TRUTH_COLOR))
+
+
 def write_flight(rec: Recording, name: str, time_s: np.ndarray, state: np.ndarray, command: np.ndarray,
-                 rotors: np.ndarray, reference: np.ndarray | None) -> None:
-    """Closed loop, the vehicle filter ``name`` flew: ``/flight/<name>/{p_n,h}`` (its truth, m) beside
-    ``/flight/<name>/reference/{p_n,h}`` (what it was asked to fly), ``/flight/<name>/command/{F,tau}`` (N, N m,
-    held over each step, at its start), ``/flight/<name>/rotor/{front,rear}`` (N, after mixing and clipping), and
-    the vehicle under ``/world/flight/<name>``. ``state`` (n + 1, 6) at ``time_s``; ``command``, ``rotors`` (n, 2)."""
+                 rotors: np.ndarray, reference: np.ndarray | None,
+                 measurement: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    """Closed loop, the vehicle filter ``name`` flew: ``/flight/<name>/<state>`` (its truth, SI units, each of
+    ``p_n, h, u, w, theta, q``) beside ``/flight/<name>/reference/{p_n,h}`` (what it was asked to fly),
+    ``/flight/<name>/measurement/{p_n,h}`` (the position fixes of this vehicle, ``measurement = (time_s, z)``),
+    ``/flight/<name>/command/{F,tau}`` (N, N m, held over each step, at its start), ``/flight/<name>/rotor/{front,
+    rear}`` (N, after mixing and clipping), and under ``/world/flight/<name>`` the vehicle, with its reference's path
+    (``reference/path``) and the setpoint of the moment (``reference/setpoint``). ``state`` (n + 1, 6) and
+    ``reference`` (n + 1, 2) at ``time_s``; ``command``, ``rotors`` (n, 2)."""
     f = entity_part(name)
     style = filter_style(name)
-    for i, s in enumerate(MEASURED):
+    for i, s in enumerate(STATE_NAMES):
         rec.scalars(f"/flight/{f}/{s}", time_s, state[:, i])
-        rec.style(f"/flight/{f}/{s}", style.color, name, width=2.0)
+        rec.style(f"/flight/{f}/{s}", vehicle_colour(name), f"{name}'s vehicle",
+                  width=DENSE_TRUTH_WIDTH if s in WHOLE_RUN_STATES else 1.5)
+    for i, s in enumerate(MEASURED):
         if reference is not None:
             rec.scalars(f"/flight/{f}/reference/{s}", time_s, reference[:, i])
             rec.style(f"/flight/{f}/reference/{s}", (255, 255, 255), f"{name}: reference", width=1.0)
+        if measurement is not None:
+            rec.scalars(f"/flight/{f}/measurement/{s}", measurement[0], measurement[1][:, i])
+            rec.points_style(f"/flight/{f}/measurement/{s}", style.faint, f"{name}: measurement")
+    if reference is not None:  # in the 3-D view: the whole path (a hold is one point), and where it is now
+        at = np.stack([reference[:, 0], np.zeros(len(reference)), reference[:, 1]], axis=1)
+        rec.stream.log(f"/world/flight/{f}/reference/path", rr.LineStrips3D([at], colors=[REFERENCE_COLOR],
+                                                                            radii=[0.006]), static=True)
+        rr.send_columns(f"/world/flight/{f}/reference/setpoint", indexes=[rr.TimeColumn(TIMELINE, duration=time_s)],
+                        columns=rr.Points3D.columns(positions=at), recording=rec.stream)
+        rec.stream.log(f"/world/flight/{f}/reference/setpoint",
+                       rr.Points3D.from_fields(colors=[REFERENCE_COLOR], radii=[0.03]), static=True)
     for i, s in enumerate(("F", "tau")):
         rec.scalars(f"/flight/{f}/command/{s}", time_s[:-1], command[:, i])
         rec.style(f"/flight/{f}/command/{s}", style.color, name, width=1.0)
@@ -397,7 +421,9 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
     ``duration_s`` (the last time of the recording) lets the whole-run plots keep an empty strip before t = 0 for
     their legend; without it their legend sits in the top-left corner over the data. ``flights`` (closed loop: the
     filters that flew their own vehicle) adds a second tab: each vehicle's p_n and h against its reference, the
-    commanded F and tau, and the rotor thrusts, over the whole run."""
+    commanded F and tau, and the rotor thrusts, over the whole run; and in the first tab each filter's estimate is
+    then plotted against the truth and the position fixes of its own vehicle (``/flight/<filter>/...``), and the
+    3-D view shows every vehicle with its reference, following the first."""
     filters = [entity_part(f) for f in filters]
     flights = [entity_part(f) for f in flights]
     span_s = WINDOW_BEFORE_S + WINDOW_AFTER_S
@@ -425,7 +451,11 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
     in_window = f"{span_s:g} s window"
 
     def state_view(name: str, title: str, *, measured: bool, **options) -> rrb.TimeSeriesView:
-        contents = [f"/truth/{name}"] + ([f"/measurement/{name}"] if measured else [])
+        if flights:  # closed loop: each filter's estimate against the truth (and fixes) of the vehicle it flew
+            contents = [f"/flight/{f}/{name}" for f in flights]
+            contents += [f"/flight/{f}/measurement/{name}" for f in flights] if measured else []
+        else:
+            contents = [f"/truth/{name}"] + ([f"/measurement/{name}"] if measured else [])
         for f in filters:
             contents.append(f"/estimate/{f}/{name}/**")  # the line and its band
         return rrb.TimeSeriesView(name=title, origin="/", contents=contents, **options)
@@ -447,10 +477,16 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
         right_shares += [2.5, 2.5]
 
     # Tracking keeps the eye's offset from the vehicle: SIDE_VIEW_DISTANCE_M along -y, level with it.
+    # Closed loop the first filter's vehicle is /world/truth as well: shown (and followed) once, as its flight.
+    tracked = f"/world/flight/{flights[0]}/body/frame" if flights else TRACKED_ENTITY
     camera = rrb.EyeControls3D(kind="Orbital", position=[0.0, -SIDE_VIEW_DISTANCE_M, 0.0],
-                               look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0], tracking_entity=TRACKED_ENTITY)
-    left = [rrb.Spatial3DView(name="vehicle, side view: north to the right, up is up", origin="/world",
-                              eye_controls=camera, line_grid=SIDE_GRID)]
+                               look_target=[0.0, 0.0, 0.0], eye_up=[0.0, 0.0, 1.0], tracking_entity=tracked)
+    if flights:
+        scene = {"name": "vehicles (light), estimates, references (white)",
+                 "contents": ["/world/**", "- /world/truth/**"]}
+    else:
+        scene = {"name": "vehicle, side view: north to the right, up is up"}
+    left = [rrb.Spatial3DView(origin="/world", eye_controls=camera, line_grid=SIDE_GRID, **scene)]
     left_shares = [3.0]
     if wind:
         # the true gusts, and the estimates of the filters that carry gust states, each with its 2-sigma band
@@ -458,7 +494,8 @@ def blueprint(*, filters: Iterable[str] = (), wind: bool = False, duration_s: fl
             name=f"{g} (m/s){', along north' if g == 'u_g' else ', positive down'}: truth and estimates", origin="/",
             contents=[f"/wind/{g}"] + [f"/estimate/{f}/{g}/**" for f in filters], plot_legend=legend, **whole(True))
             for g in GUST_STATES)))
-        left.append(rrb.TimeSeriesView(name="drag force (N, world frame, z up)", origin="/wind/force",
+        on = f" on {flights[0]}'s vehicle" if flights else ""  # closed loop each vehicle has its own drag
+        left.append(rrb.TimeSeriesView(name=f"drag force{on} (N, world frame, z up)", origin="/wind/force",
                                        plot_legend=legend, **whole(True)))
         left_shares += [1.5, 1.5]
     units = {"u": "m/s", "w": "m/s, down", "theta": "rad", "q": "rad/s"}

@@ -669,8 +669,9 @@ class FilterRecord:
 class TrialResult:
     """Truth, measurements and every filter's estimate of one (scenario, seed).
 
-    Open loop, one truth serves every filter; closed loop, ``truths[name]`` is the vehicle ``name`` flew (and
-    ``truth``, ``measurement`` are those of the first filter's flight)."""
+    Open loop, one truth serves every filter; closed loop, ``truths[name]`` is the vehicle ``name`` flew and
+    ``flight_sensors[name]`` its sensors' readings (and ``truth``, ``measurement`` are those of the first filter's
+    flight)."""
 
     config: ScenarioConfig
     seed: int
@@ -684,6 +685,7 @@ class TrialResult:
     open_loop: bool = True
     flights: dict[str, dict] = field(default_factory=dict)  # closed loop: each filter's ``flight_score``
     reference_paths: dict[str, np.ndarray] = field(default_factory=dict)  # closed loop: (n + 1, 2) per flight
+    flight_sensors: dict[str, dict[str, SensorRecord]] = field(default_factory=dict)  # closed loop: per flight
 
     @property
     def measurement_rmse(self) -> np.ndarray:
@@ -781,4 +783,5 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
     measurement = fix_per_step(sensors[fix], truth.n_steps, config.timing.control_step_s)
     return TrialResult(config=config, seed=seed, truth=truth, measurement=measurement, filters=records,
                        scores=scores, statuses=statuses, sensors=sensors, truths=truths,
-                       open_loop=controller.open_loop, flights=flights, reference_paths=paths)
+                       open_loop=controller.open_loop, flights=flights, reference_paths=paths,
+                       flight_sensors={name: sensor_records[name] for name in runs} if not controller.open_loop else {})
