@@ -72,7 +72,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
                             load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
-from quadsim.experiment.trial import check_memory, default_params_for, run_trial
+from quadsim.experiment.trial import check_memory, default_params_for, gust_record, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.wind import turbulence_params
 
@@ -304,10 +304,13 @@ def run_spec(spec: TrialSpec) -> dict:
         result = run_trial(spec.config, seed=spec.seed, duration_s=spec.duration_s,
                            filters={spec.filter: spec.params})
         # What every filter at this seed must share: open loop the truth and the measurements; closed loop each
-        # filter flies its own vehicle, so the gusts it flew in (the sensor noise comes from the same stream too)
-        shared = result.truth if result.open_loop else None
-        data = (shared.state.tobytes() + result.measurement.tobytes() if shared is not None
-                else result.truth.gust.tobytes())
+        # filter flies its own vehicle, so the gusts it flies in (the sensor noise comes from the same stream too),
+        # the whole record: a vehicle that crashes early has flown only part of it
+        if result.open_loop:
+            data = result.truth.state.tobytes() + result.measurement.tobytes()
+        else:
+            gust = gust_record(spec.config, spec.seed, spec.config.timing.n_control_steps(spec.duration_s))
+            data = b"" if gust is None else gust.tobytes()
         outcome = flatten_metrics(metrics_dict(result, spec.duration_s), spec.filter) | {
             "error": None, "truth_digest": hashlib.sha256(data).hexdigest()[:16]}
     except Exception as err:

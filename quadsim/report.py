@@ -575,7 +575,9 @@ def envelope_lines(frame, plot_name: str | None = None) -> list[str]:
              "RMSE of the vehicle's position against its reference, mean with a 95% percentile-bootstrap "
              "interval **over the trials that survived only**; **/ oracle**, that RMSE paired per seed against "
              "the oracle's at the seeds where both survived (geometric mean, 95% t-interval on the log ratio; "
-             "below 1 would be better than flying on the truth).", "",
+             "below 1 would be better than flying on the truth). Where some vehicles crashed, the survivors' mean "
+             "leaves out the hardest seeds and can fall below the oracle's; the paired ratio compares like with "
+             "like.", "",
              "| level | W20 (m/s) | filter | survived / flown | survival [95% Wilson] | time aloft (s) "
              "[95% bootstrap] | crash time median (earliest) (s) | tracking RMSE (m) [95% bootstrap], survivors "
              "| / oracle [95% t] (pairs) |", "|---|---:|---|---:|---|---|---|---|---|"]

@@ -19,11 +19,11 @@ import pandas as pd
 import pytest
 
 from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore, code_digest, dask_client,
-                              digest_of_code, flatten_metrics, load_params, params_hash, plan_trials, run_campaign,
+                              digest_of_code, flatten_metrics, load_params, params_hash, plan_trials, run_campaign, run_spec,
                               scenario_hash)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
 from quadsim.run import metrics_dict
-from quadsim.experiment.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import default_filter_params, gust_record, run_trial
 
 CAT5 = CONFIG_DIR / "hurricane_cat5.yaml"
 
@@ -239,6 +239,18 @@ def test_flatten_metrics_gives_the_flight_of_a_closed_loop_trial():
     assert (row["saturation_fraction"], row["pitch_min_rad"], row["pitch_max_rad"]) == (0.25, -0.5, 0.4)
     flight |= {"status": "complete", "simulated_s": 60.0, "crash_time_s": None}
     assert flatten_metrics(_metrics(filter={"flight": flight}), "ekf")["flight_time_s"] == 60.0
+
+
+def test_closed_loop_rows_pair_by_the_whole_gust_record_whenever_a_vehicle_lands():
+    """Closed loop each filter flies its own vehicle: the data they share is the seed's gust record, digested whole
+    (a vehicle that crashes has flown only part of it, and its own truth's gusts stop there)."""
+    config = load_scenario(CONFIG_DIR / "hold_cat5.yaml")
+    params = default_filter_params(config)
+    rows = [run_spec(TrialSpec(config, "hold_cat5.yaml", name, params, "default", 3, 2.0)) for name in ("oracle", "ekf")]
+    expected = hashlib.sha256(gust_record(config, 3, 200).tobytes()).hexdigest()[:16]
+    assert rows[0]["truth_digest"] == rows[1]["truth_digest"] == expected
+    other = run_spec(TrialSpec(config, "hold_cat5.yaml", "oracle", params, "default", 4, 2.0))
+    assert other["truth_digest"] != expected
 
 
 def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):

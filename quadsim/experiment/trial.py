@@ -415,6 +415,17 @@ class EstimatorRun:
                             nis_by_sensor={s: (v, np.shape(self.models[s].R)[0]) for s, v in self.nis.items()})
 
 
+def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray | None:
+    """The gusts ``[u_g, w_g]`` (m/s, w_g positive down) at every physics step of an ``n_steps``-step flight in the
+    wind of ``seed`` (``(n_steps * substeps + 1, 2)``), the same for every vehicle of that seed whenever it lands;
+    None in calm air."""
+    w = config.wind
+    if w.model == "none" and w.mean_wind_mps == 0.0:
+        return None
+    return gust_model(w).generate(n_steps * config.timing.substeps + 1, config.timing.physics_step_s,
+                                  stream(seed, "wind"))
+
+
 def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float | None = None,
         estimator: EstimatorRun | None = None, progress: Progress | None = None,
         stage: str = "truth") -> tuple[TruthRecord, dict[str, SensorRecord]]:
@@ -433,8 +444,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
     hook, wind_xz, w = None, None, config.wind
-    if w.model != "none" or w.mean_wind_mps != 0.0:  # calm air: no hook, MuJoCo steps a control step at a time
-        gust = gust_model(w).generate(n_physics + 1, timing.physics_step_s, stream(seed, "wind"))
+    gust = gust_record(config, seed, n)
+    if gust is not None:  # calm air: no hook, MuJoCo steps a control step at a time
         wind_xz = gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps)  # world [x, z] at each physics step
         hook = WindForce(world, wind_xz,
                          air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
