@@ -702,8 +702,8 @@ def plot_envelope(table, path: Path) -> Path:
     ax_o.set_title("Paired per seed against the oracle (95% t CI)", fontsize=10)
     for ax in (ax_s, ax_t, ax_r, ax_o):
         ax.grid(alpha=0.3, which="both")
-    for ax in (ax_r, ax_o):
-        ax.set_xticks(x, labels, fontsize=8)
+    for ax in (ax_r, ax_o):  # slanted: a level's name is longer than its slot
+        ax.set_xticks(x, labels, fontsize=8, rotation=25, ha="right", rotation_mode="anchor")
     handles, legend = ax_s.get_legend_handles_labels()
     fig.legend(handles, legend, loc="outside lower center", ncols=len(names), fontsize=8)
     fig.suptitle("Flight envelope", fontsize=11)
