@@ -280,7 +280,7 @@ class EmbeddedMeasurement:
     same as a slice when they are consecutive; all None otherwise.
     """
 
-    def __init__(self, model: MeasurementModel, vehicle_index: np.ndarray, n_x: int):
+    def __init__(self, model: MeasurementModel, vehicle_index: np.ndarray, n_x: int, bias_index: int | None = None):
         R = np.asarray(model.R, dtype=float)
         if R.ndim != 2 or R.shape[0] != R.shape[1] or R.shape[0] == 0:
             raise ValueError(f"measurement {model.name!r}: R must be a square matrix, got shape {R.shape}")
@@ -288,12 +288,19 @@ class EmbeddedMeasurement:
         self.vehicle_index = vehicle_index
         self._identity = n_x == len(vehicle_index) and np.array_equal(vehicle_index, np.arange(n_x))
         self.H = self.rows = self.row_index = None
+        self.bias_index = bias_index  # the filter's state that adds to the reading (LinearMeasurement.bias_state)
+        if bias_index is not None and not isinstance(model, LinearMeasurement):
+            raise ValueError(f"measurement {model.name!r}: only a linear measurement takes a bias state")
         if isinstance(model, LinearMeasurement):
             H = np.zeros((self.m, n_x))
             H[:, vehicle_index] = model.H
+            if bias_index is not None:
+                H[:, bias_index] = 1.0
             H.setflags(write=False)
             self.H = model.H if self._identity else H
-            if model.rows is not None:
+            if bias_index is not None:
+                self._identity = False  # h is H x with the bias column, below
+            elif model.rows is not None:
                 rows = vehicle_index[model.rows]
                 rows.setflags(write=False)
                 self.rows = rows
@@ -304,7 +311,8 @@ class EmbeddedMeasurement:
         x = x if type(x) is np.ndarray else np.asarray(x, dtype=float)
         if self.rows is not None:
             return x.take(self.rows, axis=-1)  # a copy, as H @ x would be (the UKF calls this per sigma point)
-        return self.model.h(x if self._identity else x[..., self.vehicle_index])
+        z = self.model.h(x if self._identity else x[..., self.vehicle_index])
+        return z if self.bias_index is None else z + x[..., self.bias_index, None]
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """``dh/dx`` ``(m, n_x)`` at one filter state ``x`` ``(n_x,)``."""
@@ -318,10 +326,14 @@ class EmbeddedMeasurement:
         return J
 
 
-def embed_measurement(model: MeasurementModel, vehicle_index: np.ndarray, n_x: int) -> EmbeddedMeasurement:
+def embed_measurement(model: MeasurementModel, vehicle_index: np.ndarray, n_x: int,
+                      state_names: tuple[str, ...] | None = None) -> EmbeddedMeasurement:
     """``model`` (on the vehicle state) acting on a filter state of n_x entries whose vehicle states sit at
-    ``vehicle_index``: ``h(x) = model.h(x[..., vehicle_index])``, the jacobian's columns scattered."""
-    return EmbeddedMeasurement(model, np.asarray(vehicle_index, dtype=np.intp), int(n_x))
+    ``vehicle_index``: ``h(x) = model.h(x[..., vehicle_index])``, the jacobian's columns scattered; plus the
+    filter's state named by the model's ``bias_state``, if ``state_names`` has it."""
+    bias = getattr(model, "bias_state", None)
+    bias_index = state_names.index(bias) if bias is not None and state_names and bias in state_names else None
+    return EmbeddedMeasurement(model, np.asarray(vehicle_index, dtype=np.intp), int(n_x), bias_index)
 
 
 class FilterLayout:
@@ -344,7 +356,8 @@ class FilterLayout:
         if hit is None or hit.model is not model:
             if len(self._embedded) >= self._CACHE:
                 self._embedded.clear()
-            hit = self._embedded[id(model)] = embed_measurement(model, self.vehicle_index, len(self.state_names))
+            hit = self._embedded[id(model)] = embed_measurement(model, self.vehicle_index, len(self.state_names),
+                                                                self.state_names)
         return hit
 
     def _reading(self, measurement, default: MeasurementModel) -> tuple[np.ndarray, EmbeddedMeasurement, bool]:

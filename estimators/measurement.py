@@ -82,6 +82,9 @@ class LinearMeasurement:
     name: str
     H: np.ndarray
     R: np.ndarray
+    #: a state of the filter's own that adds to every component of the reading when the filter carries one of that
+    #: name (a barometer's drifting bias, ``b_baro``); a filter without it sees ``H x`` alone
+    bias_state: str | None = None
     rows: np.ndarray | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:

@@ -6,7 +6,9 @@ and drag together, everything but gravity), the gyro the pitch rate, and the pre
 Its errors are the IMU's: white noise and slowly wandering biases, which the filter carries as states and which the
 position and altitude fixes make observable.
 
-State ``x = [p_n, h, u, w, theta, q, b_fx, b_fz, b_q]`` (``STRAPDOWN_STATE_NAMES``). Input: one IMU reading
+State ``x = [p_n, h, u, w, theta, q, b_fx, b_fz, b_q, b_baro]`` (``STRAPDOWN_STATE_NAMES``): the vehicle, the
+IMU's biases and a barometer's drifting bias (which a barometer reading adds to h: its measurement model's
+``bias_state``; without a barometer the state is never observed and stays at its prior). Input: one IMU reading
 ``imu = [f_x, f_z, omega]`` averaged over the filter step: body-frame specific force (m/s^2; body x forward, z
 down, so hovering reads ``f_z = -g``) and pitch rate (rad/s). With the bias-corrected readings
 ``a = f - b_f``, ``omega_c = omega - b_q`` held over the step::
@@ -38,7 +40,7 @@ from .ekf import EKF
 from .model import STATE_NAMES
 from .ukf import UKF
 
-STRAPDOWN_STATE_NAMES = STATE_NAMES + ("b_fx", "b_fz", "b_q")
+STRAPDOWN_STATE_NAMES = STATE_NAMES + ("b_fx", "b_fz", "b_q", "b_baro")
 N_STRAPDOWN = len(STRAPDOWN_STATE_NAMES)
 #: Size of the input: ``[f_x, f_z, omega]``
 N_IMU = 3
@@ -62,7 +64,7 @@ class StrapdownModel:
     gravity_mps2: float = 9.81
 
     def propagate(self, x: np.ndarray, imu: np.ndarray) -> np.ndarray:
-        """States ``(..., 9)`` one step ahead under the IMU reading ``imu`` ``(3,)`` or ``(..., 3)``."""
+        """States ``(..., 10)`` one step ahead under the IMU reading ``imu`` ``(3,)`` or ``(..., 3)``."""
         x = np.asarray(x, dtype=float)
         imu = np.asarray(imu, dtype=float)
         shape = np.broadcast_shapes(x.shape, imu.shape[:-1] + (N_STRAPDOWN,))
@@ -86,9 +88,9 @@ class StrapdownModel:
         return out
 
     def jacobian(self, x: np.ndarray, imu: np.ndarray) -> np.ndarray:
-        """Continuous Jacobian ``(9, 9)`` of the kinematic rows at one state ``x`` ``(9,)`` (the q row is not a
+        """Continuous Jacobian ``(10, 10)`` of the kinematic rows at one state ``x`` ``(10,)`` (the q row is not a
         rate: ``transition_matrix`` sets it)."""
-        _, _, u, w, th, _, _, _, bq = np.asarray(x, dtype=float)
+        _, _, u, w, th, _, _, _, bq, _ = np.asarray(x, dtype=float)
         om = float(imu[2]) - bq
         s, c, g = np.sin(th), np.cos(th), self.gravity_mps2
         A = np.zeros((N_STRAPDOWN, N_STRAPDOWN))
@@ -100,7 +102,7 @@ class StrapdownModel:
         return A
 
     def transition_matrix(self, x: np.ndarray, imu: np.ndarray) -> np.ndarray:
-        """Discrete Jacobian ``(9, 9)``: the 4th-order Taylor series of ``expm(A dt)`` (what RK4 does to a linear
+        """Discrete Jacobian ``(10, 10)``: the 4th-order Taylor series of ``expm(A dt)`` (what RK4 does to a linear
         system, as ``estimators.model.transition_matrix``), and ``q = omega - b_q``."""
         Ad = self.jacobian(x, imu) * self.dt_s
         term, Phi = Ad, np.eye(N_STRAPDOWN) + Ad
@@ -122,13 +124,15 @@ class ImuNoise:
     gyro_bias_random_walk: float  # rad/s^2/sqrt(Hz)
 
 
-def strapdown_q_diagonal(noise: ImuNoise, dt_s: float, *, position_var_m2: float = 1e-8) -> np.ndarray:
-    """Process-noise diagonal ``(9,)`` of ``StrapdownModel`` per step of ``dt_s`` (module docstring); the
-    positions get a small floor ``position_var_m2`` (their errors come through the velocity)."""
+def strapdown_q_diagonal(noise: ImuNoise, dt_s: float, *, position_var_m2: float = 1e-8,
+                         baro_bias_walk_m_per_rts: float = 0.0) -> np.ndarray:
+    """Process-noise diagonal ``(10,)`` of ``StrapdownModel`` per step of ``dt_s`` (module docstring); the
+    positions get a small floor ``position_var_m2`` (their errors come through the velocity); the barometer's bias
+    walks ``baro_bias_walk_m_per_rts`` (m/sqrt(s)), at least 1e-6 m over a step so that Q stays positive."""
     Na, Ng = noise.accel_noise_density, noise.gyro_noise_density
     Ba, Bg = noise.accel_bias_random_walk, noise.gyro_bias_random_walk
     return np.array([position_var_m2, position_var_m2, Na**2 * dt_s, Na**2 * dt_s, Ng**2 * dt_s, Ng**2 / dt_s,
-                     Ba**2 * dt_s, Ba**2 * dt_s, Bg**2 * dt_s])
+                     Ba**2 * dt_s, Ba**2 * dt_s, Bg**2 * dt_s, max(baro_bias_walk_m_per_rts**2 * dt_s, 1e-12)])
 
 
 class StrapdownEKF(EKF):

@@ -274,9 +274,9 @@ def strapdown_model(config):
     return StrapdownModel(dt_s=config.timing.control_step_s, gravity_mps2=config.vehicle.gravity_mps2)
 
 
-#: Floors of the strapdown filters' initial bias std when the IMU's turn-on bias is 0 (P0 must be positive):
-#: 1 mm/s^2 and 0.1 mrad/s, well inside what the fixes resolve in a few seconds.
-STRAPDOWN_BIAS_STD_FLOOR = (1e-3, 1e-4)
+#: Floors of the strapdown filters' initial bias std when the sensor's starting bias is 0 (P0 must be positive):
+#: 1 mm/s^2, 0.1 mrad/s and 1 cm of barometer bias, well inside what the fixes resolve in a few seconds.
+STRAPDOWN_BIAS_STD_FLOOR = (1e-3, 1e-4, 1e-2)
 
 
 def strapdown_params(config) -> FilterParams:
@@ -287,15 +287,20 @@ def strapdown_params(config) -> FilterParams:
     from estimators.strapdown import ImuNoise, strapdown_q_diagonal
     from quadsim.experiment.trial import default_filter_params
 
+    from quadsim.experiment.trial import sensors_of
+
     imu = _scenario_imu(config)
+    baro = next((s for s in sensors_of(config) if s.name == "barometer"), None)
     base = default_filter_params(config)
     noise = ImuNoise(imu.accel_noise_mps2_per_rthz, imu.gyro_noise_rps_per_rthz, imu.accel_bias_walk_mps3_per_rthz,
                      imu.gyro_bias_walk_rps2_per_rthz)
     a0 = max(imu.accel_bias_std_mps2, STRAPDOWN_BIAS_STD_FLOOR[0])
     g0 = max(imu.gyro_bias_std_rps, STRAPDOWN_BIAS_STD_FLOOR[1])
-    p0 = np.concatenate([np.diag(base.P0), [a0**2, a0**2, g0**2]])
-    return base.replace(Q=np.diag(strapdown_q_diagonal(noise, config.timing.control_step_s)),
-                        x0=np.concatenate([base.x0, np.zeros(3)]), P0=np.diag(p0))
+    b0 = max(baro.bias_std_m, STRAPDOWN_BIAS_STD_FLOOR[2]) if baro is not None else 1.0
+    p0 = np.concatenate([np.diag(base.P0), [a0**2, a0**2, g0**2, b0**2]])
+    q = strapdown_q_diagonal(noise, config.timing.control_step_s,
+                             baro_bias_walk_m_per_rts=baro.bias_walk_m_per_rts if baro is not None else 0.0)
+    return base.replace(Q=np.diag(q), x0=np.concatenate([base.x0, np.zeros(4)]), P0=np.diag(p0))
 
 
 FILTERS.register("ekf_strapdown", FilterEntry(

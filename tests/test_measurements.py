@@ -315,3 +315,16 @@ def test_bad_sensors_and_layouts_are_refused_by_name():
 
     with pytest.raises(ValueError, match="lack the vehicle state"):
         UKF(with_bias(PARAMS), Unnamed())
+
+
+def test_a_bias_state_adds_to_the_reading_only_in_a_filter_that_carries_it():
+    from estimators.base import embed_measurement
+
+    baro = LinearMeasurement("barometer", np.eye(1, 6, 1), [[0.01]], bias_state="b_baro")
+    names = ("p_n", "h", "u", "w", "theta", "q", "b_baro")
+    with_bias = embed_measurement(baro, np.arange(6), 7, names)
+    x = np.array([1.0, 10.0, 0.1, 0.2, 0.0, 0.0, 0.3])
+    assert with_bias.h(x).tolist() == [10.3] and with_bias.h(np.stack([x, x])).shape == (2, 1)
+    np.testing.assert_array_equal(with_bias.jacobian(x), [[0, 1, 0, 0, 0, 0, 1]])
+    without = embed_measurement(baro, np.arange(6), 6, names[:6])
+    assert without.h(x[:6]).tolist() == [10.0] and without.rows is not None

@@ -202,11 +202,39 @@ def test_noise_free_accelerometer_is_the_specific_force_and_the_gyro_the_pitch_r
         assert np.ptp([g[1][4] for g in got]) > 1e-3  # the pitch moved: the rotation into the body frame is tested
 
 
+def test_averaging_imu_reads_the_mean_specific_force_over_its_interval():
+    # An averaging IMU (the default) reads the mean of MuJoCo's accelerometer and gyro over the physics steps since
+    # its last reading, each as the step computed it at its start under its own drag: here one reading per control
+    # step of 10 physics steps, in severe gusts, against the truth's specific force at each of those steps.
+    config = SEVERE
+    world = TruthWorld(config.vehicle, config.timing)
+    world.averaging_imu = True
+    world.reset(np.array([0.0, 10.0, 1.0, -0.5, 0.1, 0.2]))
+    n, substeps = 30, world.substeps
+    gust = gust_model(config.wind).generate(n * substeps + 1, config.timing.physics_step_s, stream(2, "wind"))
+    hook = WindForce(world, gust_to_world_wind(gust), air_density_kgpm3=1.225, cda_x_m2=0.05, cda_z_m2=0.1,
+                     cop_offset_m=0.05)
+    rng = np.random.default_rng(1)
+    for k in range(n):
+        command = np.array([rng.uniform(10.0, 20.0), rng.uniform(-0.1, 0.1)])
+        thrust = float(sum(np.clip(world.rotor_thrusts(*command), 0.0, config.vehicle.max_rotor_thrust_n)))
+        states = [world.state()]  # at the start of each physics step of this control step
+        world.step(command, hook, stops=range(k * substeps + 1, (k + 1) * substeps),
+                   at=lambda j: states.append(world.state()))
+        mean = world.imu_mean()
+        steps = range(k * substeps, (k + 1) * substeps)
+        expected = np.mean([specific_force(x, thrust, hook.force_xz[j], config.vehicle.mass_kg)
+                            for x, j in zip(states, steps)], axis=0)
+        np.testing.assert_allclose(mean[:2], expected, rtol=0, atol=1e-6)
+        assert abs(mean[2] - np.mean([x[5] for x in states])) < 1e-12
+
+
 def test_imu_in_flight_reads_the_command_of_the_step_that_ends_at_its_sample():
     # F alternates between two values each control step: a sample at a step's end must see that step's thrust (the
     # left limit), not the next one's, and the gyro the truth's q
     exact = dataclasses.replace(ImuSensor(accel_noise_mps2_per_rthz=0.0, gyro_noise_rps_per_rthz=0.0,
-                                          accel_bias_walk_mps3_per_rthz=0.0, gyro_bias_walk_rps2_per_rthz=0.0),
+                                          accel_bias_walk_mps3_per_rthz=0.0, gyro_bias_walk_rps2_per_rthz=0.0,
+                                          averaging=False),
                                 name="exact_imu")
     with carrying(HOVER, exact) as config:
         m = config.vehicle.mass_kg

@@ -17,7 +17,7 @@ def test_a_perfect_imu_reproduces_the_analytic_model(state):
     # (no drag in the analytic model): f = [0, -F/m]. The two RK4 steps then integrate the same equations.
     thrust = 1.1 * PARAMS.mass_kg * PARAMS.gravity_mps2
     x6 = np.array(state)
-    x9 = np.concatenate([x6, np.zeros(3)])
+    x9 = np.concatenate([x6, np.zeros(4)])
     imu = np.array([0.0, -thrust / PARAMS.mass_kg, x6[5]])
     sd = StrapdownModel(dt_s=0.01, gravity_mps2=PARAMS.gravity_mps2)
     for _ in range(100):
@@ -28,16 +28,16 @@ def test_a_perfect_imu_reproduces_the_analytic_model(state):
 
 def test_biases_are_subtracted_from_the_readings():
     sd = StrapdownModel(dt_s=0.01)
-    x = np.array([0, 10, 0.2, -0.1, 0.05, 0, 0.3, -0.2, 0.01])
+    x = np.array([0, 10, 0.2, -0.1, 0.05, 0, 0.3, -0.2, 0.01, 0.4])
     imu = np.array([0.5, -9.0, 0.1])
-    unbiased = sd.propagate(np.concatenate([x[:6], np.zeros(3)]), imu - x[6:])
+    unbiased = sd.propagate(np.concatenate([x[:6], np.zeros(4)]), imu - x[6:9])
     np.testing.assert_allclose(sd.propagate(x, imu)[:6], unbiased[:6], rtol=0, atol=1e-15)
     assert sd.propagate(x, imu)[5] == pytest.approx(0.1 - 0.01)
 
 
 def test_batched_propagation_equals_one_at_a_time():
     sd = StrapdownModel(dt_s=0.01)
-    X = np.random.default_rng(0).normal(0, 0.3, (7, 9))
+    X = np.random.default_rng(0).normal(0, 0.3, (7, 10))
     imu = np.array([0.2, -9.5, 0.05])
     np.testing.assert_allclose(sd.propagate(X, imu), np.array([sd.propagate(x, imu) for x in X]), rtol=0, atol=0)
 
@@ -48,11 +48,11 @@ def _central_differences(fn, x, eps=1e-6):
 
 def test_jacobian_and_transition_matrix_match_central_differences():
     sd = StrapdownModel(dt_s=0.01)
-    x = np.array([1.0, 9.0, 1.2, -0.7, 0.4, 0.0, 0.2, -0.1, 0.03])
+    x = np.array([1.0, 9.0, 1.2, -0.7, 0.4, 0.0, 0.2, -0.1, 0.03, 0.5])
     imu = np.array([0.4, -9.2, 0.3])
 
     def rates(x):  # the kinematic rows' time derivative: p_n, h, u, w, theta
-        return kinematic_rates(np.concatenate([x[:5], imu - x[6:]]), sd.gravity_mps2)
+        return kinematic_rates(np.concatenate([x[:5], imu - x[6:9]]), sd.gravity_mps2)
 
     np.testing.assert_allclose(sd.jacobian(x, imu)[:5], _central_differences(rates, x), rtol=0, atol=1e-8)
     # The transition matrix is the Taylor series of expm(A dt) with A frozen at the step's start; the RK4 step's
@@ -69,4 +69,5 @@ def test_process_noise_follows_the_datasheet_densities():
                      gyro_bias_random_walk=1e-5)
     q = strapdown_q_diagonal(noise, 0.01)
     np.testing.assert_allclose(q[2:6], [1e-8, 1e-8, 1e-10, 1e-6])
-    np.testing.assert_allclose(q[6:], [1e-10, 1e-10, 1e-12])
+    np.testing.assert_allclose(q[6:9], [1e-10, 1e-10, 1e-12])
+    assert q[9] == 1e-12  # no barometer bias walk given: the floor

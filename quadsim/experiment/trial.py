@@ -441,6 +441,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     dt = timing.control_step_s
     sensors = sensors_of(config)
     world = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors))
+    world.averaging_imu = any(getattr(s, "needs_imu", False) and getattr(s, "averaging", False) for s in sensors)
     world.reset(config.initial_state.as_array())
     n_physics = n * world.substeps
     hook, wind_xz, w = None, None, config.wind
@@ -460,7 +461,9 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
             return
         if x is None:
             x = world.state()
-        imu = world.imu() if any(c.needs_imu for c in due) else None
+        imu = None
+        if any(c.needs_imu for c in due):  # the interval's mean (an averaging IMU) or the instant's value
+            imu = world.imu_mean() if world.averaging_imu else world.imu()
         air = (0.0, 0.0)
         if any(c.needs_air for c in due):
             vx, vz = world.world_velocity()

@@ -272,9 +272,11 @@ class BarometerSensor(Sensor):
                            bias_std=[self.bias_std_m], bias_tau_s=self.bias_time_constant_s)
 
     def measurement_model(self, R: np.ndarray | None = None):
-        """``z = [h]`` with noise covariance ``R`` (default the white part's; the bias and the dynamic-pressure
-        error are what a filter must carry itself)."""
-        return LinearMeasurement("barometer", [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]], self.R if R is None else R)
+        """``z = [h + b_baro]`` with noise covariance ``R`` (default the white part's): a filter that carries a
+        state ``b_baro`` (the strapdown filters) estimates the drifting bias; the others see ``h`` alone. The
+        dynamic-pressure error is a mismatch no filter models."""
+        return LinearMeasurement("barometer", [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]], self.R if R is None else R,
+                                 bias_state="b_baro")
 
 
 @SENSORS.register("imu")
@@ -305,6 +307,9 @@ class ImuSensor(Sensor):
     accel_bias_std_mps2: float = 0.0  # of the bias at the start
     gyro_bias_std_rps: float = 0.0
     bias_time_constant_s: float | None = None  # None: random walks; else first-order Gauss-Markov
+    #: each reading the mean over its sample interval (an IMU's anti-aliasing filter and delta-velocity
+    #: integration), else the instantaneous value at the sample (a point sample, which aliases the gusts' drag)
+    averaging: bool = True
     accel_range_mps2: float | None = 156.9  # +-16 g; None: no clipping
     gyro_range_rps: float | None = 34.9  # +-2000 deg/s
     latency_s: float = 0.0
@@ -323,7 +328,7 @@ class ImuSensor(Sensor):
         return cls(**{f: getattr(c, f) for f in ("rate_hz", "accel_noise_mps2_per_rthz", "gyro_noise_rps_per_rthz",
                                                  "accel_bias_walk_mps3_per_rthz", "gyro_bias_walk_rps2_per_rthz",
                                                  "accel_bias_std_mps2", "gyro_bias_std_rps", "bias_time_constant_s",
-                                                 "accel_range_mps2", "gyro_range_rps", "latency_s",
+                                                 "accel_range_mps2", "gyro_range_rps", "latency_s", "averaging",
                                                  "dropout_probability", "outages_s")})
 
     @property

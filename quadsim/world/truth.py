@@ -52,6 +52,10 @@ class PhysicsStop(Protocol):
     def __call__(self, j: int) -> None: ...
 
 
+def _no_wind(data, step: int) -> None:
+    """The hook of calm air when every physics step must be taken on its own: nothing to apply."""
+
+
 def mix(thrust_n: float, torque_nm: float, arm_length_m: float) -> tuple[float, float]:
     """Mix ``(F, tau)`` into (front, rear) thrusts: F = T_f + T_r, tau = l (T_f - T_r) (nose-up positive)."""
     half = 0.5 * thrust_n
@@ -105,6 +109,10 @@ class TruthWorld:
         if imu:
             self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
             self._gyro = int(self.model.sensor("imu_gyro").adr[0])
+        #: sum of the IMU's ``[f_x, f_z, q]`` over the physics steps since ``imu_mean`` was last read, and their count
+        #: (kept only with ``averaging_imu``: every physics step is then stepped on its own)
+        self.averaging_imu = False
+        self._imu_sum, self._imu_count = np.zeros(3), 0
         self.physics_step = 0
 
     @property
@@ -161,6 +169,21 @@ class TruthWorld:
         a = self._accelerometer
         return np.array([data[a], data[a + 2], data[self._gyro + 1]])
 
+    def imu_mean(self) -> np.ndarray:
+        """``[f_x, f_z, q]`` averaged over the physics steps since the last call (``averaging_imu``): the mean of
+        MuJoCo's accelerometer and gyro as each physics step computed them at its start, under its own forces (a
+        left Riemann sum of the interval), what an IMU's anti-aliasing filter and delta-velocity integration give."""
+        if not self.averaging_imu or self._imu_count == 0:
+            raise RuntimeError("no IMU steps accumulated (set averaging_imu before stepping)")
+        mean = self._imu_sum / self._imu_count
+        self._imu_sum, self._imu_count = np.zeros(3), 0
+        return mean
+
+    def _accumulate_imu(self) -> None:
+        data, a = self.data.sensordata, self._accelerometer
+        self._imu_sum += (data[a], data[a + 2], data[self._gyro + 1])
+        self._imu_count += 1
+
     def rotor_thrusts(self, thrust_n: float, torque_nm: float) -> tuple[float, float]:
         """(front, rear) rotor commands of ``(F, tau)`` (see ``mix``); MuJoCo clips each to [0, max]."""
         return mix(thrust_n, torque_nm, self.vehicle.arm_length_m)
@@ -179,6 +202,8 @@ class TruthWorld:
         model, data, mj_step = self.model, self.data, mujoco.mj_step
         start = self.physics_step
         end = start + self.substeps
+        if hook is None and self.averaging_imu:
+            hook = _no_wind  # every physics step on its own, to read the IMU's sensor data after each
         if hook is None:
             j = start
             for stop in stops:
@@ -190,9 +215,12 @@ class TruthWorld:
             return
         stops = iter(stops)
         stop = next(stops, None)
+        accumulate = self._accumulate_imu if self.averaging_imu else None
         for k in range(start, end):
             hook(data, k)
             mj_step(model, data)
+            if accumulate is not None:  # mj_step's forward pass computed the sensors at this step's start
+                accumulate()
             if k + 1 == stop:
                 self.physics_step = stop
                 at(stop)
