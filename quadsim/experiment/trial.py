@@ -426,6 +426,97 @@ def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray |
                                   stream(seed, "wind"))
 
 
+class _Flight:
+    """One vehicle through one flight, the world and sensor moments of the loop: its MuJoCo world, the wind's
+    force hook, its sensors' channels (each with its own random streams) and the truth flown so far.
+
+    ``fly`` flies one; ``fly_population`` flies several side by side, each exactly as it would fly alone."""
+
+    def __init__(self, config: ScenarioConfig, seed: int, n: int, world: TruthWorld, sensors: list,
+                 gust: np.ndarray | None, wind_xz: np.ndarray | None, hook: WindForce | None):
+        timing = config.timing
+        self.world, self.gust, self.wind_xz, self.hook = world, gust, wind_xz, hook
+        self.substeps, self.h, self.dt = world.substeps, timing.physics_step_s, timing.control_step_s
+        self.channels = [_SensorChannel(s, seed, n, self.substeps, self.dt, self.h) for s in sensors]
+        # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)
+        self.inner = sorted({j for c in self.channels for j in c.steps if j % self.substeps})
+        self.next_inner = 0
+        self.states = np.empty((n + 1, 6))
+        self.commands = np.empty((n, 2))
+        self.states[0] = world.state()
+        self.status, self.event_time_s, self.detail = ExitStatus.COMPLETE, None, ""
+        self.n = n  # control steps flown, once the flight has ended
+
+    def sample(self, j: int, x: np.ndarray | None = None) -> None:
+        """Every sensor that samples at physics step j reads the world now."""
+        due = [c for c in self.channels if c.next_step == j]
+        if not due:
+            return
+        world, wind_xz, substeps = self.world, self.wind_xz, self.substeps
+        if x is None:
+            x = world.state()
+        imu = world.imu() if any(c.needs_imu for c in due) else None
+        air = (0.0, 0.0)
+        if any(c.needs_air for c in due):
+            vx, vz = world.world_velocity()
+            air = (vx - wind_xz[j, 0], vz - wind_xz[j, 1]) if wind_xz is not None else (vx, vz)
+        now = Sample(j * self.h if j % substeps else (j // substeps) * self.dt, x, air, imu)
+        for c in due:
+            c.take(now)
+
+    def step(self, k: int, u: np.ndarray) -> ExitStatus:
+        """The world and sensor moments of control step ``k`` under command ``u``; the truth's status after it
+        (a status other than complete ends the flight here)."""
+        self.commands[k] = u
+        end = (k + 1) * self.substeps
+        inner, first = self.inner, self.next_inner
+        while self.next_inner < len(inner) and inner[self.next_inner] < end:
+            self.next_inner += 1
+        # world: physics substeps under the wind's force, stopping where a sensor samples
+        self.world.step(u, self.hook, stops=inner[first:self.next_inner], at=self.sample)
+        self.states[k + 1] = x = self.world.state()
+        self.status, self.event_time_s, self.detail = _truth_check(self.world, self.states[k], x, k * self.dt,
+                                                                   self.dt)
+        self.sample(end, x)  # sensors: those that sample at the end of this step
+        if self.status is not ExitStatus.COMPLETE:
+            self.n = k + 1
+        return self.status
+
+    def arrivals(self, k: int) -> list:
+        """The readings ``(name, z, sample_time_s)`` delivered after control step ``k``, oldest first (one
+        instant's in the order of the sensors)."""
+        now = [r for c in self.channels for r in c.arrivals(k)]
+        if len(now) > 1:
+            now.sort(key=lambda r: r[2])
+        return now
+
+    def result(self) -> tuple[TruthRecord, dict[str, SensorRecord]]:
+        n, substeps = self.n, self.substeps
+        time_s = np.arange(n + 1) * self.dt
+        if self.hook is not None:
+            force = self.hook.force_xz[: n * substeps].reshape(n, substeps, 2).mean(axis=1)
+            gust_at_steps = self.gust[::substeps][: n + 1]
+        else:
+            force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
+        truth = TruthRecord(time_s=time_s, state=self.states[: n + 1], command=self.commands[:n], status=self.status,
+                            gust=gust_at_steps, wind_force=force, event_time_s=self.event_time_s,
+                            status_detail=self.detail)
+        return truth, {c.sensor.name: c.record() for c in self.channels}
+
+
+def _wind(config: ScenarioConfig, seed: int, n: int, world: TruthWorld):
+    """``(gust, wind_xz, hook)`` of a flight in the wind of ``seed``: the gusts (``gust_record``), the world-frame
+    wind at each physics step and the drag hook on ``world``; all None in calm air."""
+    gust = gust_record(config, seed, n)
+    if gust is None:  # calm air: no hook, MuJoCo steps a control step at a time
+        return None, None, None
+    w = config.wind
+    wind_xz = gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps)  # world [x, z] at each physics step
+    hook = WindForce(world, wind_xz, air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2,
+                     cda_z_m2=w.cda_z_m2, cop_offset_m=w.cop_offset_m)
+    return gust, wind_xz, hook
+
+
 def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float | None = None,
         estimator: EstimatorRun | None = None, progress: Progress | None = None,
         stage: str = "truth") -> tuple[TruthRecord, dict[str, SensorRecord]]:
@@ -442,79 +533,87 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     sensors = sensors_of(config)
     world = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors))
     world.reset(config.initial_state.as_array())
-    n_physics = n * world.substeps
-    hook, wind_xz, w = None, None, config.wind
-    gust = gust_record(config, seed, n)
-    if gust is not None:  # calm air: no hook, MuJoCo steps a control step at a time
-        wind_xz = gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps)  # world [x, z] at each physics step
-        hook = WindForce(world, wind_xz,
-                         air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2,
-                         cop_offset_m=w.cop_offset_m)
-    substeps, h = world.substeps, timing.physics_step_s
-    channels = [_SensorChannel(s, seed, n, substeps, dt, h) for s in sensors]
-
-    def sample(j: int, x: np.ndarray | None = None) -> None:
-        """Every sensor that samples at physics step j reads the world now."""
-        due = [c for c in channels if c.next_step == j]
-        if not due:
-            return
-        if x is None:
-            x = world.state()
-        imu = world.imu() if any(c.needs_imu for c in due) else None
-        air = (0.0, 0.0)
-        if any(c.needs_air for c in due):
-            vx, vz = world.world_velocity()
-            air = (vx - wind_xz[j, 0], vz - wind_xz[j, 1]) if wind_xz is not None else (vx, vz)
-        now = Sample(j * h if j % substeps else (j // substeps) * dt, x, air, imu)
-        for c in due:
-            c.take(now)
-
-    # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)
-    inner = sorted({j for c in channels for j in c.steps if j % substeps})
-    next_inner = 0
-    states = np.empty((n + 1, 6))
-    commands = np.empty((n, 2))
-    states[0] = world.state()
-    status, event_time_s, detail = ExitStatus.COMPLETE, None, ""
+    flight = _Flight(config, seed, n, world, sensors, *_wind(config, seed, n, world))
     estimate = None
     if hasattr(controller, "reset"):  # a controller with state of its own starts every flight afresh
         controller.reset()
     for k in range(n):
-        commands[k] = u = controller.command(k * dt, estimate)  # controller: the command of this step
-        end = (k + 1) * substeps
-        first = next_inner
-        while next_inner < len(inner) and inner[next_inner] < end:
-            next_inner += 1
-        # world: physics substeps under the wind's force, stopping where a sensor samples
-        world.step(u, hook, stops=inner[first:next_inner], at=sample)
-        states[k + 1] = x = world.state()
-        status, event_time_s, detail = _truth_check(world, states[k], x, k * dt, dt)
-        sample(end, x)  # sensors: those that sample at the end of this step
+        u = controller.command(k * dt, estimate)  # controller: the command of this step
+        status = flight.step(k, u)  # world and sensors
+        now = flight.arrivals(k)
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
-            now = [r for c in channels for r in c.arrivals(k)]
-            if len(now) > 1:
-                now.sort(key=lambda r: r[2])  # oldest first; one instant's in the order of the sensors
-            estimator.step(k, (k + 1) * dt, u, now, truth=x)
+            estimator.step(k, (k + 1) * dt, u, now, truth=flight.states[k + 1])
             estimate = estimator.estimate
             if hasattr(controller, "disturbance_accel"):  # a controller that can feed the air's push forward
                 controller.disturbance_accel = estimator.disturbance_accel
-        else:
-            for c in channels:
-                c.arrivals(k)
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
         if status is not ExitStatus.COMPLETE:
-            states, commands, n = states[: k + 2], commands[: k + 1], k + 1
             break
-    time_s = np.arange(n + 1) * dt
-    if hook is not None:
-        force = hook.force_xz[: n * world.substeps].reshape(n, world.substeps, 2).mean(axis=1)
-        gust_at_steps = gust[:: world.substeps][: n + 1]
-    else:
-        force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
-    truth = TruthRecord(time_s=time_s, state=states, command=commands, status=status, gust=gust_at_steps,
-                        wind_force=force, event_time_s=event_time_s, status_detail=detail)
-    return truth, {c.sensor.name: c.record() for c in channels}
+    return flight.result()
+
+
+def fly_population(config: ScenarioConfig, controllers: list, *, seed: int = 0, duration_s: float | None = None,
+                   estimators=None, progress: Progress | None = None,
+                   stage: str = "truth") -> list[tuple[TruthRecord, dict[str, SensorRecord]]]:
+    """The loop for a population of vehicles side by side, one per controller: one compiled ``MjModel``, an
+    ``MjData`` each, the same gusts and each its own copy of the sensors' random streams, so that vehicle i flies
+    as ``fly`` would fly it alone with the same estimator.
+
+    Every control step each vehicle still flying takes its controller, world and sensor moments (``fly``'s), then
+    ``estimators.step(k, t_s, commands (V, 2), readings, truths (V, 6), flying)`` takes the estimator moment of all
+    of them at once: ``readings[i]`` the ``(name, z, sample_time_s)`` delivered to vehicle i, ``flying`` the
+    vehicles still flying (the other rows are to be ignored). ``estimators.estimates()`` gives one
+    ``[p_n, h, u, w, theta, q]`` (or None) per vehicle for its controller, and ``estimators.disturbance_accels()``,
+    if it has one, the controllers' feed-forward (else they get None, as from a filter without one). A vehicle that
+    crashes or breaks down stops there; the others fly on. Returns ``fly``'s result per vehicle."""
+    timing = config.timing
+    n = timing.n_control_steps(duration_s)
+    dt = timing.control_step_s
+    n_v = len(controllers)
+    sensors = [sensors_of(config) for _ in controllers]  # each vehicle its own sensor objects, as each fly builds
+    first = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors[0]))
+    worlds = [first] + [first.sibling() for _ in controllers[1:]]
+    x0 = config.initial_state.as_array()
+    gust, wind_xz, hook = _wind(config, seed, n, first)
+    flights = []
+    for i, world in enumerate(worlds):
+        world.reset(x0)
+        own = hook
+        if hook is not None and i:  # the siblings share the wind and the model's indices, each its own force
+            own = copy.copy(hook)
+            own.force_xz = np.zeros_like(hook.force_xz)
+        flights.append(_Flight(config, seed, n, world, sensors[i], gust, wind_xz, own))
+    estimates, accels = [None] * n_v, [None] * n_v
+    for controller in controllers:
+        if hasattr(controller, "reset"):
+            controller.reset()
+    flying = list(range(n_v))
+    commands, truths = np.zeros((n_v, 2)), np.zeros((n_v, 6))
+    for k in range(n):
+        readings = [[] for _ in controllers]
+        ended = []
+        for i in flying:
+            flight = flights[i]
+            u = controllers[i].command(k * dt, estimates[i])  # controller: the command of this step
+            if flight.step(k, u) is not ExitStatus.COMPLETE:
+                ended.append(i)
+            readings[i] = flight.arrivals(k)
+            commands[i], truths[i] = flight.commands[k], flight.states[k + 1]
+        if estimators is not None:
+            estimators.step(k, (k + 1) * dt, commands, readings, truths, flying)
+            estimates = estimators.estimates()
+            accels = estimators.disturbance_accels() if hasattr(estimators, "disturbance_accels") else accels
+            for i in flying:
+                if hasattr(controllers[i], "disturbance_accel"):  # as fly hands it over after every estimator moment
+                    controllers[i].disturbance_accel = accels[i]
+        if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
+            progress(stage, k + 1, n)
+        if ended:
+            flying = [i for i in flying if i not in ended]
+            if not flying:
+                break
+    return [flight.result() for flight in flights]
 
 
 def simulate_truth(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None = None,

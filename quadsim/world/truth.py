@@ -21,6 +21,7 @@ exist yet: what a flight computer reads before it sends its next command.
 from __future__ import annotations
 
 import collections
+import copy
 import math
 from pathlib import Path
 from typing import Protocol
@@ -106,6 +107,14 @@ class TruthWorld:
             self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
             self._gyro = int(self.model.sensor("imu_gyro").adr[0])
         self.physics_step = 0
+
+    def sibling(self) -> "TruthWorld":
+        """Another vehicle of the same compiled ``MjModel`` with its own ``MjData``, at rest until ``reset``: a
+        population of vehicles flown side by side shares one model."""
+        other = copy.copy(self)
+        other.data = mujoco.MjData(self.model)
+        other.physics_step = 0
+        return other
 
     @property
     def time_s(self) -> float:
