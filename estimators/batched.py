@@ -141,13 +141,25 @@ class _BatchedKalman(FilterLayout):
             self._fail(bad)
 
     def predict(self, u: np.ndarray) -> None:
+        """``u`` (2,) for every candidate, or (P, 2): each candidate its own command (closed loop, each steers a
+        vehicle of its own)."""
         self._k += 1
         with np.errstate(all="ignore"):  # a diverging candidate is failed by _check
             self._predict(np.asarray(u, dtype=float))
         self._updates_since_predict = 0
 
     def update(self, measurement) -> None:
-        z, sensor, bare = self._reading(measurement, self.default_measurements[0])
+        """A ``Measurement``, a bare position reading ``z`` (m,) for every candidate, or (P, m): each candidate's
+        own reading of the position (closed loop), each read with the candidate's own R."""
+        if not isinstance(measurement, Measurement) and np.ndim(measurement) == 2:
+            z = np.asarray(measurement, dtype=float)
+            m = self.default_measurements[0].R.shape[0]
+            if z.shape != (self.n_candidates, m):
+                raise ValueError(f"one reading per candidate must have shape ({self.n_candidates}, {m}), "
+                                 f"got {z.shape}")
+            sensor, bare = self.embedded(self.default_measurements[0]), True
+        else:
+            z, sensor, bare = self._reading(measurement, self.default_measurements[0])
         with np.errstate(all="ignore"):
             self._update(z, sensor, self.R if bare else sensor.R)
             self._check()
@@ -245,6 +257,8 @@ class BatchedUKF(_BatchedKalman):
     def _predict(self, u: np.ndarray) -> None:
         sigmas = self._sigma_points(self.x, self.P)
         shape = sigmas.shape
+        if u.ndim == 2:  # each candidate's own command, for each of its sigma points
+            u = np.repeat(u, shape[1], axis=0)
         sigmas_f = np.asarray(self.model.propagate(sigmas.reshape(-1, self.n_x), u), dtype=float).reshape(shape)
         self.x, self.P = self._unscented_transform(sigmas_f, self.Q)
         self.sigmas_f = self._sigma_points(self.x, self.P)  # filterpy re-draws them from the prior
