@@ -12,10 +12,18 @@ Every candidate is scored on the same fixed data: the truth, commands and measur
 holds the defaults (and the paper's preset where one exists), and the GA keeps its best (elitism), so the result is
 never worse than them on the tuning data. The tuned parameters are then scored on held-out seeds.
 
+A closed-loop scenario (a ``control:`` section whose controller steers on the estimate) has no fixed data: each
+candidate's filter flies a vehicle of its own. Its cost is ``tracking`` (the default there; EKF and UKF, with the
+paper's position fix at every control step): every candidate of a generation flies side by side (one MjModel, an
+MjData per candidate, one batched filter) with the scenario's controller, in the gusts and sensor noise of
+``python -m quadsim.run --seed s``; the cost is the RMSE of its truth against the reference, averaged over the
+seeds, and a crash costs ``CRASH_COST`` plus the seconds it lost.
+
 Examples::
 
     python -m quadsim.tune --filter ekf --cost j1 --duration 30 --seeds 2 --out runs/ekf_j1.yaml
     python -m quadsim.tune --filter pf --cost j1 --duration 30 --generations 100 --out runs/pf_j1.yaml
+    python -m quadsim.tune --filter ukf --config configs/hold_mil_severe.yaml --duration 20 --out runs/ukf_hold.yaml
 """
 
 from __future__ import annotations
@@ -33,20 +41,28 @@ import numpy as np
 import yaml
 
 from estimators import FilterParams
+from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
                          reported_errors, write_text_atomically, written_atomically)
-from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ScenarioConfig, load, load_filter_params, load_scenario,
+from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
                             require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
-from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, model_of, run_trial
+from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, default_params_for,
+                                     flight_score, fly_population, model_of, run_trial)
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",
            ("pf", "j1"): "paper_pf.yaml", ("pf", "j2"): "paper_pf.yaml"}
-COSTS = ("j1", "j2")
+COSTS = ("j1", "j2", "tracking")
+#: Closed loop: a crashed flight costs this (m) plus the seconds it lost before the end of its trial, so that any
+#: flight that survives ranks above any that crashed (the hold scenarios' vehicles that survive stay within metres
+#: of the reference), and of two crashes the later ranks above the earlier.
+CRASH_COST = 1000.0
+#: The filters whose candidates can fly closed loop as one batched population (estimators.batched).
+CLOSED_LOOP_KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF}
 
 
 @dataclass(frozen=True)
@@ -125,20 +141,115 @@ class SearchSpace:
 
 @dataclass(frozen=True)
 class TuningData:
-    """The fixed trajectories every candidate is scored on."""
+    """What every candidate is scored on: open loop, the fixed trajectories (``trials``) of ``seeds``; closed loop
+    (``closed_loop``), the seeds' gusts and sensor-noise streams, in which every candidate flies its own vehicle."""
 
     config: ScenarioConfig
     trials: tuple[TrialResult, ...]
+    seeds: tuple[int, ...] = ()
+    duration_s: float | None = None
+    closed_loop: bool = False
 
     @classmethod
     def make(cls, config: ScenarioConfig, seeds: Sequence[int], duration_s: float) -> "TuningData":
-        return cls(config, tuple(run_trial(config, seed=s, duration_s=duration_s) for s in seeds))
+        closed = not config.control.build(config).open_loop
+        trials = () if closed else tuple(run_trial(config, seed=s, duration_s=duration_s) for s in seeds)
+        return cls(config, trials, tuple(seeds), duration_s, closed)
+
+
+def check_closed_loop_sensors(config: ScenarioConfig) -> None:
+    """ConfigError unless the scenario carries the paper's sensors: the position fix alone, one reading every
+    control step, on time and never lost. That is what the batched population fuses (every vehicle's reading at
+    the same step, nothing late to re-propagate); any other sensor is refused before any work."""
+    sensors = config.sensors
+    if tuple(sensors.names) != ("position",):
+        raise ConfigError("sensors.names", list(sensors.names), "closed-loop tuning reads the paper's position "
+                          "fix only (--sensors paper)", config.source)
+    fix = sensors.position
+    if fix is None:
+        return
+    rate_ok = fix.rate_hz is None or abs(fix.rate_hz * config.timing.control_step_s - 1.0) < 1e-9
+    for key, value, ok in (("rate_hz", fix.rate_hz, rate_ok), ("latency_s", fix.latency_s, fix.latency_s == 0),
+                           ("dropout_probability", fix.dropout_probability, fix.dropout_probability == 0),
+                           ("outages_s", [list(o) for o in fix.outages_s], not fix.outages_s)):
+        if not ok:
+            raise ConfigError(f"sensors.position.{key}", value, "closed-loop tuning reads the paper's position "
+                              "fix only: one reading every control step, on time, none lost", config.source)
+
+
+class PopulationEstimates:
+    """A batched EKF or UKF population as the estimator moment of ``fly_population``: candidate i estimates, and
+    so steers, vehicle i. Step for step what ``EstimatorRun`` does with the single filter (predict with the
+    vehicle's command, update with its position reading read with the candidate's own R), to rounding: the batched
+    products round differently from filterpy's at the last bit. A candidate whose filter breaks down gives no
+    estimate from then on (its controller hovers), as a filter that raises in a trial."""
+
+    def __init__(self, filter_name: str, candidates: Sequence[FilterParams], config: ScenarioConfig):
+        check_closed_loop_sensors(config)
+        self.filter = CLOSED_LOOP_KINDS[filter_name](candidates, model_of(resolve(filter_name), config))
+
+    def step(self, k: int, t_s: float, commands: np.ndarray, readings: list[list], truths: np.ndarray,
+             flying: list[int]) -> None:
+        f = self.filter
+        f.predict(commands)
+        z = f.x[:, :2].copy()  # rows of vehicles that no longer fly are ignored: any finite number will do
+        arrived = [i for i in flying if readings[i]]
+        if not arrived:
+            return
+        if len(arrived) != len(flying) or any(len(readings[i]) != 1 for i in arrived):
+            # the paper's fix reads every vehicle once a step (check_closed_loop_sensors); anything else is a bug
+            raise RuntimeError(f"step {k}: position readings of {len(arrived)} of {len(flying)} vehicles")
+        for i in arrived:
+            z[i] = readings[i][0][1]
+        f.update(z)
+
+    def estimates(self) -> list[np.ndarray | None]:
+        x, failed = self.filter.x, self.filter.failed
+        return [None if failed[i] else x[i].copy() for i in range(len(x))]
+
+
+def tracking_cost(truth: TruthRecord, flight: dict, duration_s: float) -> float:
+    """A closed-loop flight's cost: the tracking RMSE of its truth against the reference (m); a crash
+    ``CRASH_COST`` plus the seconds lost before ``duration_s``; a failed physics run infinite."""
+    if truth.status is ExitStatus.CRASHED:
+        return CRASH_COST + (duration_s - truth.event_time_s)
+    if truth.status.failed:
+        return float("inf")
+    return flight["tracking_rmse_position"]
+
+
+def closed_loop_flights(filter_name: str, candidates: Sequence[FilterParams], config: ScenarioConfig, seed: int,
+                        duration_s: float) -> list[tuple[TruthRecord, dict]]:
+    """Every candidate flies its own vehicle with the scenario's controller in the gusts and sensor noise of
+    ``seed`` (the streams of ``run_trial``), all side by side (``fly_population``, one batched filter):
+    ``(truth, flight_score)`` per candidate."""
+    controllers = [config.control.build(config) for _ in candidates]
+    flights = fly_population(config, controllers, seed=seed, duration_s=duration_s,
+                             estimators=PopulationEstimates(filter_name, candidates, config))
+    reference = getattr(controllers[0], "reference", None)
+    if reference is None:
+        raise ConfigError("control.reference", None, "closed-loop tuning scores the flight against the "
+                          "controller's reference, and this controller has none", config.source)
+    # one reference for all: its path once, at the longest flight's times
+    longest = max(len(truth.time_s) for truth, _ in flights)
+    path = np.array([reference.at(float(t)).position for t in np.arange(longest) * config.timing.control_step_s])
+    return [(truth, flight_score(truth, controller, config, path[: len(truth.time_s)]))
+            for (truth, _), controller in zip(flights, controllers)]
 
 
 def population_costs(filter_name: str, candidates: Sequence[FilterParams], data: TuningData, cost: str) -> np.ndarray:
-    """Cost (J1 or J2) of every candidate averaged over the trajectories, ``(P,)``; one batched pass per trajectory.
-    The particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s`` (common random
-    numbers), so a candidate's cost is deterministic."""
+    """Cost of every candidate averaged over the trajectories, ``(P,)``. Open loop (J1 or J2): one batched pass per
+    trajectory; the particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s``
+    (common random numbers), so a candidate's cost is deterministic. Closed loop (``tracking``, EKF and UKF):
+    every candidate flies its own vehicle per seed (``closed_loop_flights``), scored by ``tracking_cost``."""
+    if data.closed_loop != (cost == "tracking"):
+        raise ValueError(f"cost {cost!r} is for {'closed' if cost == 'tracking' else 'open'}-loop data")
+    if data.closed_loop:
+        total = np.zeros(len(candidates))
+        for seed in data.seeds:
+            flights = closed_loop_flights(filter_name, candidates, data.config, seed, data.duration_s)
+            total += [tracking_cost(truth, flight, data.duration_s) for truth, flight in flights]
+        return total / len(data.seeds)
     entry = resolve(filter_name)
     model = model_of(entry, data.config)
     total = np.zeros(len(candidates))
@@ -294,11 +405,15 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
 
 def parse_args(argv):
     p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa, the "
-                       "regularised PF's bandwidth_scale) with a genetic algorithm on fixed trajectories, and write a --params file for quadsim.run.")
+                       "regularised PF's bandwidth_scale) with a genetic algorithm on fixed trajectories (open loop) or "
+                       "with every candidate flying its own vehicle (closed loop), and write a --params file for "
+                       "quadsim.run.")
     p.add_argument("--filter", required=True, type=filter_option, metavar="NAME",
                    help=f"filter to tune: {', '.join(FILTERS.names())} or module:attribute")
-    p.add_argument("--cost", default="j1", help="j1 (squared position error, needs truth) or j2 (the paper's "
-                   "smoothness cost, no truth); default j1")
+    p.add_argument("--cost", default=None, help="j1 (squared position error, needs truth) or j2 (the paper's "
+                   "smoothness cost, no truth) for an open-loop scenario (default j1); tracking (each candidate "
+                   "flies its own vehicle: RMSE of its truth against the reference, a crash ranked by its time) "
+                   "for a closed-loop one (its default; ekf and ukf, the paper's position fix)")
     p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml", help="scenario YAML")
     p.add_argument("--tuning", type=Path, default=None, help="YAML with GA settings and bounds (TuningConfig keys)")
     p.add_argument("--generations", type=int, default=None, help="at most this many generations (paper: 600)")
@@ -318,8 +433,8 @@ def parse_args(argv):
     args = p.parse_args(argv)
     if not resolve(args.filter).tunable:  # the oracle: given the true state, it has nothing to tune
         p.error(f"--filter {args.filter} has nothing to tune ({resolve(args.filter).description})")
-    if args.cost not in COSTS:
-        p.error(f"--cost must be j1 or j2, got {args.cost!r}")
+    if args.cost is not None and args.cost not in COSTS:
+        p.error(f"--cost must be j1, j2 or tracking, got {args.cost!r}")
     for name in ("generations", "population", "seeds", "particles"):
         value = getattr(args, name)
         if value is not None and value < 1:
@@ -342,6 +457,21 @@ def main(argv=None) -> int:
 def _main(args) -> int:
     with reported_errors(PROG):
         config = with_sensor_preset(load_scenario(args.config), args.sensors)
+        open_loop = config.control.build(config).open_loop
+    if args.cost is None:
+        args.cost = "j1" if open_loop else "tracking"
+    if open_loop and args.cost == "tracking":
+        fail(PROG, f"--cost tracking needs a closed-loop scenario; {args.config} is open loop "
+                   f"(control.controller = {config.control.controller!r}): use j1 or j2")
+    if not open_loop and args.cost != "tracking":
+        fail(PROG, f"--cost {args.cost}: {args.config} is closed loop (control.controller = "
+                   f"{config.control.controller!r}), where every candidate flies its own vehicle: use --cost tracking")
+    if not open_loop and args.filter not in CLOSED_LOOP_KINDS:
+        fail(PROG, f"--filter {args.filter}: closed-loop tuning flies the candidates as one batched population, "
+                   f"which exists for {' and '.join(CLOSED_LOOP_KINDS)} only")
+    with reported_errors(PROG):
+        if not open_loop:  # a sensor the population cannot read is refused now, before any work
+            check_closed_loop_sensors(config)
         tuning = load(TuningConfig, args.tuning) if args.tuning else TuningConfig()
         overrides = {k: v for k, v in (("generations", args.generations), ("population", args.population))
                      if v is not None}
@@ -354,11 +484,6 @@ def _main(args) -> int:
         if resolve(args.filter).particles:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
-    with reported_errors(PROG):
-        open_loop = config.control.build(config).open_loop
-    if not open_loop:  # fixed data: every candidate must see the same truth, which only an open loop gives
-        fail(PROG, f"{args.config}: control.controller = {config.control.controller!r} is closed-loop; tuning "
-                   "replays fixed trajectories and needs an open-loop scenario (closed-loop tuning is not built yet)")
     unwritable = [b.name for b in resolve(args.filter).tunable if params_file_key(b) is None]
     if unwritable:  # found now, not after hours of tuning
         fail(PROG, f"--filter {args.filter}: its search space has blocks a params file cannot hold: "
@@ -378,7 +503,8 @@ def _main(args) -> int:
     print(f"{PROG}: {args.filter} on {config.name}, cost {args.cost.upper()}, seeds {seeds[0]}..{seeds[-1]}, "
           f"{args.duration:g} s each; population {tuning.population}, at most {tuning.generations} generations",
           file=sys.stderr)
-    data = TuningData.make(config, seeds, args.duration)
+    with reported_errors(PROG):
+        data = TuningData.make(config, seeds, args.duration)
     for trial in data.trials:
         truth = trial.truth
         if truth.status.failed:

@@ -1,4 +1,5 @@
-"""GA tuning: batched scoring equals one-at-a-time runs, the result reproduces and never loses to its starts."""
+"""GA tuning: batched scoring equals one-at-a-time runs (open loop on fixed data; closed loop, each candidate flying
+its own vehicle, against the single closed-loop trials), the result reproduces and never loses to its starts."""
 
 import subprocess
 import sys
@@ -6,10 +7,13 @@ import sys
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
+from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario, with_sensor_preset
 from quadsim.experiment.metrics import cost_j1, cost_j2
-from quadsim.experiment.trial import default_filter_params, run_filter
-from quadsim.tune import TuningConfig, TuningData, population_costs, tune
+from quadsim.experiment.trial import (EstimatorRun, ExitStatus, TruthRecord, default_filter_params, default_params_for,
+                                      fly, fly_population, run_filter, run_trial)
+from quadsim.filters import resolve
+from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
+                          tune)
 
 CONFIG = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -132,4 +136,132 @@ def test_bad_input_exits_2_in_one_line(tmp_path, args, tuning_text, fragment):
     assert len(result.stderr.strip().splitlines()) == 1 and fragment in result.stderr
     if tuning_text is not None:
         assert str(tmp_path / "tuning.yaml") in result.stderr
+    assert not (tmp_path / "x.yaml").exists()
+
+
+# --- closed loop: every candidate flies its own vehicle --------------------------------------------------------
+
+HOLD = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
+
+
+class _EachAlone:
+    """Single ``EstimatorRun``s as the estimator moment of ``fly_population``: vehicle i steered by run i."""
+
+    def __init__(self, runs):
+        self.runs = runs
+
+    def step(self, k, t_s, commands, readings, truths, flying):
+        for i in flying:
+            self.runs[i].step(k, t_s, commands[i], readings[i], truth=truths[i])
+
+    def estimates(self):
+        return [run.estimate for run in self.runs]
+
+    def disturbance_accels(self):
+        return [run.disturbance_accel for run in self.runs]
+
+
+@pytest.mark.parametrize("preset, names", [(None, ["ekf", "ukf", "oracle"]), ("px4_like", ["ukf", "ekf"])])
+def test_fly_population_flies_each_vehicle_as_fly_alone_bit_for_bit(preset, names):
+    """The population's world and sensor moments are fly's: with the single filters as its estimators, every
+    vehicle's truth, commands and delivered readings equal fly's bit for bit, with the paper's fix and with the
+    px4_like sensors (an IMU sampled inside control steps, a GNSS fix delivered late and fused by re-propagation)."""
+    config = with_sensor_preset(HOLD, preset)
+    n = config.timing.n_control_steps(1.5)
+
+    def runs():
+        return [EstimatorRun(name, resolve(name), default_params_for(name, config), config, 4, n) for name in names]
+
+    together = fly_population(config, [config.control.build(config) for _ in names], seed=4, duration_s=1.5,
+                              estimators=_EachAlone(runs()))
+    for name, run, (truth, sensors) in zip(names, runs(), together):
+        alone, alone_sensors = fly(config, config.control.build(config), seed=4, duration_s=1.5, estimator=run)
+        for field in ("time_s", "state", "command", "gust", "wind_force"):
+            np.testing.assert_array_equal(getattr(truth, field), getattr(alone, field), err_msg=f"{name} {field}")
+        assert truth.status is alone.status
+        assert sensors.keys() == alone_sensors.keys()
+        for s in sensors:
+            for field in ("step", "time_s", "z"):
+                np.testing.assert_array_equal(getattr(sensors[s], field), getattr(alone_sensors[s], field))
+    # the vehicles really flew apart: each filter's estimate steered its own
+    assert not np.array_equal(together[0][0].state, together[1][0].state)
+
+
+@pytest.mark.parametrize("name", ["ekf", "ukf"])
+def test_closed_loop_population_equals_the_single_closed_loop_trials(name):
+    """Candidate i of the population (one MjModel, an MjData per candidate, one batched filter) flies as
+    ``run_trial`` flies it alone with the same params: the same gusts and sensor noise, the same steps. Not bit for
+    bit: the batched filter's products round differently from filterpy's at the last bit, and the loop carries
+    that as it would a 1e-16 change of the start; over 2 s (200 steps) the states agree to 1e-11 m (m/s, rad) and
+    the tracking RMSE to 1e-12 relative."""
+    population = candidates(name)
+    flights = closed_loop_flights(name, population, HOLD, 1, 2.0)
+    costs = population_costs(name, population, TuningData.make(HOLD, [1], 2.0), "tracking")
+    for i, params in enumerate(population):
+        single = run_trial(HOLD, seed=1, duration_s=2.0, filters={name: params})
+        truth, flight = flights[i]
+        alone = single.truths[name]
+        assert truth.status is alone.status is ExitStatus.COMPLETE
+        np.testing.assert_array_equal(truth.time_s, alone.time_s)
+        np.testing.assert_array_equal(truth.gust, alone.gust)  # the same wind
+        np.testing.assert_allclose(truth.state, alone.state, rtol=0, atol=1e-11)
+        np.testing.assert_allclose(truth.command, alone.command, rtol=0, atol=1e-9)
+        expected = single.flights[name]["tracking_rmse_position"]
+        assert flight["tracking_rmse_position"] == pytest.approx(expected, rel=1e-12)
+        assert costs[i] == pytest.approx(expected, rel=1e-12)
+    # the candidates really differ: the test would see a population that flew one filter for all
+    assert len({round(f["tracking_rmse_position"], 9) for _, f in flights}) == len(population)
+
+
+def _truth(status: ExitStatus, end_s: float) -> TruthRecord:
+    n = int(round(end_s / 0.01))
+    return TruthRecord(time_s=np.arange(n + 1) * 0.01, state=np.zeros((n + 1, 6)), command=np.zeros((n, 2)),
+                       status=status, gust=np.zeros((n + 1, 2)), wind_force=np.zeros((n, 2)),
+                       event_time_s=None if status is ExitStatus.COMPLETE else end_s)
+
+
+def test_a_crash_costs_more_than_any_survivor_and_ranks_by_its_time():
+    survivor = tracking_cost(_truth(ExitStatus.COMPLETE, 60.0), {"tracking_rmse_position": 37.0}, 60.0)
+    late = tracking_cost(_truth(ExitStatus.CRASHED, 50.0), {"tracking_rmse_position": 0.1}, 60.0)
+    early = tracking_cost(_truth(ExitStatus.CRASHED, 5.0), {"tracking_rmse_position": 0.1}, 60.0)
+    assert survivor == 37.0 and late == CRASH_COST + 10.0 and early == CRASH_COST + 55.0
+    assert survivor < late < early
+    assert tracking_cost(_truth(ExitStatus.UNSTABLE, 3.0), {}, 60.0) == np.inf
+
+
+def test_cli_tunes_a_closed_loop_scenario_on_the_tracking_cost(tmp_path):
+    out = tmp_path / "ekf_hold.yaml"
+    tuning = tmp_path / "ga.yaml"
+    tuning.write_text("holdout_seeds: 1\n")
+    result = run_cli("--filter", "ekf", "--config", str(CONFIG_DIR / "hold_mil_severe.yaml"), "--duration", "0.5",
+                     "--generations", "2", "--population", "4", "--tuning", str(tuning), "--out", str(out))
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("candidate"))
+    rows = {line[:14].strip(): [float(v) for v in line[14:].split()] for line in lines[header + 1:header + 3]}
+    assert list(rows) == ["default", "tuned"] and rows["tuned"][0] <= rows["default"][0]
+    tuned = load_filter_params(out).apply(default_filter_params(HOLD))
+    flown = run_trial(HOLD, seed=0, duration_s=0.5, filters={"ekf": tuned}).flights["ekf"]
+    assert rows["tuned"][0] == pytest.approx(flown["tracking_rmse_position"], rel=1e-5)  # 6 digits printed
+
+
+HOLD_PATH = str(CONFIG_DIR / "hold_mil_severe.yaml")
+
+
+@pytest.mark.parametrize("args, sensors_text, fragment", [
+    (["--filter", "ekf", "--cost", "j1", "--config", HOLD_PATH], None, "--cost tracking"),
+    (["--filter", "pf", "--config", HOLD_PATH], None, "ekf and ukf only"),
+    (["--filter", "ekf", "--cost", "tracking"], None, "needs a closed-loop scenario"),
+    (["--filter", "ukf", "--config", HOLD_PATH, "--sensors", "px4_like"], None, "sensors.names"),
+    (["--filter", "ekf"], "  position:\n    latency_s: 0.05\n", "sensors.position.latency_s"),
+    (["--filter", "ekf"], "  position:\n    rate_hz: 50\n", "sensors.position.rate_hz"),
+])
+def test_closed_loop_misuse_exits_2_in_one_line(tmp_path, args, sensors_text, fragment):
+    if sensors_text is not None:  # the hold scenario with a position fix that is not the paper's
+        scenario = tmp_path / "hold_late_fix.yaml"
+        scenario.write_text((CONFIG_DIR / "hold_mil_severe.yaml").read_text() + f"sensors:\n{sensors_text}")
+        args = [*args, "--config", str(scenario)]
+    result = run_cli(*args, "--duration", "0.2", "--out", str(tmp_path / "x.yaml"))
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and fragment in result.stderr, result.stderr
     assert not (tmp_path / "x.yaml").exists()

@@ -589,8 +589,9 @@ def fly_population(config: ScenarioConfig, controllers: list, *, seed: int = 0, 
         if hasattr(controller, "reset"):
             controller.reset()
     flying = list(range(n_v))
-    commands, truths = np.zeros((n_v, 2)), np.zeros((n_v, 6))
     for k in range(n):
+        # fresh each step: an estimator may keep a step's command (EstimatorRun's history for late readings)
+        commands, truths = np.zeros((n_v, 2)), np.zeros((n_v, 6))
         readings = [[] for _ in controllers]
         ended = []
         for i in flying:
