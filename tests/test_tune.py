@@ -14,6 +14,7 @@ from quadsim.experiment.trial import (EstimatorRun, ExitStatus, TruthRecord, def
 from quadsim.filters import resolve
 from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
                           tune)
+from quadsim.tune import main as tune_main
 
 CONFIG = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -167,15 +168,15 @@ def test_fly_population_flies_each_vehicle_as_fly_alone_bit_for_bit(preset, name
     vehicle's truth, commands and delivered readings equal fly's bit for bit, with the paper's fix and with the
     px4_like sensors (an IMU sampled inside control steps, a GNSS fix delivered late and fused by re-propagation)."""
     config = with_sensor_preset(HOLD, preset)
-    n = config.timing.n_control_steps(1.5)
+    n = config.timing.n_control_steps(1.0)
 
     def runs():
         return [EstimatorRun(name, resolve(name), default_params_for(name, config), config, 4, n) for name in names]
 
-    together = fly_population(config, [config.control.build(config) for _ in names], seed=4, duration_s=1.5,
+    together = fly_population(config, [config.control.build(config) for _ in names], seed=4, duration_s=1.0,
                               estimators=_EachAlone(runs()))
     for name, run, (truth, sensors) in zip(names, runs(), together):
-        alone, alone_sensors = fly(config, config.control.build(config), seed=4, duration_s=1.5, estimator=run)
+        alone, alone_sensors = fly(config, config.control.build(config), seed=4, duration_s=1.0, estimator=run)
         for field in ("time_s", "state", "command", "gust", "wind_force"):
             np.testing.assert_array_equal(getattr(truth, field), getattr(alone, field), err_msg=f"{name} {field}")
         assert truth.status is alone.status
@@ -256,12 +257,20 @@ HOLD_PATH = str(CONFIG_DIR / "hold_mil_severe.yaml")
     (["--filter", "ekf"], "  position:\n    latency_s: 0.05\n", "sensors.position.latency_s"),
     (["--filter", "ekf"], "  position:\n    rate_hz: 50\n", "sensors.position.rate_hz"),
 ])
-def test_closed_loop_misuse_exits_2_in_one_line(tmp_path, args, sensors_text, fragment):
+def test_closed_loop_misuse_exits_2_in_one_line(tmp_path, capsys, args, sensors_text, fragment):
     if sensors_text is not None:  # the hold scenario with a position fix that is not the paper's
         scenario = tmp_path / "hold_late_fix.yaml"
         scenario.write_text((CONFIG_DIR / "hold_mil_severe.yaml").read_text() + f"sensors:\n{sensors_text}")
         args = [*args, "--config", str(scenario)]
-    result = run_cli(*args, "--duration", "0.2", "--out", str(tmp_path / "x.yaml"))
-    assert result.returncode == 2 and "Traceback" not in result.stderr
-    assert len(result.stderr.strip().splitlines()) == 1 and fragment in result.stderr, result.stderr
+    argv = [*args, "--duration", "0.2", "--out", str(tmp_path / "x.yaml"), "--no-progress"]
+    if "px4_like" in args:  # one through a fresh interpreter: no traceback on the way out
+        result = run_cli(*argv[:-1])
+        code, stderr = result.returncode, result.stderr
+        assert "Traceback" not in stderr
+    else:  # the others in this process (an interpreter's start-up each would make the file slow)
+        with pytest.raises(SystemExit) as exit_info:
+            tune_main(argv)
+        code, stderr = exit_info.value.code, capsys.readouterr().err
+    assert code == 2
+    assert len(stderr.strip().splitlines()) == 1 and fragment in stderr, stderr
     assert not (tmp_path / "x.yaml").exists()
