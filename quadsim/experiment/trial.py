@@ -504,6 +504,15 @@ class _Flight:
         return truth, {c.sensor.name: c.record() for c in self.channels}
 
 
+def _world(config: ScenarioConfig, sensors: list, model=None) -> TruthWorld:
+    """A vehicle's MuJoCo world for a flight with ``sensors``, at the configured initial state (``model``: the
+    compiled model of another vehicle of the population to share)."""
+    world = TruthWorld(config.vehicle, config.timing, imu=any(getattr(s, "needs_imu", False) for s in sensors),
+                       model=model)
+    world.reset(config.initial_state.as_array())
+    return world
+
+
 def _wind(config: ScenarioConfig, seed: int, n: int, world: TruthWorld):
     """``(gust, wind_xz, hook)`` of a flight in the wind of ``seed``: the gusts (``gust_record``), the world-frame
     wind at each physics step and the drag hook on ``world``; all None in calm air."""
@@ -531,8 +540,7 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     n = timing.n_control_steps(duration_s)
     dt = timing.control_step_s
     sensors = sensors_of(config)
-    world = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors))
-    world.reset(config.initial_state.as_array())
+    world = _world(config, sensors)
     flight = _Flight(config, seed, n, world, sensors, *_wind(config, seed, n, world))
     estimate = None
     if hasattr(controller, "reset"):  # a controller with state of its own starts every flight afresh
@@ -572,13 +580,11 @@ def fly_population(config: ScenarioConfig, controllers: list, *, seed: int = 0, 
     dt = timing.control_step_s
     n_v = len(controllers)
     sensors = [sensors_of(config) for _ in controllers]  # each vehicle its own sensor objects, as each fly builds
-    first = TruthWorld(config.vehicle, timing, imu=any(getattr(s, "needs_imu", False) for s in sensors[0]))
-    worlds = [first] + [first.sibling() for _ in controllers[1:]]
-    x0 = config.initial_state.as_array()
+    first = _world(config, sensors[0])
+    worlds = [first] + [_world(config, own, first.model) for own in sensors[1:]]
     gust, wind_xz, hook = _wind(config, seed, n, first)
     flights = []
     for i, world in enumerate(worlds):
-        world.reset(x0)
         own = hook
         if hook is not None and i:  # the siblings share the wind and the model's indices, each its own force
             own = copy.copy(hook)

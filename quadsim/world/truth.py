@@ -21,7 +21,6 @@ exist yet: what a flight computer reads before it sends its next command.
 from __future__ import annotations
 
 import collections
-import copy
 import math
 from pathlib import Path
 from typing import Protocol
@@ -90,12 +89,16 @@ def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Pa
 
 
 class TruthWorld:
-    """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates."""
+    """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates.
+
+    ``model``: the compiled model of another world of the same vehicle, timing and ``imu`` to share (a population
+    of vehicles flown side by side: one ``MjModel``, an ``MjData`` each); None compiles one."""
 
     def __init__(self, vehicle: VehicleConfig, timing: TimingConfig, *, model_path: Path = MODEL_PATH,
-                 imu: bool = True):
+                 imu: bool = True, model: mujoco.MjModel | None = None):
         self.vehicle = vehicle
-        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path, imu=imu)
+        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path, imu=imu) if model is None \
+            else model
         self.data = mujoco.MjData(self.model)
         self.substeps = compute_substeps(timing.control_step_s, self.model.opt.timestep)
         self.body_id = self.model.body(BODY).id
@@ -107,14 +110,6 @@ class TruthWorld:
             self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
             self._gyro = int(self.model.sensor("imu_gyro").adr[0])
         self.physics_step = 0
-
-    def sibling(self) -> "TruthWorld":
-        """Another vehicle of the same compiled ``MjModel`` with its own ``MjData``, at rest until ``reset``: a
-        population of vehicles flown side by side shares one model."""
-        other = copy.copy(self)
-        other.data = mujoco.MjData(self.model)
-        other.physics_step = 0
-        return other
 
     @property
     def time_s(self) -> float:
