@@ -93,12 +93,16 @@ def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Pa
 
 
 class TruthWorld:
-    """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates."""
+    """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates.
+
+    ``model``: the compiled model of another world of the same vehicle, timing and ``imu`` to share (a population
+    of vehicles flown side by side: one ``MjModel``, an ``MjData`` each); None compiles one."""
 
     def __init__(self, vehicle: VehicleConfig, timing: TimingConfig, *, model_path: Path = MODEL_PATH,
-                 imu: bool = True):
+                 imu: bool = True, model: mujoco.MjModel | None = None):
         self.vehicle = vehicle
-        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path, imu=imu)
+        self.model = build_model(vehicle, timing.physics_step_s, model_path=model_path, imu=imu) if model is None \
+            else model
         self.data = mujoco.MjData(self.model)
         self.substeps = compute_substeps(timing.control_step_s, self.model.opt.timestep)
         self.body_id = self.model.body(BODY).id
