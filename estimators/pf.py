@@ -181,6 +181,44 @@ class ParticlePopulation(FilterLayout):
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
                  covariance: bool = False, regularised: bool = False, shrink: bool = True):
+        population = self._init_population(population, model, rng, covariance)
+        Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
+        if regularised:
+            self.name = "rpf"
+            self._init_kernel(rng, n, shrink)
+        q_std = [_diagonal_std(p.Q) for p in population]
+        self._diag = np.array([s is not None for s in q_std])
+        self._all_diag = bool(self._diag.all())
+        self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
+        self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
+        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
+        self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
+        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
+        # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
+        self._noise = np.empty((n, N))
+        self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
+        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
+        self._logw = np.empty((Pn, N))
+        self._picked = np.empty(n * Pn * N)
+        if self.covariance:
+            self._Dx = np.empty((n, Pn, N))
+            self._Dxw = np.empty((n, Pn, N))
+
+        Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
+        X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
+        X += _stack(population, "x0")[:, :, None]
+        self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
+        self._moments(self._X, self.weights)
+        if self.covariance:
+            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+            self.y = np.zeros((Pn, m))
+            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
+                                                        self._R)
+
+    def _init_population(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator,
+                         covariance: bool) -> list[FilterParams]:
+        """What every particle population shares (this one and ``estimators.rbpf``'s): the checks, the state
+        layout, the resampling streams and thresholds, the default measurements and the counters."""
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         population = check_population(population)
@@ -189,7 +227,7 @@ class ParticlePopulation(FilterLayout):
             if len(values) > 1:
                 raise ValueError(f"the candidates of one particle-filter population must share {field}, got {values}")
         p0 = population[0]
-        n, m, N, Pn = p0.n_x, p0.n_z, p0.n_particles, len(population)
+        n, N, Pn = p0.n_x, p0.n_particles, len(population)
         self._init_layout(model, n)
         self.model, self.population, self.rng = model, population, rng
         self.n_candidates, self.n_x, self.n_particles = Pn, n, N
@@ -200,40 +238,10 @@ class ParticlePopulation(FilterLayout):
         self._threshold_ess = np.array([p.resample_threshold * N for p in population])
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
-        self.regularised = bool(regularised)
-        if self.regularised:
-            self.name = "rpf"
-            kernel = kernel_stream(rng)
-            self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
-            self.bandwidth = np.array([p.bandwidth_scale for p in population]) * optimal_bandwidth(N, n)
-            self.shrink = bool(shrink)
-            self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
-            self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
-        q_std = [_diagonal_std(p.Q) for p in population]
-        self._diag = np.array([s is not None for s in q_std])
-        self._all_diag = bool(self._diag.all())
-        self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
-        self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
+        self.regularised = False
         self._R = _stack(population, "R")
-        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
-        self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
-        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
-        # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
-        self._noise = np.empty((n, N))
-        self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
-        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
-        self._logw = np.empty((Pn, N))
         self._logw_prior = np.empty((Pn, N))
-        self._picked = np.empty(n * Pn * N)
         self._spare = None  # a cloud's memory for the next gather when every candidate resamples
-        if self.covariance:
-            self._Dx = np.empty((n, Pn, N))
-            self._Dxw = np.empty((n, Pn, N))
-
-        Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
-        X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
-        X += _stack(population, "x0")[:, :, None]
-        self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
         self.weights = np.full((Pn, N), 1.0 / N)
         self._uniform = np.ones(Pn, dtype=bool)  # weights known to be equal: skip their log in the update
         self.ess = np.full(Pn, float(N))
@@ -242,12 +250,20 @@ class ParticlePopulation(FilterLayout):
         self.n_resamples = np.zeros(Pn, dtype=int)
         self.n_degenerate_updates = np.zeros(Pn, dtype=int)
         self.n_underflow_updates = np.zeros(Pn, dtype=int)
-        self._moments(self._X, self.weights)
-        if self.covariance:
-            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-            self.y = np.zeros((Pn, m))
-            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
-                                                        self._R)
+        return population
+
+    def _init_kernel(self, rng: np.random.Generator, n_kernel: int, shrink: bool) -> None:
+        """The regularised filter's kernel on the first ``n_kernel`` rows of the cloud (every state here; the
+        sampled states of ``estimators.rbpf``): its streams, bandwidths and shrinkage."""
+        Pn, N = self.n_candidates, self.n_particles
+        self.regularised = True
+        self._kernel_rows = n_kernel
+        kernel = kernel_stream(rng)
+        self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
+        self.bandwidth = np.array([p.bandwidth_scale for p in self.population]) * optimal_bandwidth(N, n_kernel)
+        self.shrink = bool(shrink)
+        self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
+        self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
 
     def particles(self, i: int = 0) -> np.ndarray:
         """Candidate ``i``'s particles as an ``(N, n)`` read-only view (state axis last)."""
@@ -342,6 +358,34 @@ class ParticlePopulation(FilterLayout):
         e *= e
         logw = np.sum(e, axis=1, out=self._logw)
         logw *= -0.5  # log-likelihood (P, N) up to a constant: -1/2 Mahalanobis^2
+        self._finish(X, logw, W)
+
+    def _finish(self, X: np.ndarray, logw: np.ndarray, W: np.ndarray) -> None:
+        """The end of every update (this filter's and ``estimators.rbpf``'s): the log-likelihoods ``logw``
+        (P, N) (up to a constant per candidate, -inf or NaN where a particle cannot explain z; overwritten)
+        times the prior weights ``W``, normalised by log-sum-exp, the ESS, the moments of the cloud ``X``
+        and the resampling (with the kernel of the regularised filter)."""
+        self._conclude(X, W, *self._reweight(logw, W))
+
+    def _conclude(self, X: np.ndarray, W: np.ndarray, Wn: np.ndarray, ok: np.ndarray, all_ok: bool) -> None:
+        """Moments of the cloud ``X`` under the new weights ``Wn`` (candidates not ``ok`` keep their prior
+        moments), then the resampling of those whose ESS fell below the threshold (the regularised filter's
+        kernels from the cloud before it is resampled)."""
+        self._moments(X, Wn)
+        if self.covariance and not all_ok:
+            self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
+        self.resampled = ok & (self.ess < self._threshold_ess)
+        if np.count_nonzero(self.resampled):
+            rows = self.resampled.nonzero()[0]
+            factors = self._kernel_factors(X, Wn, W, rows) if self.regularised else None
+            self._resample(X, Wn, rows)
+            if factors is not None:
+                self._jitter(rows, factors)
+
+    def _reweight(self, logw: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Posterior weights (P, N) from log-likelihoods ``logw`` (P, N) and prior weights ``W``; also which
+        candidates had a particle that explains z (``ok``, the others keep ``W``) and whether all did. Sets
+        ``weights``, ``ess`` and the counters."""
         Pn = self.n_candidates
         best = logw.max(axis=1)
         nan = np.isnan(best)
@@ -374,17 +418,7 @@ class ParticlePopulation(FilterLayout):
         self._uniform &= ~ok
         ess = 1.0 / _matmul(Wn[:, None, :], Wn[:, :, None])[:, 0, 0]
         self.ess = ess if all_ok else np.where(ok, ess, self.ess)
-        self._moments(X, Wn)
-        if self.covariance and not all_ok:
-            self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
-        self.resampled = ok & (ess < self._threshold_ess)
-        if np.count_nonzero(self.resampled):
-            rows = self.resampled.nonzero()[0]
-            # the kernels come from the cloud before it is resampled (its weighted and its prior covariance)
-            factors = self._kernel_factors(X, Wn, W, rows) if self.regularised else None
-            self._resample(X, Wn, rows)
-            if factors is not None:
-                self._jitter(rows, factors)
+        return Wn, ok, all_ok
 
     def _kernel_factors(self, X: np.ndarray, W: np.ndarray, W_prior: np.ndarray, rows: np.ndarray) -> list:
         """Per candidate in ``rows``: (weighted mean x (n, 1), ``h D`` (n, n)), D the Cholesky factor of the
@@ -397,7 +431,7 @@ class ParticlePopulation(FilterLayout):
             if h == 0.0:
                 factors.append(None)
                 continue
-            Xi = X[:, i]
+            Xi = X[:self._kernel_rows, i]
             mean, C = _weighted_moments(Xi, W[i])
             D = _kernel_factor(C)
             if D is None:
@@ -409,13 +443,13 @@ class ParticlePopulation(FilterLayout):
     def _jitter(self, rows: np.ndarray, factors: list) -> None:
         """Candidate i's resampled particles shrunk towards its mean (with ``shrink``) and moved by ``hD eps``,
         eps (n, N) from its own kernel stream."""
-        n, N = self.n_x, self.n_particles
+        n, N = self._kernel_rows, self.n_particles
         for i, factor in zip(rows, factors):
             if factor is None:
                 continue
             mean, hD = factor
             eps = self.kernel_rngs[i].standard_normal((n, N))
-            Xi = self._X[:, i]
+            Xi = self._X[:n, i]
             if self.shrink:
                 a = self._shrinkage[i]
                 Xi *= a
@@ -442,7 +476,7 @@ class ParticlePopulation(FilterLayout):
 
     def _resample(self, X: np.ndarray, W: np.ndarray, rows: np.ndarray) -> None:
         """Resample the candidates ``rows`` of the cloud ``X`` (n, P, N) in place of their weights ``W``."""
-        n, N, k = self.n_x, self.n_particles, rows.size
+        n, N, k = X.shape[0], self.n_particles, rows.size  # every row of the cloud, whatever it holds
         # looked up at call time (not imported by name) so that a benchmark can time it
         every = k == self.n_candidates
         src = resampling.resample_rows(self._scheme, W if every else W[rows],
@@ -453,6 +487,8 @@ class ParticlePopulation(FilterLayout):
             np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
             self._spare, self._X = X, out
         else:
+            if self._picked.size < n * k * N:
+                self._picked = np.empty(n * k * N)
             picked = self._picked[:n * k * N].reshape(n, k * N)
             np.take(X.reshape(n, -1), src, axis=1, out=picked, mode="clip")
             X[:, rows] = picked.reshape(n, k, N)
@@ -481,12 +517,17 @@ class ParticleFilter:
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
                  regularised: bool = False, shrink: bool = True):
-        self._pop = ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
-                                       shrink=shrink)
+        self._adopt(ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
+                                       shrink=shrink), params, model, rng)
+
+    def _adopt(self, population: ParticlePopulation, params: FilterParams, model: ProcessModel,
+               rng: np.random.Generator) -> None:
+        """Wrap a population of one (this class's, or a subclass's own kind)."""
+        self._pop = population
         self.model, self.params, self.rng = model, params, rng
         self.name = self._pop.name
         self.resample_rng = self._pop.resample_rngs[0]
-        if regularised:
+        if self._pop.regularised:
             self.kernel_rng = self._pop.kernel_rngs[0]
             self.bandwidth = float(self._pop.bandwidth[0])
         self.state_names, self.vehicle_index = self._pop.state_names, self._pop.vehicle_index

@@ -170,3 +170,12 @@ FILTERS.register("rpf", FilterEntry(
     "rpf", lambda p, m, rng: RegularisedParticleFilter(p, m, rng), _batched(RegularisedParticlePopulation),
     tunable=NOISE + BANDWIDTH, colour=(0, 158, 115), particles=True,
     description="regularised particle filter (Gaussian kernel jitter after each resampling)"))
+
+
+# Rao-Blackwellised PF (estimators.rbpf): particles on the pitch pair, a Kalman filter per particle on the rest
+from estimators.rbpf import RaoBlackwellisedParticleFilter, RaoBlackwellisedPopulation  # noqa: E402
+
+FILTERS.register("rbpf", FilterEntry(
+    "rbpf", lambda p, m, rng: RaoBlackwellisedParticleFilter(p, m, rng), _batched(RaoBlackwellisedPopulation),
+    colour=(240, 228, 66), particles=True,
+    description="Rao-Blackwellised particle filter (particles on pitch, a Kalman filter per particle on the rest)"))

@@ -1,0 +1,343 @@
+"""Rao-Blackwellised particle filter: particles on the pitch pair (theta, q), a Kalman filter per particle on
+every other state, vectorised over particles and over candidates.
+
+Why the split is exact for the quadrotor (``estimators.model``). Given the pitch pair,
+
+    p_n' = u cos(theta) + w sin(theta),    h' = u sin(theta) - w cos(theta),
+    u'   = -q w - g sin(theta),            w' = q u + g cos(theta) - F / m
+
+are linear in (p_n, h, u, w), with coefficients that depend on theta(t) and q(t) only, while
+theta' = q, q' = tau / J_y do not involve them. One RK4 step forms its stage pitch values from (theta, q, tau)
+alone, so the step maps the linear states affinely, ``x_L+ = Phi(xi, u) x_L + c(xi, u)`` exactly (to rounding),
+and the pitch pair by ``xi+ = f_N(xi, u)`` whatever x_L. The process noise is added once per step; with Q
+block-diagonal (no correlation between the noise on xi = (theta, q) and on x_L) the model is conditionally
+linear-Gaussian given the path of xi (Schon, Gustafsson & Nordlund 2005, the case where the sampled states'
+dynamics do not depend on the linear ones, so xi+ carries no information about x_L): each particle's linear
+states have an exact Gaussian posterior N(m^i, Sigma^i) given its pitch path and the measurements. Two
+dimensions are sampled instead of six.
+
+The filter needs no model of its own: ``Phi`` and ``c`` come from the model's ``propagate``, run on the states
+``[xi^i, m^i]`` and ``[xi^i, m^i + e_j]`` (one unit step per linear state) in one batched call:
+``m^i <- f(xi^i, m^i)_L``, ``Phi^i e_j = f(xi^i, m^i + e_j)_L - f(xi^i, m^i)_L``. The first ``predict`` checks
+that the model is conditionally linear: the sampled states' outputs do not move with the linear states, and
+steps of 1 and 2 give the same ``Phi`` (``ValueError`` otherwise). Any process model with states named
+``theta`` and ``q`` that passes this check can be filtered; the others are linear states.
+
+Per step, for every particle i:
+
+* predict: ``Sigma^i <- Phi^i Sigma^i Phi^i^T + Q_LL``; ``xi^i <- f_N(xi^i, u) + v^i``, ``v^i ~ N(0, Q_NN)``
+  (the prior as the proposal for the sampled states, as in the bootstrap filter);
+* update, for a linear sensor ``z = H x + v`` (H = [H_N, H_L] on the sampled and linear states):
+  ``z_hat^i = H_N xi^i + H_L m^i``, ``S^i = H_L Sigma^i H_L^T + R``;
+  ``log w^i <- log w^i + log N(z; z_hat^i, S^i)`` (the particle's predictive likelihood: its linear states
+  integrated out), then the particle's Kalman update ``K^i = Sigma^i H_L^T (S^i)^-1``,
+  ``m^i <- m^i + K^i (z - z_hat^i)``, ``Sigma^i <- Sigma^i - K^i S^i K^i^T``. A sensor whose ``h`` is not
+  linear is linearised at each particle's mean by central differences in the linear states (the EKF's
+  approximation, per particle); the position sensor is linear, and exact.
+* then the bootstrap filter's own normalisation, ESS and resampling (``estimators.pf``): a resampled
+  particle takes its whole Kalman filter along.
+* estimate: the mixture's moments, ``x = sum w^i x^i`` with ``x^i = [xi^i, m^i]``, and
+  ``P = sum w^i ((x^i - x)(x^i - x)^T + Sigma^i)`` (``Sigma^i`` in the linear states' block); the innovation
+  ``y = z - z_hat``, ``z_hat = sum w^i z_hat^i`` and ``S = sum w^i (S^i + (z_hat^i - z_hat)(...)^T)``, which
+  for a linear sensor is ``H P_prior H^T + R``.
+
+Initial state: ``xi^i ~ N(x0_N, P0_NN)``, each Kalman filter conditioned on its draw:
+``m^i = x0_L + P0_LN P0_NN^-1 (xi^i - x0_N)``, ``Sigma^i = P0_LL - P0_LN P0_NN^-1 P0_NL``.
+
+With ``regularised`` the regularised filter's kernel (``estimators.pf``: shrunk Gaussian jitter after each
+resampling, bandwidth ``bandwidth_scale`` times the optimal one for two dimensions) moves the sampled states
+only; each particle's Kalman filter stays as it was (an approximation: it was conditioned on the path before
+the jitter).
+
+Randomness as in ``estimators.pf``: the initial draw and the process noise of the sampled states (one
+``(2, N)`` draw per step, shared by every candidate) from ``rng``, resampling from ``resampling_stream(rng)``,
+the kernel from ``kernel_stream(rng)``; candidate i of a population equals the single filter built from a
+generator in the same state.
+
+Particle count: the Kalman filters make each particle ~10 times the work of a bootstrap particle; a few
+hundred cover a two-dimensional pitch pair.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from .base import FilterParams, ProcessModel
+from .pf import ParticleFilter, ParticlePopulation, _stack
+
+#: the sampled states, by name; every other state of the filter's layout is linear
+SAMPLED = ("theta", "q")
+
+#: relative tolerance of the conditional-linearity check of the process model
+_LINEARITY_RTOL = 1e-7
+
+
+def _product(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A B`` for stacks of small matrices in row layout: A (i, j, ...), B (j, k, ...) -> (i, k, ...)."""
+    return np.einsum("ij...,jk...->ik...", A, B)
+
+
+def _cholesky_rows(S: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factors (m, m, ...) of the symmetric matrices S (m, m, ...) in row layout; NaN where a
+    matrix is not positive definite."""
+    m = S.shape[0]
+    L = np.zeros_like(S)
+    for j in range(m):
+        d = S[j, j] - np.sum(L[j, :j] ** 2, axis=0)
+        L[j, j] = np.sqrt(np.where(d > 0, d, np.nan))
+        for i in range(j + 1, m):
+            L[i, j] = (S[i, j] - np.sum(L[i, :j] * L[j, :j], axis=0)) / L[j, j]
+    return L
+
+
+def _solve_lower_rows(L: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``L^-1 B`` for lower-triangular L (m, m, ...) and B (m, ...) or (m, k, ...) in row layout (forward
+    substitution; B's extra axes broadcast against L's trailing ones)."""
+    m = L.shape[0]
+    extra = B.ndim - (L.ndim - 1)  # axes of B between the row axis and the batch axes
+    X = np.empty(np.broadcast_shapes(B.shape, B.shape[:1 + extra] + L.shape[2:]))
+    for i in range(m):
+        acc = B[i].copy()
+        for k in range(i):
+            acc -= np.expand_dims(L[i, k], tuple(range(extra))) * X[k]
+        X[i] = acc / np.expand_dims(L[i, i], tuple(range(extra)))
+    return X
+
+
+class RaoBlackwellisedPopulation(ParticlePopulation):
+    """P Rao-Blackwellised particle filters (candidate tunings) at once with common random numbers (see the
+    module docstring); the attributes of ``ParticlePopulation``, with ``particles(i)`` the particles' states
+    ``[xi^i, m^i]`` (N, n) and ``linear_covariances(i)`` their Kalman covariances ``Sigma^i`` (N, n_L, n_L).
+
+    The cloud holds, per particle, its sampled states, its linear means and its covariance's n_L^2 entries,
+    one row each, so that resampling gathers a particle's Kalman filter with it.
+    """
+
+    name = "rbpf"
+
+    def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
+                 covariance: bool = False, regularised: bool = False, shrink: bool = True):
+        population = self._init_population(population, model, rng, covariance)
+        Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
+        missing = [v for v in SAMPLED if v not in self.state_names]
+        if missing:
+            raise ValueError(f"the Rao-Blackwellised PF samples the states {SAMPLED}; the filter's states "
+                             f"{self.state_names} lack {missing}")
+        self._nl = np.array([self.state_names.index(v) for v in SAMPLED])
+        self._lin = np.array([i for i in range(n) if i not in set(self._nl.tolist())])
+        a, b = len(self._nl), len(self._lin)
+        self._a, self._b = a, b
+        for i, p in enumerate(population):
+            if np.any(p.Q[np.ix_(self._nl, self._lin)] != 0.0):
+                raise ValueError(f"candidate {i}: Q must not correlate the noise on {SAMPLED} with the other "
+                                 f"states' (the Rao-Blackwellised PF needs Q block-diagonal between them)")
+        if regularised:
+            self.name = "rbpf"
+            self._init_kernel(rng, a, shrink)
+        Q = _stack(population, "Q")
+        self._q_chol_nl = np.linalg.cholesky(Q[:, self._nl][:, :, self._nl])  # (P, a, a)
+        self._q_lin = np.ascontiguousarray(Q[:, self._lin][:, :, self._lin].transpose(1, 2, 0))[..., None]
+        self._logdet_R = np.linalg.slogdet(self._R)[1]  # (P,)
+        self._checked = False
+        x0, P0 = _stack(population, "x0"), _stack(population, "P0")
+        P0_nn = P0[:, self._nl][:, :, self._nl]
+        P0_ln = P0[:, self._lin][:, :, self._nl]
+        gain = np.linalg.solve(P0_nn, np.swapaxes(P0_ln, 1, 2)).transpose(0, 2, 1)  # P0_LN P0_NN^-1 (P, b, a)
+        Sigma0 = P0[:, self._lin][:, :, self._lin] - gain @ np.swapaxes(P0_ln, 1, 2)
+        Z0 = rng.standard_normal((a, N))  # the single filter's initial draw, shared by every candidate
+        xi = np.linalg.cholesky(P0_nn) @ Z0 + x0[:, self._nl, None]  # (P, a, N)
+        mean = x0[:, self._lin, None] + gain @ (xi - x0[:, self._nl, None])  # (P, b, N)
+        X = np.empty((a + b + b * b, Pn, N))
+        X[:a] = xi.transpose(1, 0, 2)
+        X[a:a + b] = mean.transpose(1, 0, 2)
+        X[a + b:] = np.broadcast_to(Sigma0.reshape(Pn, b * b).T[:, :, None], (b * b, Pn, N))
+        self._X = X
+        self._picked = np.empty(X.shape[0] * Pn * N)
+        self._full = np.empty((n, Pn, N))
+        if self.covariance:
+            self._Dx = np.empty((n, Pn, N))
+            self._Dxw = np.empty((n, Pn, N))
+        self._moments(self._X, self.weights)
+        if self.covariance:
+            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+            self.y = np.zeros((Pn, m))
+            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
+                                                        self._R)
+
+    # the cloud's parts, as views (n_rows, P, N) -> ...
+    def _parts(self, X: np.ndarray):
+        a, b = self._a, self._b
+        return X[:a], X[a:a + b], X[a + b:].reshape((b, b) + X.shape[1:])
+
+    def _assemble(self, X: np.ndarray) -> np.ndarray:
+        """Each particle's full state ``[xi^i, m^i]`` (n, P, N) in the filter's state order."""
+        xi, mean, _ = self._parts(X)
+        full = self._full
+        full[self._nl] = xi
+        full[self._lin] = mean
+        return full
+
+    def particles(self, i: int = 0) -> np.ndarray:
+        """Candidate ``i``'s particles ``[xi^i, m^i]`` as an ``(N, n)`` read-only array (state axis last): the
+        sampled states and each particle's Kalman mean of the others."""
+        v = self._assemble(self._X)[:, i].T.copy()
+        v.setflags(write=False)
+        return v
+
+    def linear_covariances(self, i: int = 0) -> np.ndarray:
+        """Candidate ``i``'s per-particle Kalman covariances ``Sigma^i`` of the linear states, (N, n_L, n_L)."""
+        return np.moveaxis(self._parts(self._X)[2][:, :, i], -1, 0).copy()
+
+    def _moments(self, X: np.ndarray, W: np.ndarray) -> None:
+        """The mixture's mean ``x`` (P, n) and, with ``covariance``, ``P`` (P, n, n): the spread of the particles'
+        states plus their weighted Kalman covariances in the linear block."""
+        super()._moments(self._assemble(X), W)
+        if self.covariance:
+            Sigma = self._parts(X)[2]
+            lin = self._lin
+            self.P[:, lin[:, None], lin[None, :]] += np.einsum("ijpn,pn->pij", Sigma, W)
+
+    def _propagated(self, X: np.ndarray, u: np.ndarray, steps) -> np.ndarray:
+        """``propagate`` of every particle's ``[xi, m + s e_j]`` for s in ``steps`` (0 first) and each linear
+        state j: (n, 1 + b (len(steps) - 1), P, N), state rows first."""
+        xi, mean, _ = self._parts(X)
+        b, k = self._b, 1 + self._b * (len(steps) - 1)
+        Y = np.empty((self.n_x, k) + X.shape[1:])
+        Y[self._nl] = xi[:, None]
+        Y[self._lin] = mean[:, None]
+        col = 1
+        for s in steps[1:]:
+            for j in range(b):
+                Y[self._lin[j], col] += s
+                col += 1
+        out = self.model.propagate(np.moveaxis(Y, 0, -1), u)
+        return np.moveaxis(np.asarray(out, dtype=float), -1, 0)
+
+    def _check_linearity(self, F: np.ndarray) -> None:
+        """The model must be conditionally linear (module docstring): checked once, on the first step's
+        propagation of unit and double steps in each linear state."""
+        b = self._b
+        nl, lin = F[self._nl], F[self._lin]
+        scale = 1.0 + np.abs(F).max(axis=1, keepdims=True)
+        bad = []
+        if np.any(np.abs(nl[:, 1:] - nl[:, :1]) > _LINEARITY_RTOL * scale[self._nl]):
+            bad.append(f"the states {SAMPLED} move with the others")
+        one, two = lin[:, 1:1 + b] - lin[:, :1], lin[:, 1 + b:] - lin[:, :1]
+        if np.any(np.abs(two - 2.0 * one) > _LINEARITY_RTOL * scale[self._lin]):
+            bad.append(f"the other states are not affine in themselves given {SAMPLED}")
+        if bad:
+            raise ValueError("the process model is not conditionally linear given the states "
+                             f"{SAMPLED}: {'; '.join(bad)}; use the pf or rpf filter for it")
+        self._checked = True
+
+    def predict(self, u: np.ndarray) -> None:
+        u = np.asarray(u, dtype=float)
+        a, b = self._a, self._b
+        with np.errstate(all="ignore"):  # diverging particles are the update's business
+            X = self._X
+            F = self._propagated(X, u, (0.0, 1.0) if self._checked else (0.0, 1.0, 2.0))
+            if not self._checked:
+                self._check_linearity(F)
+            lin = F[self._lin]
+            Phi = lin[:, 1:1 + b] - lin[:, :1]  # (b, b, P, N): column j from the unit step in state j
+            _, _, Sigma = self._parts(X)
+            Sp = _product(_product(Phi, Sigma), np.swapaxes(Phi, 0, 1))
+            Sp += np.swapaxes(Sp, 0, 1)  # exact symmetry
+            Sp *= 0.5
+            Sp += self._q_lin
+            new = self._spare if self._spare is not None and self._spare.shape == X.shape else np.empty_like(X)
+            xi_new, mean_new, Sigma_new = self._parts(new)
+            noise = self.rng.standard_normal((a, self.n_particles))  # the one draw each single filter makes
+            np.add(F[self._nl, 0], np.einsum("pij,jn->ipn", self._q_chol_nl, noise), out=xi_new)
+            mean_new[...] = lin[:, 0]
+            Sigma_new[...] = Sp
+            self._spare, self._X = X, new
+            if self.covariance:
+                self._moments(new, self.weights)
+
+    def update(self, measurement) -> None:
+        """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
+        z, sensor, bare = self._reading(measurement, self.default_measurements[0])
+        if bare:
+            R, logdet_R = self._R, self._logdet_R
+        else:
+            R = np.broadcast_to(sensor.R, (self.n_candidates,) + sensor.R.shape)
+            logdet_R = np.full(self.n_candidates, np.linalg.slogdet(sensor.R)[1])
+        with np.errstate(all="ignore"):  # inf and NaN are handled here
+            self._update(z, sensor, R, logdet_R)
+
+    def _linearised(self, sensor, X: np.ndarray):
+        """(z_hat (m, P, N), H_L (m, b) or (m, b, P, N)) of each particle: exact for a linear sensor, central
+        differences of h in the linear states at the particle's mean otherwise."""
+        full = self._assemble(X)
+        if sensor.H is not None:
+            H_L = sensor.H[:, self._lin]
+            z_hat = np.einsum("mk,kpn->mpn", sensor.H, full)
+            return z_hat, H_L
+        _, _, Sigma = self._parts(X)
+        b = self._b
+        step = 1e-4 * np.sqrt(np.maximum(np.einsum("jj...->j...", Sigma), 1e-12))  # (b, P, N)
+        Y = np.repeat(full[:, None], 1 + 2 * b, axis=1)
+        for j in range(b):
+            Y[self._lin[j], 1 + j] += step[j]
+            Y[self._lin[j], 1 + b + j] -= step[j]
+        Z = np.moveaxis(np.asarray(sensor.h(np.moveaxis(Y, 0, -1)), dtype=float), -1, 0)  # (m, 1 + 2b, P, N)
+        H_L = (Z[:, 1:1 + b] - Z[:, 1 + b:]) / (2.0 * step[None])
+        return Z[:, 0], H_L
+
+    def _update(self, z: np.ndarray, sensor, R: np.ndarray, logdet_R: np.ndarray) -> None:
+        X, W = self._X, self.weights
+        self.n_updates += 1
+        _, mean, Sigma = self._parts(X)
+        z_hat, H_L = self._linearised(sensor, X)
+        if H_L.ndim == 2:
+            G = np.einsum("ijpn,mj->impn", Sigma, H_L)  # Sigma H_L^T (b, m, P, N)
+            S = np.einsum("ki,impn->kmpn", H_L, G)
+        else:
+            G = np.einsum("ijpn,mjpn->impn", Sigma, H_L)
+            S = np.einsum("kipn,impn->kmpn", H_L, G)
+        S += np.swapaxes(S, 0, 1)  # exact symmetry
+        S *= 0.5
+        S += R.transpose(1, 2, 0)[..., None]
+        if self.covariance:  # the mixture's predictive moments (formed by predict) and innovation
+            self.x_prior, self.P_prior = self.x, self.P
+            zbar = np.einsum("mpn,pn->pm", z_hat, W)
+            Dz = z_hat - zbar.T[:, :, None]
+            self.S = np.einsum("kmpn,pn->pkm", S, W) + np.einsum("kpn,mpn,pn->pkm", Dz, Dz, W)
+            self.y = z - zbar
+        L = _cholesky_rows(S)
+        e = _solve_lower_rows(L, z[:, None, None] - z_hat)  # whitened innovations (m, P, N)
+        logw = np.sum(e * e, axis=0)
+        logw += 2.0 * np.sum(np.log(np.einsum("jj...->j...", L)), axis=0) - logdet_R[:, None]
+        logw *= -0.5  # log N(z; z_hat, S) up to a constant; <= -1/2 Mahalanobis^2 since S >= R
+        Wn, ok, all_ok = self._reweight(logw, W)
+        # the particles' Kalman updates: A = L^-1 G^T, K (z - z_hat) = A^T e, Sigma - K S K^T = Sigma - A^T A
+        A = _solve_lower_rows(L, np.swapaxes(G, 0, 1))  # (m, b, P, N)
+        new_mean = mean + np.einsum("kipn,kpn->ipn", A, e)
+        new_Sigma = Sigma - np.einsum("kipn,kjpn->ijpn", A, A)
+        if all_ok:
+            mean[...] = new_mean
+            Sigma[...] = new_Sigma
+        else:  # a candidate whose particles cannot explain z keeps its prior (as the bootstrap filter does)
+            mean[:, ok] = new_mean[:, ok]
+            Sigma[:, :, ok] = new_Sigma[:, :, ok]
+        self._conclude(X, W, Wn, ok, all_ok)
+
+
+class RaoBlackwellisedParticleFilter(ParticleFilter):
+    """The Rao-Blackwellised particle filter (see the module docstring): a ``RaoBlackwellisedPopulation`` of one,
+    with the ``ParticleFilter`` interface; ``particles`` are the sampled states with each particle's Kalman
+    mean of the others, ``linear_covariances`` (N, n_L, n_L) their Kalman covariances."""
+
+    name = "rbpf"
+
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
+                 regularised: bool = False, shrink: bool = True):
+        self._adopt(RaoBlackwellisedPopulation([params], model, rng, covariance=True, regularised=regularised,
+                                               shrink=shrink), params, model, rng)
+
+    @property
+    def linear_covariances(self) -> np.ndarray:
+        return self._pop.linear_covariances(0)
