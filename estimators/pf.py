@@ -61,8 +61,9 @@ from typing import Sequence
 
 import numpy as np
 
-from . import resampling
+from . import kernels, resampling
 from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
+from .model import QuadrotorModel
 
 #: log of the smallest normal double: a likelihood below exp(_LOG_TINY) underflows in linear arithmetic
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
@@ -180,7 +181,8 @@ class ParticlePopulation(FilterLayout):
     name = "pf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, regularised: bool = False, shrink: bool = True):
+                 covariance: bool = False, regularised: bool = False, shrink: bool = True,
+                 compiled: bool | None = None):
         population = self._init_population(population, model, rng, covariance)
         Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
         if regularised:
@@ -205,6 +207,11 @@ class ParticlePopulation(FilterLayout):
             self._Dxw = np.empty((n, Pn, N))
 
         Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
+        self.noise_rng = kernels.noise_stream(rng)
+        self._noise_words = kernels.live_state(self.noise_rng)  # None: numpy draws the normals
+        self._compiled = self._use_compiled(compiled)
+        if self._compiled:
+            self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
         X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
         X += _stack(population, "x0")[:, :, None]
         self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
@@ -251,6 +258,16 @@ class ParticlePopulation(FilterLayout):
         self.n_degenerate_updates = np.zeros(Pn, dtype=int)
         self.n_underflow_updates = np.zeros(Pn, dtype=int)
         return population
+
+    def _use_compiled(self, compiled: bool | None) -> bool:
+        """Whether predict runs the compiled kernel: asked for (True), or by default (None) when numba is there,
+        the model is the quadrotor's (one RK4 step per filter step) and every Q is diagonal."""
+        fits = (kernels.AVAILABLE and type(self.model) is QuadrotorModel and self.model.substeps == 1
+                and self._all_diag and self.n_x == 6)
+        if compiled and not fits:
+            raise ValueError("the compiled predict needs numba, the quadrotor model with substeps = 1 and a "
+                             "diagonal Q")
+        return fits if compiled is None else bool(compiled)
 
     def _init_kernel(self, rng: np.random.Generator, n_kernel: int, shrink: bool) -> None:
         """The regularised filter's kernel on the first ``n_kernel`` rows of the cloud (every state here; the
@@ -312,24 +329,44 @@ class ParticlePopulation(FilterLayout):
         return hit[1]
 
     def predict(self, u: np.ndarray) -> None:
+        u = np.asarray(u, dtype=float)
         with np.errstate(all="ignore"):  # diverging particles are the update's business
-            X = self.model.propagate(self._X.transpose(1, 2, 0), np.asarray(u, dtype=float)).transpose(2, 0, 1)
-            if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
-                X = np.array(X, order="C")
-            noise = self.rng.standard_normal(out=self._noise)  # the one draw each single filter makes
-            if self._all_diag:
-                # one candidate scales the normals in place (as the single filter always has); several share them
-                scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
-                X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
+            noise = kernels.normals(self.noise_rng, self._noise, self._noise_words)  # the one draw each single filter makes
+            if self._compiled and u.shape == (2,):
+                X = self._compiled_step(u, noise)
             else:
-                d = self._diag
-                if d.any():
-                    X[:, d] += noise[:, None, :] * self._q_std[:, d]
-                X[:, ~d] += _apply(self._q_chol[~d], noise).transpose(1, 0, 2)
-            self._spare = self._X if self._spare is None else self._spare
+                X = self.model.propagate(self._X.transpose(1, 2, 0), u).transpose(2, 0, 1)
+                if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
+                    X = np.array(X, order="C")
+                if self._all_diag:
+                    # one candidate scales the normals in place (as the single filter always has); several share them
+                    scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
+                    X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
+                else:
+                    d = self._diag
+                    if d.any():
+                        X[:, d] += noise[:, None, :] * self._q_std[:, d]
+                    X[:, ~d] += _apply(self._q_chol[~d], noise).transpose(1, 0, 2)
+                self._spare = self._X if self._spare is None else self._spare
             self._X = X
             if self.covariance:
                 self._moments(X, self.weights)
+
+    def _compiled_step(self, u: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """The quadrotor's RK4 step plus the diagonal process noise in one compiled pass
+        (``estimators.kernels.quadrotor_step``; the numpy path's numbers bit for bit) into the spare cloud; the
+        cloud it replaces becomes the spare."""
+        X, params, h = self._X, self.model.params, self.model.dt_s
+        out = self._spare if self._spare is not None and self._spare.shape == X.shape else np.empty_like(X)
+        thrust, torque = float(u[0]), float(u[1])
+        a = torque / params.pitch_inertia_kgm2
+        c = 0.25 * h * h * a
+        kernels.half_angle_tangents(X, torque, h, params.pitch_inertia_kgm2, self._t1, self._te)
+        kernels.quadrotor_step(X, self._t1, self._te, noise, self._q_std[:, :, 0], out, thrust, torque, h,
+                               params.gravity_mps2, params.mass_kg, params.pitch_inertia_kgm2,
+                               float(np.sin(c)), float(np.cos(c)))
+        self._spare = X
+        return out
 
     def update(self, measurement) -> None:
         """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
@@ -516,9 +553,9 @@ class ParticleFilter:
     name = "pf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
-                 regularised: bool = False, shrink: bool = True):
+                 regularised: bool = False, shrink: bool = True, compiled: bool | None = None):
         self._adopt(ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
-                                       shrink=shrink), params, model, rng)
+                                       shrink=shrink, compiled=compiled), params, model, rng)
 
     def _adopt(self, population: ParticlePopulation, params: FilterParams, model: ProcessModel,
                rng: np.random.Generator) -> None:
@@ -526,7 +563,7 @@ class ParticleFilter:
         self._pop = population
         self.model, self.params, self.rng = model, params, rng
         self.name = self._pop.name
-        self.resample_rng = self._pop.resample_rngs[0]
+        self.resample_rng, self.noise_rng = self._pop.resample_rngs[0], self._pop.noise_rng
         if self._pop.regularised:
             self.kernel_rng = self._pop.kernel_rngs[0]
             self.bandwidth = float(self._pop.bandwidth[0])
@@ -575,8 +612,9 @@ class RegularisedParticlePopulation(ParticlePopulation):
     name = "rpf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, shrink: bool = True):
-        super().__init__(population, model, rng, covariance=covariance, regularised=True, shrink=shrink)
+                 covariance: bool = False, shrink: bool = True, compiled: bool | None = None):
+        super().__init__(population, model, rng, covariance=covariance, regularised=True, shrink=shrink,
+                         compiled=compiled)
 
 
 class RegularisedParticleFilter(ParticleFilter):
@@ -585,5 +623,6 @@ class RegularisedParticleFilter(ParticleFilter):
 
     name = "rpf"
 
-    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *, shrink: bool = True):
-        super().__init__(params, model, rng, regularised=True, shrink=shrink)
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *, shrink: bool = True,
+                 compiled: bool | None = None):
+        super().__init__(params, model, rng, regularised=True, shrink=shrink, compiled=compiled)

@@ -64,6 +64,7 @@ from typing import Sequence
 
 import numpy as np
 
+from . import kernels
 from .base import FilterParams, ProcessModel
 from .pf import ParticleFilter, ParticlePopulation, _stack
 
@@ -147,6 +148,9 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         gain = np.linalg.solve(P0_nn, np.swapaxes(P0_ln, 1, 2)).transpose(0, 2, 1)  # P0_LN P0_NN^-1 (P, b, a)
         Sigma0 = P0[:, self._lin][:, :, self._lin] - gain @ np.swapaxes(P0_ln, 1, 2)
         Z0 = rng.standard_normal((a, N))  # the single filter's initial draw, shared by every candidate
+        self.noise_rng = kernels.noise_stream(rng)
+        self._noise_words = kernels.live_state(self.noise_rng)  # None: numpy draws the normals
+        self._noise = np.empty((a, N))
         xi = np.linalg.cholesky(P0_nn) @ Z0 + x0[:, self._nl, None]  # (P, a, N)
         mean = x0[:, self._lin, None] + gain @ (xi - x0[:, self._nl, None])  # (P, b, N)
         X = np.empty((a + b + b * b, Pn, N))
@@ -249,7 +253,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
             Sp += self._q_lin
             new = self._spare if self._spare is not None and self._spare.shape == X.shape else np.empty_like(X)
             xi_new, mean_new, Sigma_new = self._parts(new)
-            noise = self.rng.standard_normal((a, self.n_particles))  # the one draw each single filter makes
+            noise = kernels.normals(self.noise_rng, self._noise, self._noise_words)  # the one draw each single filter makes
             np.add(F[self._nl, 0], np.einsum("pij,jn->ipn", self._q_chol_nl, noise), out=xi_new)
             mean_new[...] = lin[:, 0]
             Sigma_new[...] = Sp

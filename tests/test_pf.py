@@ -104,14 +104,14 @@ def test_vectorised_step_equals_per_particle_loop(n_particles, full_q, tilted):
     run(f, measurements(3))
     H = TILTED_H if tilted else MODEL.H
     X0, w0 = f.particles.copy(), f.weights.copy()
-    state = f.rng.bit_generator.state
+    state = f.noise_rng.bit_generator.state
     z = np.array([0.05, 9.97])
     f.predict(U_HOVER)
     f.update(Measurement(0.0, z, LinearMeasurement("tilted", H, params.R)) if tilted else z)
 
-    rng = np.random.default_rng()
+    rng = np.random.Generator(np.random.SFC64())
     rng.bit_generator.state = state
-    normals = rng.standard_normal((6, n_particles)).T  # the PF draws state-major (6, N)
+    normals = rng.standard_normal((6, n_particles)).T  # the PF draws state-major (6, N) from its noise stream
     L = np.linalg.cholesky(params.Q)
     R_inv = np.linalg.inv(params.R)
     X1 = np.empty_like(X0)

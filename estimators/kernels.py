@@ -1,0 +1,195 @@
+"""Compiled kernels (numba) for the particle filter's predict step, and the plain-numpy reference they equal.
+
+The bootstrap PF's predict is the quadrotor's RK4 step and the process noise, for every particle. In numpy both
+are memory-bound chains of whole-array operations (~130 for the RK4 step), and numpy's ``standard_normal``
+costs ~10 ns a number here. Two kernels do the same arithmetic in one pass each:
+
+* ``fill_normals(state, out)``: standard normals from an SFC64 state (4 uint64 words, advanced in place),
+  numpy's own algorithm: SFC64's output function and numpy's 256-layer ziggurat with numpy's tables (as numba
+  ships them). The numbers equal ``np.random.Generator(np.random.SFC64(...)).standard_normal`` bit for bit,
+  and the generator's state after the draw is the same; the process-noise stream of a particle filter is an
+  SFC64 generator for this reason (``noise_stream``).
+* ``quadrotor_step(X, t1, te, noise, q_std, out, ...)``: ``estimators.model._rk4_step_rows`` (the same
+  floating-point operations in the same order) plus ``noise * q_std``, particle by particle. The two
+  tangents per particle come from numpy's vectorised ``tan`` (``t1 = tan(theta / 2)``, ``te = tan(e / 2)``),
+  so the results equal the numpy path bit for bit.
+
+Without numba (``AVAILABLE`` False) the particle filter runs the numpy path, which stays the tested
+reference; ``QUADSIM_NO_NUMBA=1`` in the environment turns the kernels off.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # optional: a compiled path; the numpy path is the reference
+    if os.environ.get("QUADSIM_NO_NUMBA"):
+        raise ImportError("QUADSIM_NO_NUMBA is set")
+    import numba
+    from numba.np.random import _constants as _zig
+except ImportError:
+    numba = None
+
+AVAILABLE = numba is not None
+
+
+def noise_stream(rng: np.random.Generator) -> np.random.Generator:
+    """The process-noise stream of a particle filter built from ``rng``: an SFC64 generator seeded from four
+    64-bit draws of ``rng`` (which advance it), so that the compiled kernel can draw it (``fill_normals``)."""
+    words = rng.bit_generator.random_raw(4)
+    return np.random.Generator(np.random.SFC64(np.random.SeedSequence([int(v) for v in words])))
+
+
+def live_state(generator: np.random.Generator) -> np.ndarray | None:
+    """A uint64 view (4,) of the SFC64 state words inside ``generator``'s bit generator (numpy's C struct,
+    through ``bit_generator.ctypes.state_address``), so that ``fill_normals`` advances the generator itself
+    without a round trip through its ``state`` dict; None when numba is absent, the generator is not SFC64, or
+    the view does not read the state the generator reports."""
+    if not AVAILABLE or generator.bit_generator.state["bit_generator"] != "SFC64":
+        return None
+    import ctypes
+
+    address = generator.bit_generator.ctypes.state_address
+    words = np.ctypeslib.as_array(ctypes.cast(address, ctypes.POINTER(ctypes.c_uint64)), shape=(4,))
+    if words.tolist() != [int(v) for v in generator.bit_generator.state["state"]["state"]]:
+        return None
+    return words
+
+
+def normals(generator: np.random.Generator, out: np.ndarray, words: np.ndarray | None = None) -> np.ndarray:
+    """``generator.standard_normal(out=out)``: the compiled ziggurat on ``words = live_state(generator)`` when
+    given, numpy's otherwise; the same numbers and the same state afterwards either way."""
+    if words is not None and out.flags.c_contiguous:
+        fill_normals(words, out.reshape(-1))
+        return out
+    return generator.standard_normal(out=out)
+
+
+if AVAILABLE:
+    _KI = np.asarray(_zig.ki_double, dtype=np.uint64)
+    _WI = np.asarray(_zig.wi_double, dtype=np.float64)
+    _FI = np.asarray(_zig.fi_double, dtype=np.float64)
+    _R = float(_zig.ziggurat_nor_r)
+    _INV_R = float(_zig.ziggurat_nor_inv_r)
+
+    @numba.njit(cache=True, inline="always")
+    def _sfc64(a, b, c, w):
+        """numpy's sfc64_next on the state (a, b, c, counter) held in locals: (new state..., output)."""
+        tmp = a + b + w
+        return b ^ (b >> np.uint64(11)), c + (c << np.uint64(3)), ((c << np.uint64(24)) | (c >> np.uint64(40))) + tmp, \
+            w + np.uint64(1), tmp
+
+    @numba.njit(cache=True)
+    def fill_normals(s, out):
+        """numpy's ``random_standard_normal`` (ziggurat, 256 layers) into ``out`` (1-D) from the SFC64 state
+        s (4 uint64, advanced in place). The state lives in locals during the loop (the compiler cannot keep it
+        in registers through the array); doubles are numpy's ``(next64 >> 11) / 2^53``."""
+        ki, wi, fi = _KI, _WI, _FI
+        a, b, c, w = s[0], s[1], s[2], s[3]
+        for j in range(out.size):
+            while True:
+                a, b, c, w, r = _sfc64(a, b, c, w)
+                idx = r & np.uint64(0xFF)
+                r >>= np.uint64(8)
+                sign = r & np.uint64(1)
+                rabs = (r >> np.uint64(1)) & np.uint64(0x000FFFFFFFFFFFFF)
+                x = float(rabs) * wi[idx]
+                if sign:
+                    x = -x
+                if rabs < ki[idx]:
+                    break
+                if idx == 0:  # the base strip's tail, beyond r: Marsaglia's exponential method
+                    while True:
+                        a, b, c, w, r1 = _sfc64(a, b, c, w)
+                        a, b, c, w, r2 = _sfc64(a, b, c, w)
+                        xx = -_INV_R * math.log1p(-(float(r1 >> np.uint64(11)) * (1.0 / 9007199254740992.0)))
+                        yy = -math.log1p(-(float(r2 >> np.uint64(11)) * (1.0 / 9007199254740992.0)))
+                        if yy + yy > xx * xx:
+                            x = -(_R + xx) if (rabs >> np.uint64(8)) & np.uint64(1) else _R + xx
+                            break
+                    break
+                a, b, c, w, r1 = _sfc64(a, b, c, w)
+                if (fi[idx - 1] - fi[idx]) * (float(r1 >> np.uint64(11)) * (1.0 / 9007199254740992.0)) + fi[idx] \
+                        < math.exp(-0.5 * x * x):
+                    break
+            out[j] = x
+        s[0], s[1], s[2], s[3] = a, b, c, w
+
+    @numba.njit(cache=True)
+    def quadrotor_step(X, t1, te, noise, q_std, out, thrust, torque, h, g, mass, inertia, sc, cc):
+        """One RK4 step of every particle X (6, P, N) into out (6, P, N), plus noise (6, N) * q_std (6, P);
+        t1 = tan(theta / 2), te = tan(e / 2) (P, N); sc, cc = sin, cos of h^2 a / 4. The operations of
+        ``estimators.model._rk4_step_rows``, in its order."""
+        a = torque / inertia
+        fm = thrust / mass
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        P, N = X.shape[1], X.shape[2]
+        for p in range(P):
+            s0, s1_, s2_, s3_, s4_, s5 = q_std[0, p], q_std[1, p], q_std[2, p], q_std[3, p], q_std[4, p], q_std[5, p]
+            for i in range(N):
+                pn, hh, vu, vw, q = X[0, p, i], X[1, p, i], X[2, p, i], X[3, p, i], X[5, p, i]
+                q2 = q + h2 * a
+                q4 = q + h * a
+                t = t1[p, i]
+                t2 = t * t
+                inv = 1.0 / (1.0 + t2)
+                s1 = (t + t) * inv
+                c1 = (1.0 - t2) * inv
+                t = te[p, i]
+                t2 = t * t
+                inv = 1.0 / (1.0 + t2)
+                se = (t + t) * inv
+                ce = (1.0 - t2) * inv
+                s3 = s1 * ce + c1 * se
+                c3 = c1 * ce - s1 * se
+                s4 = s3 * ce + c3 * se
+                c4 = c3 * ce - s3 * se
+                s2 = s3 * cc - c3 * sc
+                c2 = c3 * cc + s3 * sc
+                nku1 = q * vw + s1 * g
+                kw1 = (q * vu + c1 * g) - fm
+                kp1 = vu * c1 + vw * s1
+                kh1 = vu * s1 - vw * c1
+                u_s = vu - nku1 * h2
+                w_s = vw + kw1 * h2
+                nku2 = q2 * w_s + s2 * g
+                kw2 = (q2 * u_s + c2 * g) - fm
+                kp2 = u_s * c2 + w_s * s2
+                kh2 = u_s * s2 - w_s * c2
+                u_s = vu - nku2 * h2
+                w_s = vw + kw2 * h2
+                nku3 = q2 * w_s + s3 * g
+                kw3 = (q2 * u_s + c3 * g) - fm
+                kp3 = u_s * c3 + w_s * s3
+                kh3 = u_s * s3 - w_s * c3
+                u_s = vu - nku3 * h
+                w_s = vw + kw3 * h
+                nku4 = q4 * w_s + s4 * g
+                kw4 = (q4 * u_s + c4 * g) - fm
+                kp4 = u_s * c4 + w_s * s4
+                kh4 = u_s * s4 - w_s * c4
+                out[0, p, i] = (pn + (((kp2 + kp3) * 2.0 + kp1) + kp4) * h6) + noise[0, i] * s0
+                out[1, p, i] = (hh + (((kh2 + kh3) * 2.0 + kh1) + kh4) * h6) + noise[1, i] * s1_
+                out[2, p, i] = (vu - (((nku2 + nku3) * 2.0 + nku1) + nku4) * h6) + noise[2, i] * s2_
+                out[3, p, i] = (vw + (((kw2 + kw3) * 2.0 + kw1) + kw4) * h6) + noise[3, i] * s3_
+                out[4, p, i] = (X[4, p, i] + ((q2 * 4.0 + q) + q4) * h6) + noise[4, i] * s4_
+                out[5, p, i] = (q + h * a) + noise[5, i] * s5
+else:
+    fill_normals = quadrotor_step = None
+
+
+def half_angle_tangents(X: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray, te: np.ndarray):
+    """``tan(theta / 2)`` and ``tan(e / 2)``, ``e = (q + h a / 2) h / 2``, of the particles X (6, P, N) into t1, te
+    (P, N): the operations of ``_rk4_step_rows`` (numpy's vectorised tan) for ``quadrotor_step``."""
+    a = torque / inertia
+    h2 = 0.5 * h
+    np.multiply(X[4], 0.5, out=t1)
+    np.tan(t1, out=t1)
+    np.add(X[5], h2 * a, out=te)
+    np.multiply(te, h2, out=te)
+    np.multiply(te, 0.5, out=te)
+    np.tan(te, out=te)

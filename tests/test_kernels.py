@@ -1,0 +1,113 @@
+"""The compiled kernels (estimators.kernels) equal the plain-numpy path they replace, bit for bit."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tests.conftest import paper_params
+from estimators import ParticleFilter, RegularisedParticleFilter
+from estimators import kernels
+from estimators.batched import run_population
+from estimators.model import QuadrotorModel
+from estimators.pf import ParticlePopulation
+
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+
+MODEL = QuadrotorModel(dt_s=0.01)
+
+
+def test_normals_equal_numpy_sfc64_bit_for_bit():
+    """2,000,000 draws: ~1.1% leave the ziggurat's fast path (~22,000 wedge tests, ~600 from the tail
+    beyond 3.65 sigma), so every branch is taken; the numbers and the generator's state afterwards are numpy's."""
+    a = np.random.Generator(np.random.SFC64(11))
+    b = np.random.Generator(np.random.SFC64(11))
+    words = kernels.live_state(a)
+    assert words is not None
+    x = kernels.normals(a, np.empty(2_000_000), words)
+    y = b.standard_normal(2_000_000)
+    np.testing.assert_array_equal(x, y)
+    assert np.abs(x).max() > 4.5  # the tail was reached
+    sa, sb = a.bit_generator.state, b.bit_generator.state
+    assert (sa["has_uint32"], sa["uinteger"]) == (sb["has_uint32"], sb["uinteger"])
+    np.testing.assert_array_equal(a.bit_generator.state["state"]["state"], b.bit_generator.state["state"]["state"])
+    np.testing.assert_array_equal(a.standard_normal(5), b.standard_normal(5))  # and numpy carries on from there
+
+
+def test_live_state_refuses_other_generators():
+    assert kernels.live_state(np.random.default_rng(0)) is None
+
+
+def measurements(n, seed=1):
+    rng = np.random.default_rng(seed)
+    return np.array([0.0, 10.0]) + 0.1 * rng.standard_normal((n, 2))
+
+
+def inputs(n):
+    t = np.arange(n) * MODEL.dt_s
+    return np.column_stack([MODEL.params.hover_input()[0] * (1 + 0.02 * np.sin(3 * t)), 0.003 * np.sin(5 * t)])
+
+
+@pytest.mark.parametrize("cls, threshold", [(ParticleFilter, 1.0), (ParticleFilter, 0.5),
+                                             (RegularisedParticleFilter, 0.5)])
+def test_compiled_filter_equals_numpy_filter_bit_for_bit(cls, threshold):
+    params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=2000, resample_threshold=threshold)
+    fast = cls(params, MODEL, np.random.default_rng(3), compiled=True)
+    plain = cls(params, MODEL, np.random.default_rng(3), compiled=False)
+    for u, z in zip(inputs(60), measurements(60)):
+        for f in (fast, plain):
+            f.predict(u)
+            f.update(z)
+        np.testing.assert_array_equal(fast.particles, plain.particles)
+        np.testing.assert_array_equal(fast.weights, plain.weights)
+        np.testing.assert_array_equal(fast.x, plain.x)
+        np.testing.assert_array_equal(fast.P, plain.P)
+    assert fast.n_resamples == plain.n_resamples > 0
+
+
+def test_compiled_population_equals_numpy_population():
+    base = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=500)
+    population = [base, base.replace(Q=base.Q * 4.0, resample_threshold=0.9), base.replace(R=base.R * 3.0)]
+    zs, us = measurements(40), inputs(40)
+
+    class Plain(ParticlePopulation):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, compiled=False, **kwargs)
+
+    fast = run_population(ParticlePopulation, population, MODEL, us, zs, seed=np.random.default_rng(2))
+    plain = run_population(Plain, population, MODEL, us, zs, seed=np.random.default_rng(2))
+    np.testing.assert_array_equal(fast, plain)
+
+
+def test_compiled_needs_what_it_compiles():
+    params = paper_params(0.01, n_particles=100)
+    with pytest.raises(ValueError, match="compiled predict needs"):
+        ParticleFilter(params, QuadrotorModel(dt_s=0.01, substeps=2), np.random.default_rng(0), compiled=True)
+    assert not ParticleFilter(params, QuadrotorModel(dt_s=0.01, substeps=2), np.random.default_rng(0))._pop._compiled
+
+
+def test_switch_off_by_environment_gives_the_same_numbers():
+    """QUADSIM_NO_NUMBA=1: no compiled kernel at all (numpy's own normals), the same estimate."""
+    code = ("import numpy as np; from estimators import ParticleFilter, kernels; "
+            "from estimators.model import QuadrotorModel; from tests.conftest import paper_params; "
+            "f = ParticleFilter(paper_params(0.01, n_particles=300), QuadrotorModel(dt_s=0.01), "
+            "np.random.default_rng(4)); u = QuadrotorModel().params.hover_input(); "
+            "[(f.predict(u), f.update(np.array([0.01 * k, 10.0]))) for k in range(20)]; "
+            "print(kernels.AVAILABLE, f._pop._compiled, repr(f.x.tolist()))")
+    env = dict(os.environ, QUADSIM_NO_NUMBA="1")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120,
+                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert out.returncode == 0, out.stderr
+    available, compiled, x = out.stdout.split(" ", 2)
+    assert (available, compiled) == ("False", "False")
+    f = ParticleFilter(paper_params(0.01, n_particles=300), MODEL, np.random.default_rng(4))
+    u = MODEL.params.hover_input()
+    for k in range(20):
+        f.predict(u)
+        f.update(np.array([0.01 * k, 10.0]))
+    assert f._pop._compiled
+    assert eval(x) == f.x.tolist()
