@@ -5,9 +5,12 @@
 Synthetic data: the analytic model at hover with small thrust and torque variations, process noise from the
 default Q, measurements with the true R (std 0.1 m). Each filter runs the same data; the table gives the
 median and 95th percentile of the wall time of one ``predict(u)`` + ``update(z)``, in microseconds (of the
-repeat with the lowest median, to keep other processes out of the figures), beside a
+repeat with the lowest median, to keep other processes out of the figures), and the median CPU time of the
+thread (what the step costs when the machine is shared: time spent waiting for a core is left out), beside a
 plain use of filterpy for the Kalman filters (EKF: filterpy's update after a hand-written nonlinear
-prediction; UKF: filterpy's UnscentedKalmanFilter calling fx once per sigma point).
+prediction; UKF: filterpy's UnscentedKalmanFilter calling fx once per sigma point). The particle filters run
+twice, on the plain-numpy path and with the compiled kernels (``estimators.kernels``, numba), which give the
+same numbers: the two rows side by side are the kernels' gain.
 """
 
 from __future__ import annotations
@@ -18,7 +21,8 @@ import time
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, UnscentedKalmanFilter
 
-from estimators import EKF, UKF, ParticleFilter
+from estimators import EKF, UKF, ParticleFilter, RegularisedParticleFilter, kernels
+from estimators.rbpf import RaoBlackwellisedParticleFilter
 from estimators.model import QuadrotorModel
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.experiment.trial import default_filter_params
@@ -81,14 +85,15 @@ class PlainUKF:
 
 
 def time_steps(f, us, zs):
-    ts = np.empty(len(us))
-    clock = time.perf_counter_ns
+    """Wall and thread CPU time (us) of each step."""
+    wall, cpu = np.empty(len(us)), np.empty(len(us))
+    clock, thread = time.perf_counter_ns, time.thread_time_ns
     for k, (u, z) in enumerate(zip(us, zs)):
-        t0 = clock()
+        t0, c0 = clock(), thread()
         f.predict(u)
         f.update(z)
-        ts[k] = clock() - t0
-    return ts / 1e3
+        wall[k], cpu[k] = clock() - t0, thread() - c0
+    return wall / 1e3, cpu / 1e3
 
 
 def main(argv=None):
@@ -107,19 +112,38 @@ def main(argv=None):
         ("ukf (batched sigma points)", lambda: UKF(params, MODEL)),
         ("ukf (plain filterpy)", lambda: PlainUKF(params)),
     ]
+    paths = [("numpy", False)] + ([("compiled", True)] if kernels.AVAILABLE else [])
     for n in (1000, 5000, 20000):
         for threshold in (1.0, 0.5):
             p = params.replace(n_particles=n, resample_threshold=threshold)
-            cases.append((f"pf N={n} resample {'every step' if threshold == 1.0 else 'ESS<N/2'}",
-                          lambda p=p: ParticleFilter(p, MODEL, np.random.default_rng(args.seed))))
+            for path, compiled in paths:
+                cases.append((f"pf N={n} {'every step' if threshold == 1.0 else 'ESS<N/2'} {path}",
+                              lambda p=p, c=compiled: ParticleFilter(p, MODEL, np.random.default_rng(args.seed),
+                                                                     compiled=c)))
+    for n in (1000, 5000):
+        p = params.replace(n_particles=n)
+        for path, compiled in paths:
+            cases.append((f"rpf N={n} ESS<N/2 {path}",
+                          lambda p=p, c=compiled: RegularisedParticleFilter(p, MODEL, np.random.default_rng(args.seed),
+                                                                            compiled=c)))
+    for n in (200, 1000):
+        p = params.replace(n_particles=n)
+        for path, compiled in paths:
+            cases.append((f"rbpf N={n} ESS<N/2 {path}",
+                          lambda p=p, c=compiled: RaoBlackwellisedParticleFilter(
+                              p, MODEL, np.random.default_rng(args.seed), compiled=c)))
+    if not kernels.AVAILABLE:
+        print("numba is not installed: the particle filters run the numpy path only")
 
     print(f"{args.steps} steps per case, best of {args.repeat}, dt = {MODEL.dt_s} s; "
-          "wall time of predict + update in microseconds")
-    print(f"{'filter':<36}{'median':>10}{'p95':>10}{'mean':>10}")
+          "time of predict + update in microseconds")
+    print(f"{'filter':<40}{'median':>10}{'p95':>10}{'mean':>10}{'CPU med':>10}")
     for label, build in cases:
-        time_steps(build(), us[:200], zs[:200])  # warm-up (allocations, caches)
-        ts = min((time_steps(build(), us, zs) for _ in range(args.repeat)), key=np.median)
-        print(f"{label:<36}{np.median(ts):>10.1f}{np.percentile(ts, 95):>10.1f}{ts.mean():>10.1f}")
+        time_steps(build(), us[:200], zs[:200])  # warm-up (allocations, caches, compilation)
+        runs = [time_steps(build(), us, zs) for _ in range(args.repeat)]
+        wall, _ = min(runs, key=lambda r: np.median(r[0]))
+        cpu = min(np.median(r[1]) for r in runs)
+        print(f"{label:<40}{np.median(wall):>10.1f}{np.percentile(wall, 95):>10.1f}{wall.mean():>10.1f}{cpu:>10.1f}")
 
     print("\nmodel.propagate alone (the particle filter's (6, N) layout):")
     for n in (1000, 5000, 20000):

@@ -9,6 +9,8 @@ costs ~10 ns a number here. Two kernels do the same arithmetic in one pass each:
   ships them). The numbers equal ``np.random.Generator(np.random.SFC64(...)).standard_normal`` bit for bit,
   and the generator's state after the draw is the same; the process-noise stream of a particle filter is an
   SFC64 generator for this reason (``noise_stream``).
+* ``systematic_gather(X, W, rows, u, out)``: systematic resampling and the gather of the resampled cloud in
+  one pass, the arithmetic of ``estimators.resampling.systematic`` (the same particles, in the same order).
 * ``quadrotor_step(X, t1, te, noise, q_std, out, ...)``: ``estimators.model._rk4_step_rows`` (the same
   floating-point operations in the same order) plus ``noise * q_std``, particle by particle. The two
   tangents per particle come from numpy's vectorised ``tan`` (``t1 = tan(theta / 2)``, ``te = tan(e / 2)``),
@@ -178,8 +180,34 @@ if AVAILABLE:
                 out[3, p, i] = (vw + (((kw2 + kw3) * 2.0 + kw1) + kw4) * h6) + noise[3, i] * s3_
                 out[4, p, i] = (X[4, p, i] + ((q2 * 4.0 + q) + q4) * h6) + noise[4, i] * s4_
                 out[5, p, i] = (q + h * a) + noise[5, i] * s5
+    @numba.njit(cache=True)
+    def systematic_gather(X, W, rows, u, out):
+        """Systematic resampling of the candidates ``rows`` of the cloud X (n, P, N) by their weights W (P, N),
+        candidate rows[j] with the uniform u[j], gathered into out[:, j] (n, k, N). ``estimators.resampling``'s
+        arithmetic (cumulative weights normalised by their total, the last set to 1; ceil(N C - u) positions
+        below each, clipped to [0, N]), so the same particles are copied, in the same order."""
+        n, N = X.shape[0], X.shape[2]
+        c = np.empty(N)
+        src = np.empty(N, dtype=np.int64)
+        for j in range(rows.size):
+            p = rows[j]
+            acc = 0.0
+            for i in range(N):
+                acc += W[p, i]
+                c[i] = acc
+            total = c[N - 1]
+            prev = 0
+            for i in range(N):
+                ci = 1.0 if i == N - 1 else c[i] / total
+                stop = int(min(max(math.ceil(ci * N - u[j]), 0.0), float(N)))
+                for pos in range(prev, stop):
+                    src[pos] = i
+                prev = stop
+            for s in range(n):  # one state row at a time: contiguous writes
+                for pos in range(N):
+                    out[s, j, pos] = X[s, p, src[pos]]
 else:
-    fill_normals = quadrotor_step = None
+    fill_normals = quadrotor_step = systematic_gather = None
 
 
 def half_angle_tangents(X: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray, te: np.ndarray):

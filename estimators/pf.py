@@ -183,7 +183,7 @@ class ParticlePopulation(FilterLayout):
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
                  covariance: bool = False, regularised: bool = False, shrink: bool = True,
                  compiled: bool | None = None):
-        population = self._init_population(population, model, rng, covariance)
+        population = self._init_population(population, model, rng, covariance, compiled)
         Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
         if regularised:
             self.name = "rpf"
@@ -208,7 +208,8 @@ class ParticlePopulation(FilterLayout):
 
         Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
         self.noise_rng = kernels.noise_stream(rng)
-        self._noise_words = kernels.live_state(self.noise_rng)  # None: numpy draws the normals
+        # the compiled ziggurat draws the same normals (None: numpy draws them)
+        self._noise_words = kernels.live_state(self.noise_rng) if compiled is not False else None
         self._compiled = self._use_compiled(compiled)
         if self._compiled:
             self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
@@ -223,7 +224,7 @@ class ParticlePopulation(FilterLayout):
                                                         self._R)
 
     def _init_population(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator,
-                         covariance: bool) -> list[FilterParams]:
+                         covariance: bool, compiled: bool | None = None) -> list[FilterParams]:
         """What every particle population shares (this one and ``estimators.rbpf``'s): the checks, the state
         layout, the resampling streams and thresholds, the default measurements and the counters."""
         if not isinstance(rng, np.random.Generator):
@@ -246,6 +247,7 @@ class ParticlePopulation(FilterLayout):
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
         self.regularised = False
+        self._compiled_resampling = kernels.AVAILABLE and compiled is not False  # systematic: one compiled pass
         self._R = _stack(population, "R")
         self._logw_prior = np.empty((Pn, N))
         self._spare = None  # a cloud's memory for the next gather when every candidate resamples
@@ -516,19 +518,25 @@ class ParticlePopulation(FilterLayout):
         n, N, k = X.shape[0], self.n_particles, rows.size  # every row of the cloud, whatever it holds
         # looked up at call time (not imported by name) so that a benchmark can time it
         every = k == self.n_candidates
-        src = resampling.resample_rows(self._scheme, W if every else W[rows],
-                                       self.resample_rngs if every else [self.resample_rngs[i] for i in rows],
-                                       offsets=rows * N, check=False).ravel()
-        if every and self._spare is not None and self._spare.shape == X.shape:
+        into_spare = every and self._spare is not None and self._spare.shape == X.shape
+        if into_spare:
             out = self._spare  # gather straight into the spare cloud and swap
-            np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
-            self._spare, self._X = X, out
         else:
             if self._picked.size < n * k * N:
                 self._picked = np.empty(n * k * N)
-            picked = self._picked[:n * k * N].reshape(n, k * N)
-            np.take(X.reshape(n, -1), src, axis=1, out=picked, mode="clip")
-            X[:, rows] = picked.reshape(n, k, N)
+            out = self._picked[:n * k * N].reshape(n, k, N)
+        if self._compiled_resampling and self._scheme == "systematic":
+            u = np.array([self.resample_rngs[i].random() for i in rows])  # the draws resampling.systematic makes
+            kernels.systematic_gather(X, W, rows, u, out)
+        else:
+            src = resampling.resample_rows(self._scheme, W if every else W[rows],
+                                           self.resample_rngs if every else [self.resample_rngs[i] for i in rows],
+                                           offsets=rows * N, check=False).ravel()
+            np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
+        if into_spare:
+            self._spare, self._X = X, out
+        else:
+            X[:, rows] = out
         if every:
             W.fill(1.0 / N)
             self._uniform.fill(True)

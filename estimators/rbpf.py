@@ -119,8 +119,9 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
     name = "rbpf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, regularised: bool = False, shrink: bool = True):
-        population = self._init_population(population, model, rng, covariance)
+                 covariance: bool = False, regularised: bool = False, shrink: bool = True,
+                 compiled: bool | None = None):
+        population = self._init_population(population, model, rng, covariance, compiled)
         Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
         missing = [v for v in SAMPLED if v not in self.state_names]
         if missing:
@@ -149,7 +150,8 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         Sigma0 = P0[:, self._lin][:, :, self._lin] - gain @ np.swapaxes(P0_ln, 1, 2)
         Z0 = rng.standard_normal((a, N))  # the single filter's initial draw, shared by every candidate
         self.noise_rng = kernels.noise_stream(rng)
-        self._noise_words = kernels.live_state(self.noise_rng)  # None: numpy draws the normals
+        # the compiled ziggurat draws the same normals (None: numpy draws them)
+        self._noise_words = kernels.live_state(self.noise_rng) if compiled is not False else None
         self._noise = np.empty((a, N))
         xi = np.linalg.cholesky(P0_nn) @ Z0 + x0[:, self._nl, None]  # (P, a, N)
         mean = x0[:, self._lin, None] + gain @ (xi - x0[:, self._nl, None])  # (P, b, N)
@@ -338,9 +340,9 @@ class RaoBlackwellisedParticleFilter(ParticleFilter):
     name = "rbpf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
-                 regularised: bool = False, shrink: bool = True):
+                 regularised: bool = False, shrink: bool = True, compiled: bool | None = None):
         self._adopt(RaoBlackwellisedPopulation([params], model, rng, covariance=True, regularised=regularised,
-                                               shrink=shrink), params, model, rng)
+                                               shrink=shrink, compiled=compiled), params, model, rng)
 
     @property
     def linear_covariances(self) -> np.ndarray:
