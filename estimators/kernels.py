@@ -11,6 +11,9 @@ costs ~10 ns a number here. Two kernels do the same arithmetic in one pass each:
   SFC64 generator for this reason (``noise_stream``).
 * ``systematic_gather(X, W, rows, u, out)``: systematic resampling and the gather of the resampled cloud in
   one pass, the arithmetic of ``estimators.resampling.systematic`` (the same particles, in the same order).
+* ``rbpf_quadrotor_predict``: the Rao-Blackwellised filter's predict for the quadrotor, each particle's Kalman
+  prediction with the RK4 step's linear part in closed form (``estimators.rbpf``'s numpy path finds it by
+  differences of ``propagate``: the same to rounding).
 * ``quadrotor_step(X, t1, te, noise, q_std, out, ...)``: ``estimators.model._rk4_step_rows`` (the same
   floating-point operations in the same order) plus ``noise * q_std``, particle by particle. The two
   tangents per particle come from numpy's vectorised ``tan`` (``t1 = tan(theta / 2)``, ``te = tan(e / 2)``),
@@ -206,18 +209,141 @@ if AVAILABLE:
             for s in range(n):  # one state row at a time: contiguous writes
                 for pos in range(N):
                     out[s, j, pos] = X[s, p, src[pos]]
+    @numba.njit(cache=True)
+    def rbpf_quadrotor_predict(X, t1, te, xi_noise, q_lin, out, thrust, torque, h, g, mass, inertia, sc, cc):
+        """The Rao-Blackwellised PF's predict for the quadrotor (``estimators.rbpf``), cloud rows
+        [theta, q, p_n, h, u, w, Sigma (16, row-major over p_n, h, u, w)] (22, P, N) into out: each particle's
+        Kalman mean by the RK4 step (``quadrotor_step``'s operations), its covariance Phi Sigma Phi^T + Q_LL
+        with Phi the RK4 step's exact linear part, and the pitch pair's RK4 step plus ``xi_noise`` (2, P, N).
+
+        Phi in closed form: the linear states' derivative is A_s x_L + b_s at stage s, A_s zero but for the
+        velocity columns, B_s = [[c, s], [s, -c]] (positions) and C_s = [[0, -q], [q, 0]] (velocities) at the
+        stage's pitch; RK4's stage Jacobians are then K_s = A_s X_s with velocity blocks V_1 = I,
+        V_2 = I + h/2 C_1 V_1, V_3 = I + h/2 C_2 V_2, V_4 = I + h C_3 V_3, and
+        Phi = [[I, h/6 sum_s w_s B_s V_s], [0, I + h/6 sum_s w_s C_s V_s]], w = (1, 2, 2, 1)."""
+        a = torque / inertia
+        fm = thrust / mass
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        P, N = X.shape[1], X.shape[2]
+        S = np.empty((4, 4))
+        F = np.zeros((4, 4))
+        T = np.empty((4, 4))
+        for p in range(P):
+            for i in range(N):
+                th, q, pn, hh, vu, vw = X[0, p, i], X[1, p, i], X[2, p, i], X[3, p, i], X[4, p, i], X[5, p, i]
+                q2 = q + h2 * a
+                q4 = q + h * a
+                t = t1[p, i]
+                t2 = t * t
+                inv = 1.0 / (1.0 + t2)
+                s1 = (t + t) * inv
+                c1 = (1.0 - t2) * inv
+                t = te[p, i]
+                t2 = t * t
+                inv = 1.0 / (1.0 + t2)
+                se = (t + t) * inv
+                ce = (1.0 - t2) * inv
+                s3 = s1 * ce + c1 * se
+                c3 = c1 * ce - s1 * se
+                s4 = s3 * ce + c3 * se
+                c4 = c3 * ce - s3 * se
+                s2 = s3 * cc - c3 * sc
+                c2 = c3 * cc + s3 * sc
+                nku1 = q * vw + s1 * g
+                kw1 = (q * vu + c1 * g) - fm
+                kp1 = vu * c1 + vw * s1
+                kh1 = vu * s1 - vw * c1
+                u_s = vu - nku1 * h2
+                w_s = vw + kw1 * h2
+                nku2 = q2 * w_s + s2 * g
+                kw2 = (q2 * u_s + c2 * g) - fm
+                kp2 = u_s * c2 + w_s * s2
+                kh2 = u_s * s2 - w_s * c2
+                u_s = vu - nku2 * h2
+                w_s = vw + kw2 * h2
+                nku3 = q2 * w_s + s3 * g
+                kw3 = (q2 * u_s + c3 * g) - fm
+                kp3 = u_s * c3 + w_s * s3
+                kh3 = u_s * s3 - w_s * c3
+                u_s = vu - nku3 * h
+                w_s = vw + kw3 * h
+                nku4 = q4 * w_s + s4 * g
+                kw4 = (q4 * u_s + c4 * g) - fm
+                kp4 = u_s * c4 + w_s * s4
+                kh4 = u_s * s4 - w_s * c4
+                out[2, p, i] = pn + (((kp2 + kp3) * 2.0 + kp1) + kp4) * h6
+                out[3, p, i] = hh + (((kh2 + kh3) * 2.0 + kh1) + kh4) * h6
+                out[4, p, i] = vu - (((nku2 + nku3) * 2.0 + nku1) + nku4) * h6
+                out[5, p, i] = vw + (((kw2 + kw3) * 2.0 + kw1) + kw4) * h6
+                out[0, p, i] = (th + ((q2 * 4.0 + q) + q4) * h6) + xi_noise[0, p, i]
+                out[1, p, i] = (q + h * a) + xi_noise[1, p, i]
+                # Phi's blocks: accumulate sum_s w_s B_s V_s (Gp) and sum_s w_s C_s V_s (Gv) with V_s (2 x 2)
+                v00, v01, v10, v11 = 1.0, 0.0, 0.0, 1.0
+                gp00 = gp01 = gp10 = gp11 = 0.0
+                gv00 = gv01 = gv10 = gv11 = 0.0
+                for st in range(4):
+                    if st == 0:
+                        cs, ss, qs, wgt, step = c1, s1, q, 1.0, h2
+                    elif st == 1:
+                        cs, ss, qs, wgt, step = c2, s2, q2, 2.0, h2
+                    elif st == 2:
+                        cs, ss, qs, wgt, step = c3, s3, q2, 2.0, h
+                    else:
+                        cs, ss, qs, wgt, step = c4, s4, q4, 1.0, 0.0
+                    # B V and C V
+                    b00 = cs * v00 + ss * v10
+                    b01 = cs * v01 + ss * v11
+                    b10 = ss * v00 - cs * v10
+                    b11 = ss * v01 - cs * v11
+                    k00 = -qs * v10
+                    k01 = -qs * v11
+                    k10 = qs * v00
+                    k11 = qs * v01
+                    gp00 += wgt * b00
+                    gp01 += wgt * b01
+                    gp10 += wgt * b10
+                    gp11 += wgt * b11
+                    gv00 += wgt * k00
+                    gv01 += wgt * k01
+                    gv10 += wgt * k10
+                    gv11 += wgt * k11
+                    v00, v01, v10, v11 = 1.0 + step * k00, step * k01, step * k10, 1.0 + step * k11
+                F[0, 0] = F[1, 1] = 1.0
+                F[0, 2], F[0, 3], F[1, 2], F[1, 3] = h6 * gp00, h6 * gp01, h6 * gp10, h6 * gp11
+                F[2, 2], F[2, 3], F[3, 2], F[3, 3] = 1.0 + h6 * gv00, h6 * gv01, h6 * gv10, 1.0 + h6 * gv11
+                for r in range(4):
+                    for c in range(4):
+                        S[r, c] = X[6 + 4 * r + c, p, i]
+                for r in range(4):  # T = Phi Sigma
+                    for c in range(4):
+                        acc = 0.0
+                        for k in range(4):
+                            acc += F[r, k] * S[k, c]
+                        T[r, c] = acc
+                for r in range(4):  # Phi Sigma Phi^T + Q, exactly symmetric
+                    for c in range(r, 4):
+                        acc1 = 0.0
+                        acc2 = 0.0
+                        for k in range(4):
+                            acc1 += T[r, k] * F[c, k]
+                            acc2 += T[c, k] * F[r, k]
+                        v = 0.5 * (acc1 + acc2) + q_lin[r, c, p]
+                        out[6 + 4 * r + c, p, i] = v
+                        out[6 + 4 * c + r, p, i] = v
 else:
-    fill_normals = quadrotor_step = systematic_gather = None
+    fill_normals = quadrotor_step = systematic_gather = rbpf_quadrotor_predict = None
 
 
-def half_angle_tangents(X: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray, te: np.ndarray):
-    """``tan(theta / 2)`` and ``tan(e / 2)``, ``e = (q + h a / 2) h / 2``, of the particles X (6, P, N) into t1, te
-    (P, N): the operations of ``_rk4_step_rows`` (numpy's vectorised tan) for ``quadrotor_step``."""
+def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray,
+                        te: np.ndarray):
+    """``tan(theta / 2)`` and ``tan(e / 2)``, ``e = (q + h a / 2) h / 2``, of the particles' pitch and pitch rate
+    (P, N) into t1, te (P, N): the operations of ``_rk4_step_rows`` (numpy's vectorised tan) for the kernels."""
     a = torque / inertia
     h2 = 0.5 * h
-    np.multiply(X[4], 0.5, out=t1)
+    np.multiply(theta, 0.5, out=t1)
     np.tan(t1, out=t1)
-    np.add(X[5], h2 * a, out=te)
+    np.add(q, h2 * a, out=te)
     np.multiply(te, h2, out=te)
     np.multiply(te, 0.5, out=te)
     np.tan(te, out=te)

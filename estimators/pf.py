@@ -363,7 +363,7 @@ class ParticlePopulation(FilterLayout):
         thrust, torque = float(u[0]), float(u[1])
         a = torque / params.pitch_inertia_kgm2
         c = 0.25 * h * h * a
-        kernels.half_angle_tangents(X, torque, h, params.pitch_inertia_kgm2, self._t1, self._te)
+        kernels.half_angle_tangents(X[4], X[5], torque, h, params.pitch_inertia_kgm2, self._t1, self._te)
         kernels.quadrotor_step(X, self._t1, self._te, noise, self._q_std[:, :, 0], out, thrust, torque, h,
                                params.gravity_mps2, params.mass_kg, params.pitch_inertia_kgm2,
                                float(np.sin(c)), float(np.cos(c)))

@@ -44,15 +44,11 @@ Per step, for every particle i:
 Initial state: ``xi^i ~ N(x0_N, P0_NN)``, each Kalman filter conditioned on its draw:
 ``m^i = x0_L + P0_LN P0_NN^-1 (xi^i - x0_N)``, ``Sigma^i = P0_LL - P0_LN P0_NN^-1 P0_NL``.
 
-With ``regularised`` the regularised filter's kernel (``estimators.pf``: shrunk Gaussian jitter after each
-resampling, bandwidth ``bandwidth_scale`` times the optimal one for two dimensions) moves the sampled states
-only; each particle's Kalman filter stays as it was (an approximation: it was conditioned on the path before
-the jitter).
-
-Randomness as in ``estimators.pf``: the initial draw and the process noise of the sampled states (one
-``(2, N)`` draw per step, shared by every candidate) from ``rng``, resampling from ``resampling_stream(rng)``,
-the kernel from ``kernel_stream(rng)``; candidate i of a population equals the single filter built from a
-generator in the same state.
+Randomness as in ``estimators.pf``: the initial draw of the sampled states from ``rng``, their process noise
+(one ``(2, N)`` draw per step, shared by every candidate) from the noise stream ``kernels.noise_stream(rng)``,
+resampling from ``resampling_stream(rng)``; candidate i of a population equals the single filter built from a
+generator in the same state. The cloud keeps its spread without a regularising kernel (each particle's
+likelihood holds its own Kalman covariance, so no particle explains a reading far better than the rest).
 
 Particle count: the Kalman filters make each particle ~10 times the work of a bootstrap particle; a few
 hundred cover a two-dimensional pitch pair.
@@ -66,6 +62,7 @@ import numpy as np
 
 from . import kernels
 from .base import FilterParams, ProcessModel
+from .model import STATE_NAMES, QuadrotorModel
 from .pf import ParticleFilter, ParticlePopulation, _stack
 
 #: the sampled states, by name; every other state of the filter's layout is linear
@@ -119,8 +116,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
     name = "rbpf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, regularised: bool = False, shrink: bool = True,
-                 compiled: bool | None = None):
+                 covariance: bool = False, compiled: bool | None = None):
         population = self._init_population(population, model, rng, covariance, compiled)
         Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
         missing = [v for v in SAMPLED if v not in self.state_names]
@@ -135,14 +131,19 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
             if np.any(p.Q[np.ix_(self._nl, self._lin)] != 0.0):
                 raise ValueError(f"candidate {i}: Q must not correlate the noise on {SAMPLED} with the other "
                                  f"states' (the Rao-Blackwellised PF needs Q block-diagonal between them)")
-        if regularised:
-            self.name = "rbpf"
-            self._init_kernel(rng, a, shrink)
         Q = _stack(population, "Q")
         self._q_chol_nl = np.linalg.cholesky(Q[:, self._nl][:, :, self._nl])  # (P, a, a)
         self._q_lin = np.ascontiguousarray(Q[:, self._lin][:, :, self._lin].transpose(1, 2, 0))[..., None]
         self._logdet_R = np.linalg.slogdet(self._R)[1]  # (P,)
         self._checked = False
+        # the compiled predict knows the quadrotor's model and this layout: [theta, q] sampled, [p_n, h, u, w]
+        fits = (kernels.AVAILABLE and type(model) is QuadrotorModel and model.substeps == 1
+                and self.state_names == STATE_NAMES)
+        if compiled and not fits:
+            raise ValueError("the compiled predict needs numba and the quadrotor model with substeps = 1")
+        self._compiled = fits if compiled is None else bool(compiled)
+        if self._compiled:
+            self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
         x0, P0 = _stack(population, "x0"), _stack(population, "P0")
         P0_nn = P0[:, self._nl][:, :, self._nl]
         P0_ln = P0[:, self._lin][:, :, self._nl]
@@ -243,6 +244,9 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         a, b = self._a, self._b
         with np.errstate(all="ignore"):  # diverging particles are the update's business
             X = self._X
+            if self._compiled and u.shape == (2,):
+                self._compiled_predict(X, u)
+                return
             F = self._propagated(X, u, (0.0, 1.0) if self._checked else (0.0, 1.0, 2.0))
             if not self._checked:
                 self._check_linearity(F)
@@ -262,6 +266,23 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
             self._spare, self._X = X, new
             if self.covariance:
                 self._moments(new, self.weights)
+
+    def _compiled_predict(self, X: np.ndarray, u: np.ndarray) -> None:
+        """``predict`` for the quadrotor in one compiled pass (``kernels.rbpf_quadrotor_predict``): the same
+        means and pitch pair, the same covariances to rounding (Phi in closed form instead of by differences)."""
+        params, h = self.model.params, self.model.dt_s
+        thrust, torque = float(u[0]), float(u[1])
+        c = 0.25 * h * h * (torque / params.pitch_inertia_kgm2)
+        kernels.half_angle_tangents(X[0], X[1], torque, h, params.pitch_inertia_kgm2, self._t1, self._te)
+        noise = kernels.normals(self.noise_rng, self._noise, self._noise_words)
+        xi_noise = np.einsum("pij,jn->ipn", self._q_chol_nl, noise)
+        new = self._spare if self._spare is not None and self._spare.shape == X.shape else np.empty_like(X)
+        kernels.rbpf_quadrotor_predict(X, self._t1, self._te, xi_noise, self._q_lin[..., 0], new, thrust, torque,
+                                       h, params.gravity_mps2, params.mass_kg, params.pitch_inertia_kgm2,
+                                       float(np.sin(c)), float(np.cos(c)))
+        self._spare, self._X = X, new
+        if self.covariance:
+            self._moments(new, self.weights)
 
     def update(self, measurement) -> None:
         """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
@@ -340,9 +361,9 @@ class RaoBlackwellisedParticleFilter(ParticleFilter):
     name = "rbpf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
-                 regularised: bool = False, shrink: bool = True, compiled: bool | None = None):
-        self._adopt(RaoBlackwellisedPopulation([params], model, rng, covariance=True, regularised=regularised,
-                                               shrink=shrink, compiled=compiled), params, model, rng)
+                 compiled: bool | None = None):
+        self._adopt(RaoBlackwellisedPopulation([params], model, rng, covariance=True, compiled=compiled),
+                    params, model, rng)
 
     @property
     def linear_covariances(self) -> np.ndarray:

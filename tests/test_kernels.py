@@ -111,3 +111,24 @@ def test_switch_off_by_environment_gives_the_same_numbers():
         f.update(np.array([0.01 * k, 10.0]))
     assert f._pop._compiled
     assert eval(x) == f.x.tolist()
+
+
+def test_compiled_rbpf_equals_numpy_rbpf_to_rounding():
+    """The compiled RBPF predict forms each particle's Phi in closed form, the numpy path by differences of
+    propagate: the same matrix to rounding (~1e-16 of the states' size), so over 100 steps the estimates agree to
+    1e-12 (resampling at every step); the pitch pair and the Kalman means come from the same RK4 operations."""
+    from estimators.rbpf import RaoBlackwellisedParticleFilter
+
+    params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=500, resample_threshold=1.0)
+    fast = RaoBlackwellisedParticleFilter(params, MODEL, np.random.default_rng(6), compiled=True)
+    plain = RaoBlackwellisedParticleFilter(params, MODEL, np.random.default_rng(6), compiled=False)
+    assert fast._pop._compiled and not plain._pop._compiled
+    for u, z in zip(inputs(100), measurements(100)):
+        for f in (fast, plain):
+            f.predict(u)
+            f.update(z)
+        assert np.all(np.abs(fast.x - plain.x) <= 1e-12 * (1 + np.abs(plain.x))), fast.x - plain.x
+        np.testing.assert_allclose(fast.P, plain.P, rtol=0, atol=1e-12 * np.abs(plain.P).max())
+        np.testing.assert_allclose(fast.linear_covariances, plain.linear_covariances, rtol=0,
+                                   atol=1e-12 * np.abs(plain.linear_covariances).max())
+    assert fast.n_resamples == plain.n_resamples == 100
