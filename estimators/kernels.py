@@ -14,6 +14,8 @@ costs ~10 ns a number here. Two kernels do the same arithmetic in one pass each:
 * ``rbpf_quadrotor_predict``: the Rao-Blackwellised filter's predict for the quadrotor, each particle's Kalman
   prediction with the RK4 step's linear part in closed form (``estimators.rbpf``'s numpy path finds it by
   differences of ``propagate``: the same to rounding).
+* ``rbpf_linear_update``: the Rao-Blackwellised filter's update for a linear sensor, every particle's
+  predictive likelihood and Kalman update in one pass (the numpy path's numbers to rounding).
 * ``quadrotor_step(X, t1, te, noise, q_std, out, ...)``: ``estimators.model._rk4_step_rows`` (the same
   floating-point operations in the same order) plus ``noise * q_std``, particle by particle. The two
   tangents per particle come from numpy's vectorised ``tan`` (``t1 = tan(theta / 2)``, ``te = tan(e / 2)``),
@@ -331,8 +333,103 @@ if AVAILABLE:
                         v = 0.5 * (acc1 + acc2) + q_lin[r, c, p]
                         out[6 + 4 * r + c, p, i] = v
                         out[6 + 4 * c + r, p, i] = v
+    @numba.njit(cache=True)
+    def rbpf_linear_update(X, n_sampled, H_N, H_L, z, R, logdet_R, logw, mean_out, sigma_out, z_hat, S_out):
+        """The Rao-Blackwellised PF's update for a linear sensor z = H_N xi + H_L x_L + v (``estimators.rbpf``),
+        every particle of the cloud X (rows: the sampled states, the b linear means, Sigma's b^2 entries):
+        the predicted reading z_hat (m, P, N) and its covariance S = H_L Sigma H_L^T + R (m, m, P, N), the
+        log-likelihood log N(z; z_hat, S) up to the constant of R, logw (P, N) (-inf where S is not positive
+        definite), and the Kalman posterior mean_out (b, P, N), sigma_out (b, b, P, N):
+        m + A^T e and Sigma - A^T A with L L^T = S, e = L^-1 (z - z_hat), A = L^-1 (Sigma H_L^T)^T."""
+        a = n_sampled
+        m, b = H_L.shape
+        P, N = X.shape[1], X.shape[2]
+        Sg = np.empty((b, b))
+        G = np.empty((b, m))
+        S = np.empty((m, m))
+        L = np.zeros((m, m))
+        e = np.empty(m)
+        A = np.empty((m, b))
+        for p in range(P):
+            for i in range(N):
+                for r in range(b):
+                    for c in range(b):
+                        Sg[r, c] = X[a + b + b * r + c, p, i]
+                for k in range(m):
+                    acc = 0.0
+                    for j in range(a):
+                        acc += H_N[k, j] * X[j, p, i]
+                    for j in range(b):
+                        acc += H_L[k, j] * X[a + j, p, i]
+                    z_hat[k, p, i] = acc
+                for r in range(b):  # G = Sigma H_L^T
+                    for k in range(m):
+                        acc = 0.0
+                        for j in range(b):
+                            acc += Sg[r, j] * H_L[k, j]
+                        G[r, k] = acc
+                for k in range(m):  # S = H_L G + R, symmetric
+                    for l in range(k, m):
+                        acc1 = 0.0
+                        acc2 = 0.0
+                        for j in range(b):
+                            acc1 += H_L[k, j] * G[j, l]
+                            acc2 += H_L[l, j] * G[j, k]
+                        v = 0.5 * (acc1 + acc2) + R[k, l, p]
+                        S[k, l] = v
+                        S[l, k] = v
+                        S_out[k, l, p, i] = v
+                        S_out[l, k, p, i] = v
+                good = True
+                logdet = 0.0
+                for j in range(m):  # Cholesky
+                    d = S[j, j]
+                    for k in range(j):
+                        d -= L[j, k] * L[j, k]
+                    if not d > 0.0:
+                        good = False
+                        break
+                    L[j, j] = math.sqrt(d)
+                    logdet += 2.0 * math.log(L[j, j])
+                    for r in range(j + 1, m):
+                        v = S[r, j]
+                        for k in range(j):
+                            v -= L[r, k] * L[j, k]
+                        L[r, j] = v / L[j, j]
+                if not good:
+                    logw[p, i] = -np.inf
+                    for r in range(b):
+                        mean_out[r, p, i] = X[a + r, p, i]
+                        for c in range(b):
+                            sigma_out[r, c, p, i] = Sg[r, c]
+                    continue
+                maha = 0.0
+                for k in range(m):  # e = L^-1 (z - z_hat), A = L^-1 G^T
+                    v = z[k] - z_hat[k, p, i]
+                    for j in range(k):
+                        v -= L[k, j] * e[j]
+                    e[k] = v / L[k, k]
+                    maha += e[k] * e[k]
+                    for r in range(b):
+                        v = G[r, k]
+                        for j in range(k):
+                            v -= L[k, j] * A[j, r]
+                        A[k, r] = v / L[k, k]
+                logw[p, i] = -0.5 * (maha + (logdet - logdet_R[p]))
+                for r in range(b):
+                    acc = X[a + r, p, i]
+                    for k in range(m):
+                        acc += A[k, r] * e[k]
+                    mean_out[r, p, i] = acc
+                    for c in range(r, b):
+                        acc = 0.0
+                        for k in range(m):
+                            acc += A[k, r] * A[k, c]
+                        v = Sg[r, c] - acc
+                        sigma_out[r, c, p, i] = v
+                        sigma_out[c, r, p, i] = v
 else:
-    fill_normals = quadrotor_step = systematic_gather = rbpf_quadrotor_predict = None
+    fill_normals = quadrotor_step = systematic_gather = rbpf_quadrotor_predict = rbpf_linear_update = None
 
 
 def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray,

@@ -142,6 +142,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         if compiled and not fits:
             raise ValueError("the compiled predict needs numba and the quadrotor model with substeps = 1")
         self._compiled = fits if compiled is None else bool(compiled)
+        self._compiled_update = kernels.AVAILABLE and compiled is not False  # linear sensors, any model
         if self._compiled:
             self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
         x0, P0 = _stack(population, "x0"), _stack(population, "P0")
@@ -317,6 +318,8 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
     def _update(self, z: np.ndarray, sensor, R: np.ndarray, logdet_R: np.ndarray) -> None:
         X, W = self._X, self.weights
         self.n_updates += 1
+        if self._compiled_update and sensor.H is not None:
+            return self._compiled_linear_update(z, sensor, R, logdet_R)
         _, mean, Sigma = self._parts(X)
         z_hat, H_L = self._linearised(sensor, X)
         if H_L.ndim == 2:
@@ -328,12 +331,8 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         S += np.swapaxes(S, 0, 1)  # exact symmetry
         S *= 0.5
         S += R.transpose(1, 2, 0)[..., None]
-        if self.covariance:  # the mixture's predictive moments (formed by predict) and innovation
-            self.x_prior, self.P_prior = self.x, self.P
-            zbar = np.einsum("mpn,pn->pm", z_hat, W)
-            Dz = z_hat - zbar.T[:, :, None]
-            self.S = np.einsum("kmpn,pn->pkm", S, W) + np.einsum("kpn,mpn,pn->pkm", Dz, Dz, W)
-            self.y = z - zbar
+        if self.covariance:
+            self._innovation_moments(z, z_hat, S, W)
         L = _cholesky_rows(S)
         e = _solve_lower_rows(L, z[:, None, None] - z_hat)  # whitened innovations (m, P, N)
         logw = np.sum(e * e, axis=0)
@@ -351,6 +350,40 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
             mean[:, ok] = new_mean[:, ok]
             Sigma[:, :, ok] = new_Sigma[:, :, ok]
         self._conclude(X, W, Wn, ok, all_ok)
+
+
+    def _compiled_linear_update(self, z: np.ndarray, sensor, R: np.ndarray, logdet_R: np.ndarray) -> None:
+        """``_update`` for a linear sensor in one compiled pass (``kernels.rbpf_linear_update``)."""
+        X, W = self._X, self.weights
+        _, mean, Sigma = self._parts(X)
+        a, b, m = self._a, self._b, z.size
+        Pn, N = self.n_candidates, self.n_particles
+        H = np.asarray(sensor.H, dtype=float)
+        logw = np.empty((Pn, N))
+        new_mean, new_Sigma = np.empty_like(mean), np.empty_like(Sigma)
+        z_hat, S = np.empty((m, Pn, N)), np.empty((m, m, Pn, N))
+        kernels.rbpf_linear_update(X, a, np.ascontiguousarray(H[:, self._nl]), np.ascontiguousarray(H[:, self._lin]),
+                                   np.ascontiguousarray(z, dtype=float), np.ascontiguousarray(R.transpose(1, 2, 0)),
+                                   np.ascontiguousarray(logdet_R, dtype=float), logw, new_mean, new_Sigma, z_hat, S)
+        if self.covariance:
+            self._innovation_moments(z, z_hat, S, W)
+        Wn, ok, all_ok = self._reweight(logw, W)
+        if all_ok:
+            mean[...] = new_mean
+            Sigma[...] = new_Sigma
+        else:
+            mean[:, ok] = new_mean[:, ok]
+            Sigma[:, :, ok] = new_Sigma[:, :, ok]
+        self._conclude(X, W, Wn, ok, all_ok)
+
+    def _innovation_moments(self, z: np.ndarray, z_hat: np.ndarray, S: np.ndarray, W: np.ndarray) -> None:
+        """The mixture's predictive moments (formed by predict) become the prior; ``y`` and ``S`` from the
+        particles' predicted readings z_hat (m, P, N) and covariances S (m, m, P, N) under the prior weights."""
+        self.x_prior, self.P_prior = self.x, self.P
+        zbar = np.einsum("mpn,pn->pm", z_hat, W)
+        Dz = z_hat - zbar.T[:, :, None]
+        self.S = np.einsum("kmpn,pn->pkm", S, W) + np.einsum("kpn,mpn,pn->pkm", Dz, Dz, W)
+        self.y = z - zbar
 
 
 class RaoBlackwellisedParticleFilter(ParticleFilter):

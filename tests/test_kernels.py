@@ -115,20 +115,27 @@ def test_switch_off_by_environment_gives_the_same_numbers():
 
 def test_compiled_rbpf_equals_numpy_rbpf_to_rounding():
     """The compiled RBPF predict forms each particle's Phi in closed form, the numpy path by differences of
-    propagate: the same matrix to rounding (~1e-16 of the states' size), so over 100 steps the estimates agree to
-    1e-12 (resampling at every step); the pitch pair and the Kalman means come from the same RK4 operations."""
+    propagate: the same matrix to rounding (~1e-16 of the states' size); the compiled update sums in another
+    order. Over 100 steps of two linear sensors (the position, and one reading the pitch too) the estimates
+    agree to 1e-12 (resampling at every step); the pitch pair and the Kalman means come from the same RK4
+    operations."""
     from estimators.rbpf import RaoBlackwellisedParticleFilter
 
     params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=500, resample_threshold=1.0)
     fast = RaoBlackwellisedParticleFilter(params, MODEL, np.random.default_rng(6), compiled=True)
     plain = RaoBlackwellisedParticleFilter(params, MODEL, np.random.default_rng(6), compiled=False)
     assert fast._pop._compiled and not plain._pop._compiled
-    for u, z in zip(inputs(100), measurements(100)):
+    from estimators.measurement import LinearMeasurement, Measurement
+
+    # a second linear sensor that also reads a sampled state (pitch): H_N != 0
+    tilted = LinearMeasurement("tilted", [[0.0, 1.0, 0.0, 0.0, 0.2, 0.0]], [[0.04]])
+    for k, (u, z) in enumerate(zip(inputs(100), measurements(100))):
         for f in (fast, plain):
             f.predict(u)
             f.update(z)
+            f.update(Measurement(k * 0.01, [z[1] + 0.01], tilted))
         assert np.all(np.abs(fast.x - plain.x) <= 1e-12 * (1 + np.abs(plain.x))), fast.x - plain.x
         np.testing.assert_allclose(fast.P, plain.P, rtol=0, atol=1e-12 * np.abs(plain.P).max())
         np.testing.assert_allclose(fast.linear_covariances, plain.linear_covariances, rtol=0,
                                    atol=1e-12 * np.abs(plain.linear_covariances).max())
-    assert fast.n_resamples == plain.n_resamples == 100
+    assert fast.n_resamples == plain.n_resamples == 200
