@@ -37,14 +37,20 @@ whitened residuals) is one BLAS call per candidate on a slice of the same shape 
 numbers do not depend on the population it runs in (tested bit for bit).
 
 Randomness: all of it comes from the ``numpy.random.Generator`` given at construction. The initial cloud
-``N(x0, P0)`` and the process noise are drawn from it, the resampling draws from ``resampling_stream(rng)``, a
-second stream derived from its state at construction. Two streams, so that the process noise does not depend
-on when the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
+``N(x0, P0)`` is drawn from it; the process noise from ``noise_rng = kernels.noise_stream(rng)``, an SFC64
+generator seeded from four draws of ``rng`` after the initial cloud's (so that the compiled kernel can draw
+the same normals, ``estimators.kernels``); the resampling draws from ``resampling_stream(rng)``, a stream
+derived from its state at construction. Separate streams, so that the process noise does not depend on when
+the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
 step, scaled by each candidate's Q: common random numbers) and has its own copy of the resampling stream,
 which advances only when that candidate resamples; the regularised filter's kernel draws likewise come from
 a third stream, ``kernel_stream(rng)``, one copy per candidate, drawn ``(n, N)`` normals at each of its
 resamplings: candidate i of a population built from ``rng`` equals,
 bit for bit, ``ParticleFilter(population[i], model, rng')`` with ``rng'`` in the same state as ``rng``.
+
+Speed: with numba installed (``estimators.kernels``), the quadrotor's RK4 step with the diagonal process noise,
+the normals and systematic resampling with its gather run as compiled kernels that give the same numbers bit
+for bit; ``compiled=False`` (or ``QUADSIM_NO_NUMBA=1``) runs the plain-numpy path, the tested reference.
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
 square overflows), the update keeps the prior weights instead of producing NaN and counts the event in
@@ -162,6 +168,10 @@ class ParticlePopulation(FilterLayout):
         unused).
     shrink : with ``regularised``, pull the resampled particles towards the mean so that the kernel keeps the
         covariance (see the module docstring); without it the plain kernel, which adds ``h^2 S``.
+    compiled : run the predict as one compiled kernel (``estimators.kernels``; the same numbers): None (default)
+        when numba is there, the model is the quadrotor's with one RK4 step per filter step and every Q is
+        diagonal; True insists (ValueError if it cannot), False runs the plain-numpy path everywhere (normals
+        and resampling too).
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
@@ -554,7 +564,8 @@ class ParticleFilter:
     Attributes besides the ``Filter`` interface: ``weights`` (N,) and ``particles`` (N, n), read-only views
     valid until the next step; ``ess`` of the last update (before resampling), ``resampled`` (whether the last
     update resampled), counters ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and
-    ``n_underflow_updates``; ``rng`` (initial cloud, process noise) and ``resample_rng`` (resampling draws);
+    ``n_underflow_updates``; ``rng`` (initial cloud), ``noise_rng`` (process noise) and ``resample_rng``
+    (resampling draws);
     regularised also ``kernel_rng`` (kernel draws), ``bandwidth`` (h) and ``n_kernel_fallbacks``.
     """
 
