@@ -94,7 +94,9 @@ def test_metrics_file_table_and_trial_agree(all_filters_run):
     data = json.loads((out / "metrics.json").read_text())
     assert data["seed"] == 3 and data["duration_s"] == 5.0 and "hurricane_cat5" in data["config"]
     assert data["status"] == "complete" and data["crash_time_s"] is None and data["simulated_s"] == 5.0
-    assert set(data["filters"]) == {"ekf", "ukf", "pf", "rpf"}
+    from quadsim.filters import estimator_names
+
+    assert set(data["filters"]) == set(estimator_names())  # "all": every registered estimator
     # the file holds what the trial computed (the same seed gives the same numbers, timings apart)
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     params = default_filter_params(config)
