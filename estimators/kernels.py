@@ -68,8 +68,10 @@ def live_state(generator: np.random.Generator) -> np.ndarray | None:
 
 def normals(generator: np.random.Generator, out: np.ndarray, words: np.ndarray | None = None) -> np.ndarray:
     """``generator.standard_normal(out=out)``: the compiled ziggurat on ``words = live_state(generator)`` when
-    given, numpy's otherwise; the same numbers and the same state afterwards either way."""
-    if words is not None and out.flags.c_contiguous:
+    given (and still the generator's own memory: a copied filter's words are not), numpy's otherwise; the same
+    numbers and the same state afterwards either way."""
+    if (words is not None and out.flags.c_contiguous
+            and words.ctypes.data == generator.bit_generator.ctypes.state_address):
         fill_normals(words, out.reshape(-1))
         return out
     return generator.standard_normal(out=out)

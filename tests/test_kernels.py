@@ -42,6 +42,24 @@ def test_live_state_refuses_other_generators():
     assert kernels.live_state(np.random.default_rng(0)) is None
 
 
+def test_a_copied_filter_draws_as_the_original_would():
+    """A deep copy holds a copy of the state words, not the copied generator's memory: the draw falls back to
+    numpy's on the copy's own generator, and both carry on with the same numbers."""
+    import copy
+
+    f = ParticleFilter(paper_params(0.01, n_particles=200), MODEL, np.random.default_rng(1))
+    u = MODEL.params.hover_input()
+    f.predict(u)
+    g = copy.deepcopy(f)
+    for h in (f, g):
+        for k in range(5):
+            h.predict(u)
+            h.update(np.array([0.0, 10.0]))
+    np.testing.assert_array_equal(f.particles, g.particles)
+    np.testing.assert_array_equal(f.noise_rng.bit_generator.state["state"]["state"],
+                                  g.noise_rng.bit_generator.state["state"]["state"])
+
+
 def measurements(n, seed=1):
     rng = np.random.default_rng(seed)
     return np.array([0.0, 10.0]) + 0.1 * rng.standard_normal((n, 2))
