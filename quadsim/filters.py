@@ -20,6 +20,7 @@ import numpy as np
 from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, ParticlePopulation,
                         RegularisedParticleFilter, RegularisedParticlePopulation, position_measurement)
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.rbpf import RaoBlackwellisedParticleFilter, RaoBlackwellisedPopulation
 from estimators.strapdown import StrapdownEKF, StrapdownUKF
 from estimators.wind import WindEKF, WindUKF
 from quadsim.registry import FILTERS
@@ -306,3 +307,10 @@ FILTERS.register("ukf_strapdown", FilterEntry(
     "ukf_strapdown", lambda p, m, rng: StrapdownUKF(p, m), tunable=NOISE + SIGMA_POINTS, colour=(153, 153, 153),
     model_for=strapdown_model, params_for=strapdown_params, needs_sensor="imu",
     description="UKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
+
+
+# Rao-Blackwellised PF (estimators.rbpf): particles on the pitch pair, a Kalman filter per particle on the rest
+FILTERS.register("rbpf", FilterEntry(
+    "rbpf", lambda p, m, rng: RaoBlackwellisedParticleFilter(p, m, rng), _batched(RaoBlackwellisedPopulation),
+    colour=(148, 103, 189), particles=True,
+    description="Rao-Blackwellised particle filter (particles on pitch, a Kalman filter per particle on the rest)"))
