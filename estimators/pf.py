@@ -294,6 +294,18 @@ class ParticlePopulation(FilterLayout):
         self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
         self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
 
+    # A copy (copy.deepcopy: a trial's fusion of delayed readings copies its filters every step) has a generator of
+    # its own; the compiled draw's view of the state words must point into that one, not into the original's memory
+    # (else the copy falls back to numpy's draw: the same numbers, ~2/3 slower a predict at 5000 particles).
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_noise_words"] = self._noise_words is not None  # whether the compiled draw was in use
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._noise_words = kernels.live_state(self.noise_rng) if state["_noise_words"] else None
+
     def particles(self, i: int = 0) -> np.ndarray:
         """Candidate ``i``'s particles as an ``(N, n)`` read-only view (state axis last)."""
         v = self._X[:, i].T.view()

@@ -13,9 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from estimators import EKF, UKF, FilterParams, LinearMeasurement, Measurement, position_measurement
+from estimators import (EKF, UKF, FilterParams, LinearMeasurement, Measurement, ParticleFilter,
+                        RegularisedParticleFilter, position_measurement)
+from estimators.model import QuadrotorModel
+from estimators.rbpf import RaoBlackwellisedParticleFilter
 from quadsim.experiment.trial import EstimatorRun
 from quadsim.filters import FilterEntry
+from quadsim.seeding import stream
 from tests.test_filters_linear import LinearModel
 
 DT = 0.01
@@ -136,3 +140,36 @@ def test_a_delayed_fix_is_fused_as_if_it_had_arrived_on_time(kind, hover_config)
         np.testing.assert_allclose(run.P[k], ref.P, rtol=0, atol=1e-12)
     assert run.error is None
     assert np.isfinite(run.nis["fix"][lag::2]).all()  # each late fix's NIS is recorded when it was fused
+
+
+@pytest.mark.parametrize("kind", [ParticleFilter, RegularisedParticleFilter, RaoBlackwellisedParticleFilter])
+def test_a_particle_filter_fuses_a_delayed_fix_with_the_numbers_it_would_have_drawn_on_time(kind, hover_config):
+    """The particle filters draw from random streams: going back to a copy of the filter and predicting forward
+    again must draw what the filter would have drawn had the fix arrived on time, so the run equals, bit for bit,
+    a filter of the same seed fed every fix at its own step (less those not yet arrived)."""
+    model = QuadrotorModel(dt_s=DT)
+    hover = model.params.hover_input()
+    rng = np.random.default_rng(7)
+    us = [hover + rng.normal(0, [0.05, 1e-4]) for _ in range(N)]
+    params, lag = _params().replace(n_particles=300, resample_threshold=1.0), 5  # resamples at every fix
+    fixes = {j: rng.normal(0, 0.3, 2) for j in range(0, N, 2)}
+    sensor = DelayedFix(latency_s=lag * DT)
+    entry = FilterEntry("particles", lambda p, m, r: kind(p, model, r))
+    run = EstimatorRun("particles", entry, params, hover_config, 0, N, sensors=[sensor])
+    resampled = 0
+    for k in range(N):
+        arrived = [("fix", fixes[j], (j + 1) * DT) for j in fixes if j + lag == k]
+        run.step(k, (k + 1) * DT, us[k], arrived)
+        ref = kind(params, model, stream(0, "particles"))
+        for i in range(k + 1):
+            ref.predict(us[i])
+            if i in fixes and i + lag <= k:
+                ref.update(Measurement((i + 1) * DT, fixes[i], sensor.measurement_model()))
+        assert run.error is None, run.error
+        np.testing.assert_array_equal(run.x[k], ref.x)
+        np.testing.assert_array_equal(run.P[k], ref.P)
+        resampled = max(resampled, int(ref.n_resamples))
+    assert resampled >= 10  # the resampling stream was replayed too
+    # the filter the run carries on with is a copy: its compiled draw (with numba) reads its own generator
+    words = run.filter._pop._noise_words
+    assert words is None or words.ctypes.data == run.filter.noise_rng.bit_generator.ctypes.state_address

@@ -15,6 +15,7 @@ from estimators import kernels
 from estimators.batched import run_population
 from estimators.model import QuadrotorModel
 from estimators.pf import ParticlePopulation
+from estimators.rbpf import RaoBlackwellisedParticleFilter
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
 
@@ -42,15 +43,18 @@ def test_live_state_refuses_other_generators():
     assert kernels.live_state(np.random.default_rng(0)) is None
 
 
-def test_a_copied_filter_draws_as_the_original_would():
-    """A deep copy holds a copy of the state words, not the copied generator's memory: the draw falls back to
-    numpy's on the copy's own generator, and both carry on with the same numbers."""
+@pytest.mark.parametrize("kind", [ParticleFilter, RegularisedParticleFilter, RaoBlackwellisedParticleFilter])
+def test_a_copied_filter_draws_as_the_original_would(kind):
+    """A deep copy (a trial with delayed readings copies its filters) has a generator of its own: its compiled draw
+    reads that generator's state words, not the original's, and both carry on with the same numbers."""
     import copy
 
-    f = ParticleFilter(paper_params(0.01, n_particles=200), MODEL, np.random.default_rng(1))
+    f = kind(paper_params(0.01, n_particles=200), MODEL, np.random.default_rng(1))
     u = MODEL.params.hover_input()
     f.predict(u)
     g = copy.deepcopy(f)
+    for h in (f, g):
+        assert h._pop._noise_words.ctypes.data == h.noise_rng.bit_generator.ctypes.state_address
     for h in (f, g):
         for k in range(5):
             h.predict(u)
