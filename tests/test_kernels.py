@@ -17,7 +17,8 @@ from estimators.model import QuadrotorModel
 from estimators.pf import ParticlePopulation
 from estimators.rbpf import RaoBlackwellisedParticleFilter
 
-pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="no compiled kernels: numba is not installed, or "
+                                "QUADSIM_NO_NUMBA is set (the numpy path runs, tested by the other PF tests)")
 
 MODEL = QuadrotorModel(dt_s=0.01)
 
