@@ -37,14 +37,20 @@ whitened residuals) is one BLAS call per candidate on a slice of the same shape 
 numbers do not depend on the population it runs in (tested bit for bit).
 
 Randomness: all of it comes from the ``numpy.random.Generator`` given at construction. The initial cloud
-``N(x0, P0)`` and the process noise are drawn from it, the resampling draws from ``resampling_stream(rng)``, a
-second stream derived from its state at construction. Two streams, so that the process noise does not depend
-on when the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
+``N(x0, P0)`` is drawn from it; the process noise from ``noise_rng = kernels.noise_stream(rng)``, an SFC64
+generator seeded from four draws of ``rng`` after the initial cloud's (so that the compiled kernel can draw
+the same normals, ``estimators.kernels``); the resampling draws from ``resampling_stream(rng)``, a stream
+derived from its state at construction. Separate streams, so that the process noise does not depend on when
+the filter resampled. In a population every candidate sees the same normals (one ``(n, N)`` draw per
 step, scaled by each candidate's Q: common random numbers) and has its own copy of the resampling stream,
 which advances only when that candidate resamples; the regularised filter's kernel draws likewise come from
 a third stream, ``kernel_stream(rng)``, one copy per candidate, drawn ``(n, N)`` normals at each of its
 resamplings: candidate i of a population built from ``rng`` equals,
 bit for bit, ``ParticleFilter(population[i], model, rng')`` with ``rng'`` in the same state as ``rng``.
+
+Speed: with numba installed (``estimators.kernels``), the quadrotor's RK4 step with the diagonal process noise,
+the normals and systematic resampling with its gather run as compiled kernels that give the same numbers bit
+for bit; ``compiled=False`` (or ``QUADSIM_NO_NUMBA=1``) runs the plain-numpy path, the tested reference.
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
 square overflows), the update keeps the prior weights instead of producing NaN and counts the event in
@@ -61,8 +67,9 @@ from typing import Sequence
 
 import numpy as np
 
-from . import resampling
+from . import kernels, resampling
 from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
+from .model import QuadrotorModel
 
 #: log of the smallest normal double: a likelihood below exp(_LOG_TINY) underflows in linear arithmetic
 _LOG_TINY = float(np.log(np.finfo(float).tiny))
@@ -161,6 +168,10 @@ class ParticlePopulation(FilterLayout):
         unused).
     shrink : with ``regularised``, pull the resampled particles towards the mean so that the kernel keeps the
         covariance (see the module docstring); without it the plain kernel, which adds ``h^2 S``.
+    compiled : run the predict as one compiled kernel (``estimators.kernels``; the same numbers): None (default)
+        when numba is there, the model is the quadrotor's with one RK4 step per filter step and every Q is
+        diagonal; True insists (ValueError if it cannot), False runs the plain-numpy path everywhere (normals
+        and resampling too).
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
@@ -180,7 +191,52 @@ class ParticlePopulation(FilterLayout):
     name = "pf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, regularised: bool = False, shrink: bool = True):
+                 covariance: bool = False, regularised: bool = False, shrink: bool = True,
+                 compiled: bool | None = None):
+        population = self._init_population(population, model, rng, covariance, compiled)
+        Pn, n, N, m = self.n_candidates, self.n_x, self.n_particles, population[0].n_z
+        if regularised:
+            self.name = "rpf"
+            self._init_kernel(rng, n, shrink)
+        q_std = [_diagonal_std(p.Q) for p in population]
+        self._diag = np.array([s is not None for s in q_std])
+        self._all_diag = bool(self._diag.all())
+        self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
+        self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
+        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
+        self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
+        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
+        # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
+        self._noise = np.empty((n, N))
+        self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
+        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
+        self._logw = np.empty((Pn, N))
+        self._picked = np.empty(n * Pn * N)
+        if self.covariance:
+            self._Dx = np.empty((n, Pn, N))
+            self._Dxw = np.empty((n, Pn, N))
+
+        Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
+        self.noise_rng = kernels.noise_stream(rng)
+        # the compiled ziggurat draws the same normals (None: numpy draws them)
+        self._noise_words = kernels.live_state(self.noise_rng) if compiled is not False else None
+        self._compiled = self._use_compiled(compiled)
+        if self._compiled:
+            self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
+        X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
+        X += _stack(population, "x0")[:, :, None]
+        self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
+        self._moments(self._X, self.weights)
+        if self.covariance:
+            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
+            self.y = np.zeros((Pn, m))
+            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
+                                                        self._R)
+
+    def _init_population(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator,
+                         covariance: bool, compiled: bool | None = None) -> list[FilterParams]:
+        """What every particle population shares (this one and ``estimators.rbpf``'s): the checks, the state
+        layout, the resampling streams and thresholds, the default measurements and the counters."""
         if not isinstance(rng, np.random.Generator):
             raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
         population = check_population(population)
@@ -189,7 +245,7 @@ class ParticlePopulation(FilterLayout):
             if len(values) > 1:
                 raise ValueError(f"the candidates of one particle-filter population must share {field}, got {values}")
         p0 = population[0]
-        n, m, N, Pn = p0.n_x, p0.n_z, p0.n_particles, len(population)
+        n, N, Pn = p0.n_x, p0.n_particles, len(population)
         self._init_layout(model, n)
         self.model, self.population, self.rng = model, population, rng
         self.n_candidates, self.n_x, self.n_particles = Pn, n, N
@@ -200,40 +256,11 @@ class ParticlePopulation(FilterLayout):
         self._threshold_ess = np.array([p.resample_threshold * N for p in population])
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
-        self.regularised = bool(regularised)
-        if self.regularised:
-            self.name = "rpf"
-            kernel = kernel_stream(rng)
-            self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
-            self.bandwidth = np.array([p.bandwidth_scale for p in population]) * optimal_bandwidth(N, n)
-            self.shrink = bool(shrink)
-            self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
-            self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
-        q_std = [_diagonal_std(p.Q) for p in population]
-        self._diag = np.array([s is not None for s in q_std])
-        self._all_diag = bool(self._diag.all())
-        self._q_std = np.stack([s if s is not None else np.zeros(n) for s in q_std]).T[:, :, None]  # (n, P, 1)
-        self._q_chol = np.stack([np.linalg.cholesky(p.Q) for p in population])
+        self.regularised = False
+        self._compiled_resampling = kernels.AVAILABLE and compiled is not False  # systematic: one compiled pass
         self._R = _stack(population, "R")
-        # whitening of the measurement residual: e = L_R^-1 (z - H x), so that e^T e = r^T R^-1 r
-        self._r_whiten = np.stack([np.linalg.inv(np.linalg.cholesky(p.R)) for p in population])
-        self._sensor_whiten: dict[int, tuple] = {}  # per sensor model seen: (model, L_R^-1)
-        # buffers kept between steps: fresh multi-megabyte temporaries cost page faults at every step
-        self._noise = np.empty((n, N))
-        self._scaled = np.empty((n, Pn, N)) if Pn > 1 else None
-        self._residuals: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per measurement size m
-        self._logw = np.empty((Pn, N))
         self._logw_prior = np.empty((Pn, N))
-        self._picked = np.empty(n * Pn * N)
         self._spare = None  # a cloud's memory for the next gather when every candidate resamples
-        if self.covariance:
-            self._Dx = np.empty((n, Pn, N))
-            self._Dxw = np.empty((n, Pn, N))
-
-        Z0 = rng.standard_normal((n, N))  # the single filter's initial draw, shared by every candidate
-        X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
-        X += _stack(population, "x0")[:, :, None]
-        self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
         self.weights = np.full((Pn, N), 1.0 / N)
         self._uniform = np.ones(Pn, dtype=bool)  # weights known to be equal: skip their log in the update
         self.ess = np.full(Pn, float(N))
@@ -242,12 +269,42 @@ class ParticlePopulation(FilterLayout):
         self.n_resamples = np.zeros(Pn, dtype=int)
         self.n_degenerate_updates = np.zeros(Pn, dtype=int)
         self.n_underflow_updates = np.zeros(Pn, dtype=int)
-        self._moments(self._X, self.weights)
-        if self.covariance:
-            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-            self.y = np.zeros((Pn, m))
-            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
-                                                        self._R)
+        return population
+
+    def _use_compiled(self, compiled: bool | None) -> bool:
+        """Whether predict runs the compiled kernel: asked for (True), or by default (None) when numba is there,
+        the model is the quadrotor's (one RK4 step per filter step) and every Q is diagonal."""
+        fits = (kernels.AVAILABLE and type(self.model) is QuadrotorModel and self.model.substeps == 1
+                and self._all_diag and self.n_x == 6)
+        if compiled and not fits:
+            raise ValueError("the compiled predict needs numba, the quadrotor model with substeps = 1 and a "
+                             "diagonal Q")
+        return fits if compiled is None else bool(compiled)
+
+    def _init_kernel(self, rng: np.random.Generator, n_kernel: int, shrink: bool) -> None:
+        """The regularised filter's kernel on the first ``n_kernel`` rows of the cloud (every state here; the
+        sampled states of ``estimators.rbpf``): its streams, bandwidths and shrinkage."""
+        Pn, N = self.n_candidates, self.n_particles
+        self.regularised = True
+        self._kernel_rows = n_kernel
+        kernel = kernel_stream(rng)
+        self.kernel_rngs = [kernel] + [copy.deepcopy(kernel) for _ in range(Pn - 1)]
+        self.bandwidth = np.array([p.bandwidth_scale for p in self.population]) * optimal_bandwidth(N, n_kernel)
+        self.shrink = bool(shrink)
+        self._shrinkage = np.sqrt(np.maximum(0.0, 1.0 - self.bandwidth ** 2))
+        self.n_kernel_fallbacks = np.zeros(Pn, dtype=int)
+
+    # A copy (copy.deepcopy: a trial's fusion of delayed readings copies its filters every step) has a generator of
+    # its own; the compiled draw's view of the state words must point into that one, not into the original's memory
+    # (else the copy falls back to numpy's draw: the same numbers, ~2/3 slower a predict at 5000 particles).
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_noise_words"] = self._noise_words is not None  # whether the compiled draw was in use
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._noise_words = kernels.live_state(self.noise_rng) if state["_noise_words"] else None
 
     def particles(self, i: int = 0) -> np.ndarray:
         """Candidate ``i``'s particles as an ``(N, n)`` read-only view (state axis last)."""
@@ -296,24 +353,44 @@ class ParticlePopulation(FilterLayout):
         return hit[1]
 
     def predict(self, u: np.ndarray) -> None:
+        u = np.asarray(u, dtype=float)
         with np.errstate(all="ignore"):  # diverging particles are the update's business
-            X = self.model.propagate(self._X.transpose(1, 2, 0), np.asarray(u, dtype=float)).transpose(2, 0, 1)
-            if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
-                X = np.array(X, order="C")
-            noise = self.rng.standard_normal(out=self._noise)  # the one draw each single filter makes
-            if self._all_diag:
-                # one candidate scales the normals in place (as the single filter always has); several share them
-                scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
-                X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
+            noise = kernels.normals(self.noise_rng, self._noise, self._noise_words)  # the one draw each single filter makes
+            if self._compiled and u.shape == (2,):
+                X = self._compiled_step(u, noise)
             else:
-                d = self._diag
-                if d.any():
-                    X[:, d] += noise[:, None, :] * self._q_std[:, d]
-                X[:, ~d] += _apply(self._q_chol[~d], noise).transpose(1, 0, 2)
-            self._spare = self._X if self._spare is None else self._spare
+                X = self.model.propagate(self._X.transpose(1, 2, 0), u).transpose(2, 0, 1)
+                if not (X.flags.c_contiguous and X.flags.writeable) or np.shares_memory(X, self._X):
+                    X = np.array(X, order="C")
+                if self._all_diag:
+                    # one candidate scales the normals in place (as the single filter always has); several share them
+                    scaled = noise[:, None, :] if self.n_candidates == 1 else self._scaled
+                    X += np.multiply(noise[:, None, :], self._q_std, out=scaled)
+                else:
+                    d = self._diag
+                    if d.any():
+                        X[:, d] += noise[:, None, :] * self._q_std[:, d]
+                    X[:, ~d] += _apply(self._q_chol[~d], noise).transpose(1, 0, 2)
+                self._spare = self._X if self._spare is None else self._spare
             self._X = X
             if self.covariance:
                 self._moments(X, self.weights)
+
+    def _compiled_step(self, u: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        """The quadrotor's RK4 step plus the diagonal process noise in one compiled pass
+        (``estimators.kernels.quadrotor_step``; the numpy path's numbers bit for bit) into the spare cloud; the
+        cloud it replaces becomes the spare."""
+        X, params, h = self._X, self.model.params, self.model.dt_s
+        out = self._spare if self._spare is not None and self._spare.shape == X.shape else np.empty_like(X)
+        thrust, torque = float(u[0]), float(u[1])
+        a = torque / params.pitch_inertia_kgm2
+        c = 0.25 * h * h * a
+        kernels.half_angle_tangents(X[4], X[5], torque, h, params.pitch_inertia_kgm2, self._t1, self._te)
+        kernels.quadrotor_step(X, self._t1, self._te, noise, self._q_std[:, :, 0], out, thrust, torque, h,
+                               params.gravity_mps2, params.mass_kg, params.pitch_inertia_kgm2,
+                               float(np.sin(c)), float(np.cos(c)))
+        self._spare = X
+        return out
 
     def update(self, measurement) -> None:
         """Condition on a ``Measurement`` (every candidate), or a bare position ``z`` (each its own R)."""
@@ -342,6 +419,34 @@ class ParticlePopulation(FilterLayout):
         e *= e
         logw = np.sum(e, axis=1, out=self._logw)
         logw *= -0.5  # log-likelihood (P, N) up to a constant: -1/2 Mahalanobis^2
+        self._finish(X, logw, W)
+
+    def _finish(self, X: np.ndarray, logw: np.ndarray, W: np.ndarray) -> None:
+        """The end of every update (this filter's and ``estimators.rbpf``'s): the log-likelihoods ``logw``
+        (P, N) (up to a constant per candidate, -inf or NaN where a particle cannot explain z; overwritten)
+        times the prior weights ``W``, normalised by log-sum-exp, the ESS, the moments of the cloud ``X``
+        and the resampling (with the kernel of the regularised filter)."""
+        self._conclude(X, W, *self._reweight(logw, W))
+
+    def _conclude(self, X: np.ndarray, W: np.ndarray, Wn: np.ndarray, ok: np.ndarray, all_ok: bool) -> None:
+        """Moments of the cloud ``X`` under the new weights ``Wn`` (candidates not ``ok`` keep their prior
+        moments), then the resampling of those whose ESS fell below the threshold (the regularised filter's
+        kernels from the cloud before it is resampled)."""
+        self._moments(X, Wn)
+        if self.covariance and not all_ok:
+            self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
+        self.resampled = ok & (self.ess < self._threshold_ess)
+        if np.count_nonzero(self.resampled):
+            rows = self.resampled.nonzero()[0]
+            factors = self._kernel_factors(X, Wn, W, rows) if self.regularised else None
+            self._resample(X, Wn, rows)
+            if factors is not None:
+                self._jitter(rows, factors)
+
+    def _reweight(self, logw: np.ndarray, W: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+        """Posterior weights (P, N) from log-likelihoods ``logw`` (P, N) and prior weights ``W``; also which
+        candidates had a particle that explains z (``ok``, the others keep ``W``) and whether all did. Sets
+        ``weights``, ``ess`` and the counters."""
         Pn = self.n_candidates
         best = logw.max(axis=1)
         nan = np.isnan(best)
@@ -374,17 +479,7 @@ class ParticlePopulation(FilterLayout):
         self._uniform &= ~ok
         ess = 1.0 / _matmul(Wn[:, None, :], Wn[:, :, None])[:, 0, 0]
         self.ess = ess if all_ok else np.where(ok, ess, self.ess)
-        self._moments(X, Wn)
-        if self.covariance and not all_ok:
-            self.x[~ok], self.P[~ok] = self.x_prior[~ok], self.P_prior[~ok]
-        self.resampled = ok & (ess < self._threshold_ess)
-        if np.count_nonzero(self.resampled):
-            rows = self.resampled.nonzero()[0]
-            # the kernels come from the cloud before it is resampled (its weighted and its prior covariance)
-            factors = self._kernel_factors(X, Wn, W, rows) if self.regularised else None
-            self._resample(X, Wn, rows)
-            if factors is not None:
-                self._jitter(rows, factors)
+        return Wn, ok, all_ok
 
     def _kernel_factors(self, X: np.ndarray, W: np.ndarray, W_prior: np.ndarray, rows: np.ndarray) -> list:
         """Per candidate in ``rows``: (weighted mean x (n, 1), ``h D`` (n, n)), D the Cholesky factor of the
@@ -397,7 +492,7 @@ class ParticlePopulation(FilterLayout):
             if h == 0.0:
                 factors.append(None)
                 continue
-            Xi = X[:, i]
+            Xi = X[:self._kernel_rows, i]
             mean, C = _weighted_moments(Xi, W[i])
             D = _kernel_factor(C)
             if D is None:
@@ -409,13 +504,13 @@ class ParticlePopulation(FilterLayout):
     def _jitter(self, rows: np.ndarray, factors: list) -> None:
         """Candidate i's resampled particles shrunk towards its mean (with ``shrink``) and moved by ``hD eps``,
         eps (n, N) from its own kernel stream."""
-        n, N = self.n_x, self.n_particles
+        n, N = self._kernel_rows, self.n_particles
         for i, factor in zip(rows, factors):
             if factor is None:
                 continue
             mean, hD = factor
             eps = self.kernel_rngs[i].standard_normal((n, N))
-            Xi = self._X[:, i]
+            Xi = self._X[:n, i]
             if self.shrink:
                 a = self._shrinkage[i]
                 Xi *= a
@@ -442,20 +537,28 @@ class ParticlePopulation(FilterLayout):
 
     def _resample(self, X: np.ndarray, W: np.ndarray, rows: np.ndarray) -> None:
         """Resample the candidates ``rows`` of the cloud ``X`` (n, P, N) in place of their weights ``W``."""
-        n, N, k = self.n_x, self.n_particles, rows.size
+        n, N, k = X.shape[0], self.n_particles, rows.size  # every row of the cloud, whatever it holds
         # looked up at call time (not imported by name) so that a benchmark can time it
         every = k == self.n_candidates
-        src = resampling.resample_rows(self._scheme, W if every else W[rows],
-                                       self.resample_rngs if every else [self.resample_rngs[i] for i in rows],
-                                       offsets=rows * N, check=False).ravel()
-        if every and self._spare is not None and self._spare.shape == X.shape:
+        into_spare = every and self._spare is not None and self._spare.shape == X.shape
+        if into_spare:
             out = self._spare  # gather straight into the spare cloud and swap
+        else:
+            if self._picked.size < n * k * N:
+                self._picked = np.empty(n * k * N)
+            out = self._picked[:n * k * N].reshape(n, k, N)
+        if self._compiled_resampling and self._scheme == "systematic":
+            u = np.array([self.resample_rngs[i].random() for i in rows])  # the draws resampling.systematic makes
+            kernels.systematic_gather(X, W, rows, u, out)
+        else:
+            src = resampling.resample_rows(self._scheme, W if every else W[rows],
+                                           self.resample_rngs if every else [self.resample_rngs[i] for i in rows],
+                                           offsets=rows * N, check=False).ravel()
             np.take(X.reshape(n, -1), src, axis=1, out=out.reshape(n, -1), mode="clip")  # indices are in range
+        if into_spare:
             self._spare, self._X = X, out
         else:
-            picked = self._picked[:n * k * N].reshape(n, k * N)
-            np.take(X.reshape(n, -1), src, axis=1, out=picked, mode="clip")
-            X[:, rows] = picked.reshape(n, k, N)
+            X[:, rows] = out
         if every:
             W.fill(1.0 / N)
             self._uniform.fill(True)
@@ -473,20 +576,26 @@ class ParticleFilter:
     Attributes besides the ``Filter`` interface: ``weights`` (N,) and ``particles`` (N, n), read-only views
     valid until the next step; ``ess`` of the last update (before resampling), ``resampled`` (whether the last
     update resampled), counters ``n_updates``, ``n_resamples``, ``n_degenerate_updates`` and
-    ``n_underflow_updates``; ``rng`` (initial cloud, process noise) and ``resample_rng`` (resampling draws);
+    ``n_underflow_updates``; ``rng`` (initial cloud), ``noise_rng`` (process noise) and ``resample_rng``
+    (resampling draws);
     regularised also ``kernel_rng`` (kernel draws), ``bandwidth`` (h) and ``n_kernel_fallbacks``.
     """
 
     name = "pf"
 
     def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *,
-                 regularised: bool = False, shrink: bool = True):
-        self._pop = ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
-                                       shrink=shrink)
+                 regularised: bool = False, shrink: bool = True, compiled: bool | None = None):
+        self._adopt(ParticlePopulation([params], model, rng, covariance=True, regularised=regularised,
+                                       shrink=shrink, compiled=compiled), params, model, rng)
+
+    def _adopt(self, population: ParticlePopulation, params: FilterParams, model: ProcessModel,
+               rng: np.random.Generator) -> None:
+        """Wrap a population of one (this class's, or a subclass's own kind)."""
+        self._pop = population
         self.model, self.params, self.rng = model, params, rng
         self.name = self._pop.name
-        self.resample_rng = self._pop.resample_rngs[0]
-        if regularised:
+        self.resample_rng, self.noise_rng = self._pop.resample_rngs[0], self._pop.noise_rng
+        if self._pop.regularised:
             self.kernel_rng = self._pop.kernel_rngs[0]
             self.bandwidth = float(self._pop.bandwidth[0])
         self.state_names, self.vehicle_index = self._pop.state_names, self._pop.vehicle_index
@@ -534,8 +643,9 @@ class RegularisedParticlePopulation(ParticlePopulation):
     name = "rpf"
 
     def __init__(self, population: Sequence[FilterParams], model: ProcessModel, rng: np.random.Generator, *,
-                 covariance: bool = False, shrink: bool = True):
-        super().__init__(population, model, rng, covariance=covariance, regularised=True, shrink=shrink)
+                 covariance: bool = False, shrink: bool = True, compiled: bool | None = None):
+        super().__init__(population, model, rng, covariance=covariance, regularised=True, shrink=shrink,
+                         compiled=compiled)
 
 
 class RegularisedParticleFilter(ParticleFilter):
@@ -544,5 +654,6 @@ class RegularisedParticleFilter(ParticleFilter):
 
     name = "rpf"
 
-    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *, shrink: bool = True):
-        super().__init__(params, model, rng, regularised=True, shrink=shrink)
+    def __init__(self, params: FilterParams, model: ProcessModel, rng: np.random.Generator, *, shrink: bool = True,
+                 compiled: bool | None = None):
+        super().__init__(params, model, rng, regularised=True, shrink=shrink, compiled=compiled)
