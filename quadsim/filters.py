@@ -305,17 +305,29 @@ def strapdown_params(config) -> FilterParams:
 
 
 FILTERS.register("ekf_strapdown", FilterEntry(
-    "ekf_strapdown", lambda p, m, rng: StrapdownEKF(p, m), colour=(240, 228, 66), model_for=strapdown_model,
+    "ekf_strapdown", lambda p, m, rng: StrapdownEKF(p, m), colour=(190, 120, 50), model_for=strapdown_model,
     params_for=strapdown_params, needs_sensor="imu",
     description="EKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
 FILTERS.register("ukf_strapdown", FilterEntry(
-    "ukf_strapdown", lambda p, m, rng: StrapdownUKF(p, m), tunable=NOISE + SIGMA_POINTS, colour=(153, 153, 153),
+    "ukf_strapdown", lambda p, m, rng: StrapdownUKF(p, m), tunable=NOISE + SIGMA_POINTS, colour=(200, 190, 255),
     model_for=strapdown_model, params_for=strapdown_params, needs_sensor="imu",
     description="UKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
 
 
 # Rao-Blackwellised PF (estimators.rbpf): particles on the pitch pair, a Kalman filter per particle on the rest
+#: The RBPF's default particle count: each particle carries a Kalman filter (about ten bootstrap particles' cost),
+#: and a few hundred keep it consistent (measured at 200 and 1000: median mean NEES 3.2 at Category 5).
+RBPF_PARTICLES = 500
+
+
+def rbpf_params(config) -> FilterParams:
+    """The RBPF's default params: every filter's (``trial.default_filter_params``) with ``RBPF_PARTICLES``."""
+    from quadsim.experiment.trial import default_filter_params
+
+    return default_filter_params(config).replace(n_particles=RBPF_PARTICLES)
+
+
 FILTERS.register("rbpf", FilterEntry(
     "rbpf", lambda p, m, rng: RaoBlackwellisedParticleFilter(p, m, rng), _batched(RaoBlackwellisedPopulation),
-    colour=(148, 103, 189), particles=True,
+    colour=(148, 103, 189), particles=True, params_for=rbpf_params,
     description="Rao-Blackwellised particle filter (particles on pitch, a Kalman filter per particle on the rest)"))

@@ -173,3 +173,13 @@ def test_a_particle_filter_fuses_a_delayed_fix_with_the_numbers_it_would_have_dr
     # the filter the run carries on with is a copy: its compiled draw (with numba) reads its own generator
     words = run.filter._pop._noise_words
     assert words is None or words.ctypes.data == run.filter.noise_rng.bit_generator.ctypes.state_address
+
+
+def test_the_oracle_stays_the_truth_with_a_late_fix():
+    # the oracle is handed each step's truth; a late GNSS fix must not make it go back to an older one
+    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.experiment.trial import default_params_for, run_trial
+
+    config = with_sensor_preset(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), "px4_like")
+    result = run_trial(config, seed=1, duration_s=1.0, filters={"oracle": default_params_for("oracle", config)})
+    np.testing.assert_array_equal(result.filters["oracle"].x, result.truth.state[1:])

@@ -282,7 +282,9 @@ class EstimatorRun:
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
         latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
         self._history = None
-        if latency > 0:  # step -1: the filter before the first step
+        # step -1: the filter before the first step. Not for a filter given the truth (the oracle): it fuses no
+        # reading, and going back would hand it an old truth.
+        if latency > 0 and not self.wants_truth:
             self._history = collections.deque([(-1, copy.deepcopy(f), None, [])],
                                               maxlen=int(math.ceil(latency / self.dt_s)) + 3)
 
