@@ -21,7 +21,10 @@ Two measurements of the step:
              copies kept for delayed readings and the re-propagation when one arrives
   filter     ``predict`` and each ``update`` timed on their own, by calling the filter directly with the same
              readings in the same order (no delayed-reading handling: the GNSS fix is fused when it arrives);
-             this gives the time of one update of each kind
+             this gives the time of one update of each kind, and of the copy of the filter that the loop keeps
+             after every step when a sensor has latency (px4_like)
+  sum        the medians of one call of each kind, weighted by the calls per step: predict + sum over the
+             sensors of (readings per step x one update); the least disturbed by other processes
 
 Figures are wall times in microseconds; nothing here asserts on time (a loaded machine would fail it).
 """
@@ -29,6 +32,7 @@ Figures are wall times in microseconds; nothing here asserts on time (a loaded m
 from __future__ import annotations
 
 import argparse
+import copy
 import dataclasses
 import time
 from collections import defaultdict
@@ -108,7 +112,19 @@ def time_filter(name: str, config, seed: int, result, arrivals) -> tuple[np.ndar
                 by_sensor[sensor].append(dt)
                 t_step += dt
         steps[k] = t_step
+        if run._history is not None:  # what the loop adds per step for delayed readings: a copy of the filter
+            t0 = clock()
+            copy.deepcopy(f)
+            by_sensor["copy"].append(clock() - t0)
     return steps, by_sensor
+
+
+def per_step_sum(per_kind: dict, rates: dict) -> float:
+    """predict + sum of (readings per step x median update) (us), from the best repeat of each kind; a sensor
+    that is not fused (the strapdown filters' IMU, their input) adds nothing."""
+    def med(kind):
+        return min(np.median(ts) for ts in per_kind[kind])
+    return med("predict") + sum(r * med(s) for s, r in rates.items() if s in per_kind)
 
 
 def main(argv=None):
@@ -148,13 +164,18 @@ def main(argv=None):
     print(f"{SCENARIO.name}, open loop, {args.duration:g} s ({n} control steps of "
           f"{flights['paper'][0].timing.control_step_s * 1e3:g} ms), seed {args.seed}, best of {args.repeat}; "
           "wall time per control step in microseconds")
-    print("\nreadings fused per control step (mean):")
+    if flights["paper"][1].truth.status.failed:
+        print(f"(seed {args.seed}: the vehicle reached the ground at {n * flights['paper'][0].timing.control_step_s:g} s;"
+              " the replays stop there)")
+    print("\nreadings per control step (mean):")
+    rates = {}
     for label, (config, result, arrivals) in flights.items():
         counts = defaultdict(int)
         for now in arrivals:
             for sensor, _, _ in now:
                 counts[sensor] += 1
-        print(f"  {label:<10}" + "  ".join(f"{s} {c / len(arrivals):.2f}" for s, c in counts.items()))
+        rates[label] = {s: c / len(arrivals) for s, c in counts.items()}
+        print(f"  {label:<10}" + "  ".join(f"{s} {r:.2f}" for s, r in rates[label].items()))
 
     print(f"\n{'filter':<16}{'sensors':<10}{'loop median':>13}{'loop p95':>10}{'loop mean':>11}"
           f"{'filter median':>15}{'filter mean':>13}")
@@ -164,7 +185,7 @@ def main(argv=None):
               f"{np.median(b):>15.1f}{b.mean():>13.1f}")
 
     print("\none call of the filter, median (us), by kind:")
-    kinds = ["predict", "position", "imu", "barometer", "gnss"]
+    kinds = ["predict", "position", "imu", "barometer", "gnss", "copy"]
     print(f"{'filter':<16}{'sensors':<10}" + "".join(f"{k:>11}" for k in kinds))
     for name, label in cases:
         per = updates[name, label]
@@ -181,10 +202,13 @@ def main(argv=None):
         for kind, runs in (("loop", loop), ("filter", direct)):
             a, b = best(runs[name, "imu"]), best(runs[name, "paper"])
             ratios[kind] = np.median(a) / np.median(b), a.mean() / b.mean()
+        sums = {label: per_step_sum(updates[name, label], rates[label]) for label in ("paper", "imu")}
         p4, pp = best(loop[name, "px4_like"]), best(loop[name, "paper"])
-        verdict = "holds" if max(ratios["loop"][0], ratios["filter"][0]) <= 2.0 else "does NOT hold"
+        r_sum = sums["imu"] / sums["paper"]
+        verdict = "holds" if max(ratios["loop"][0], ratios["filter"][0], r_sum) <= 2.0 else "does NOT hold"
         print(f"  {name:<6} loop {ratios['loop'][0]:.2f}x ({ratios['loop'][1]:.2f}x), filter "
-              f"{ratios['filter'][0]:.2f}x ({ratios['filter'][1]:.2f}x): {verdict};  px4_like / paper, loop: "
+              f"{ratios['filter'][0]:.2f}x ({ratios['filter'][1]:.2f}x), sum {r_sum:.2f}x "
+              f"({sums['paper']:.0f} -> {sums['imu']:.0f} us): {verdict};  px4_like / paper, loop: "
               f"{np.median(p4) / np.median(pp):.2f}x ({p4.mean() / pp.mean():.2f}x)")
 
 if __name__ == "__main__":
