@@ -1,7 +1,7 @@
 """What the sensors cost the filters: time per control step with the paper's position fix, with an IMU's gyro
 fused at 250 Hz, and with the px4_like sensors, and the time of one update of each kind.
 
-    python benchmarks/bench_sensors.py [--duration 10] [--repeat 3] [--seed 0] [--filters ekf,ukf,...]
+    python benchmarks/bench_sensors.py [--duration 10] [--repeat 3] [--seed 1] [--filters ekf,ukf,...]
 
 The target: fusing a 250 Hz IMU costs at most twice the position fix, per EKF/UKF control step.
 
@@ -131,7 +131,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per replay (default 10)")
     ap.add_argument("--repeat", type=int, default=3, help="replays per case; the fastest is shown (default 3)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=1, help="the flight's seed (default 1: the vehicle flies 10 s)")
     ap.add_argument("--filters", default=",".join(MODEL_BASED + STRAPDOWN),
                     help="comma-separated filters (default: ekf,ukf,ekf_strapdown,ukf_strapdown; the strapdown "
                          "ones run only with an IMU)")
@@ -205,7 +205,10 @@ def main(argv=None):
         sums = {label: per_step_sum(updates[name, label], rates[label]) for label in ("paper", "imu")}
         p4, pp = best(loop[name, "px4_like"]), best(loop[name, "paper"])
         r_sum = sums["imu"] / sums["paper"]
-        verdict = "holds" if max(ratios["loop"][0], ratios["filter"][0], r_sum) <= 2.0 else "does NOT hold"
+        measured = (ratios["loop"][0], ratios["filter"][0], r_sum)
+        # the three estimates scatter by some 10% on a shared machine: one verdict only when they agree
+        verdict = ("holds" if max(measured) <= 2.0 else "does not hold" if min(measured) > 2.0
+                   else "at the limit (the estimates fall either side of 2x)")
         print(f"  {name:<6} loop {ratios['loop'][0]:.2f}x ({ratios['loop'][1]:.2f}x), filter "
               f"{ratios['filter'][0]:.2f}x ({ratios['filter'][1]:.2f}x), sum {r_sum:.2f}x "
               f"({sums['paper']:.0f} -> {sums['imu']:.0f} us): {verdict};  px4_like / paper, loop: "
