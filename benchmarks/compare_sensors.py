@@ -60,12 +60,12 @@ def scenario_of(frame: pd.DataFrame, directory: Path) -> str:
     return names[0]
 
 
-def fmt(mean: float, lo: float, hi: float, digits: int = 3) -> str:
+def fmt(mean: float, lo: float, hi: float, spec: str = ".3f") -> str:
     if not np.isfinite(mean):
         return "-"
     if not (np.isfinite(lo) and np.isfinite(hi)):
-        return f"{mean:.{digits}f}"
-    return f"{mean:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+        return f"{mean:{spec}}"
+    return f"{mean:{spec}} [{lo:{spec}}, {hi:{spec}}]"
 
 
 def campaign_table(frame: pd.DataFrame, metrics: list[str]) -> list[str]:
@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     print("|---|---|---|---|" + "---|" * len(metrics))
     for a, b in pairs:
         both, n_seeds, ratios = paired(base, other, a, b, metrics)
-        cells = [fmt(r.value, r.lo, r.hi, 2) for r in ratios.values()]
+        cells = [fmt(r.value, r.lo, r.hi, ".3g") for r in ratios.values()]
         print(f"| {a} | {b} | {len(both)} | {n_seeds - len(both)} | " + " | ".join(cells) + " |")
     return 0
 
