@@ -1,6 +1,7 @@
 """Outputs are safe: suffixes checked, no two outputs on one file, nothing written into the shipped configs/,
 sizes refused before any work, and Ctrl-C / SIGTERM leave one line, exit 130 / 143 and no partial file."""
 
+import os
 import signal
 import subprocess
 import sys
@@ -107,6 +108,22 @@ def test_a_rerun_over_an_earlier_output_replaces_it(tmp_path):
     assert out.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["r.rrd"]
 
 
+def busy_for(pid: int, cpu_s: float, *, timeout_s: float = 120.0) -> None:
+    """Wait until process ``pid`` has run ``cpu_s`` seconds of CPU: a point in its work that a fixed sleep would
+    miss on a busy machine (the signal would land in its imports)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            return  # it has ended: the test's assertions say how
+        if (int(fields[11]) + int(fields[12])) / tick >= cpu_s:  # utime + stime
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"process {pid} did not reach {cpu_s} s of CPU in {timeout_s} s")
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_path, sig, code):
     out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
@@ -115,7 +132,7 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
     proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--filter", "ukf", "--duration", "600",
                              "--out", str(out), "--metrics", str(metrics), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # past the imports and into the trial
+    busy_for(proc.pid, 4.0)  # past the imports (about 2 s of CPU) and into the trial, however loaded the machine
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, stderr
@@ -129,7 +146,7 @@ def test_tune_interrupted_is_one_line_130_and_writes_nothing(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "20",
                              "--out", str(out), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(5.0)  # into the GA
+    busy_for(proc.pid, 5.0)  # past the imports and the tuning trajectory's truth, into the GA
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
