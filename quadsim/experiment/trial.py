@@ -325,6 +325,8 @@ class EstimatorRun:
             reading = (sensor, Measurement(sample_s, z if rows is None else z[rows], self.models[sensor]))
             (current if target == k else late).append((target, reading))
         u = self._prediction_input(command, readings)
+        if self._history is not None:
+            u = np.array(u, dtype=float)  # kept for going back: a controller may hand the same array every step
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
