@@ -226,10 +226,15 @@ class ParticlePopulation(FilterLayout):
         X = _apply(np.stack([np.linalg.cholesky(p.P0) for p in population]), Z0)  # (P, n, N)
         X += _stack(population, "x0")[:, :, None]
         self._X = np.ascontiguousarray(X.transpose(1, 0, 2))  # (n, P, N): state rows for the model
+        self._start_estimate(m)
+
+    def _start_estimate(self, m: int) -> None:
+        """The estimate of the initial cloud ``self._X``; with covariances, also the prior of the first update and,
+        before it, y = 0 and S of the default measurement."""
         self._moments(self._X, self.weights)
         if self.covariance:
             self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-            self.y = np.zeros((Pn, m))
+            self.y = np.zeros((self.n_candidates, m))
             self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
                                                         self._R)
 

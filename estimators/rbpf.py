@@ -167,12 +167,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         if self.covariance:
             self._Dx = np.empty((n, Pn, N))
             self._Dxw = np.empty((n, Pn, N))
-        self._moments(self._X, self.weights)
-        if self.covariance:
-            self.x_prior, self.P_prior = self.x.copy(), self.P.copy()
-            self.y = np.zeros((Pn, m))
-            self.S = self._linear_innovation_covariance(self.embedded(self.default_measurements[0]), self.P,
-                                                        self._R)
+        self._start_estimate(m)
 
     # the cloud's parts, as views (n_rows, P, N) -> ...
     def _parts(self, X: np.ndarray):

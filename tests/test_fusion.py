@@ -139,7 +139,9 @@ def test_a_delayed_fix_is_fused_as_if_it_had_arrived_on_time(kind, hover_config)
         np.testing.assert_allclose(run.x[k], ref.x, rtol=0, atol=1e-12)
         np.testing.assert_allclose(run.P[k], ref.P, rtol=0, atol=1e-12)
     assert run.error is None
-    assert np.isfinite(run.nis["fix"][lag::2]).all()  # each late fix's NIS is recorded when it was fused
+    nis, dof = run.record().nis_by_sensor["fix"]
+    assert dof == 2 and np.isfinite(nis[lag::2]).all()  # each late fix's NIS is recorded when it was fused
+    assert np.isnan(nis[:lag]).all()
 
 
 @pytest.mark.parametrize("kind", [ParticleFilter, RegularisedParticleFilter, RaoBlackwellisedParticleFilter])

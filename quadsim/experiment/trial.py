@@ -34,7 +34,8 @@ from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.open_loop import Schedule
 from quadsim.filters import FilterEntry, resolve
-from quadsim.experiment.metrics import FilterScore, FilterStatus, filter_status, rmse, score
+from quadsim.experiment.metrics import (FilterScore, FilterStatus, filter_status, normalised_squared, rmse,
+                                       score)
 from quadsim.registry import CONTROLLERS, SENSORS
 from quadsim.seeding import stream
 from quadsim.wind import gust_model, turbulence_params
@@ -146,6 +147,15 @@ def model_params(config: ScenarioConfig) -> QuadrotorParams:
 def sensors_of(config: ScenarioConfig) -> list:
     """The scenario's sensors, built by their registry entries (the paper's: the position fix at every step)."""
     return [SENSORS[name].from_config(config) for name in config.sensors.names]
+
+
+def _nis(y: np.ndarray, S: np.ndarray) -> np.ndarray:
+    """``y^T S^-1 y`` per step ``(n,)`` of innovations ``y`` ``(n, m)``, NaN at the steps without an update."""
+    nis = np.full(len(y), np.nan)
+    updated = np.isfinite(y).all(axis=1)
+    with np.errstate(all="ignore"):
+        nis[updated] = normalised_squared(y[updated], S[updated])
+    return nis
 
 
 def _sensor_stream(seed: int, name: str) -> np.random.Generator:
@@ -270,14 +280,18 @@ class EstimatorRun:
         self.vehicle_index = np.array([self.state_names.index(STATE_NAMES[i]) for i in self.estimated])
         n_x = len(self.state_names)
         self.x, self.P = np.full((n_steps, n_x), np.nan), np.full((n_steps, n_x, n_x), np.nan)
-        self.y, self.S = np.full((n_steps, 2), np.nan), np.full((n_steps, 2, 2), np.nan)
-        #: per fused sensor, the NIS of its last update in each step (NaN at steps without one)
-        self.nis = {s: np.full(n_steps, np.nan) for s in self.models if s != self.input_sensor}
+        #: per fused sensor, the innovation y (n, m) and its covariance S (n, m, m) of its last update in each step
+        #: (NaN at steps without one); ``y``, ``S`` are the position fix's, the ones scored
+        self.innovations = {s: (np.full((n_steps, m), np.nan), np.full((n_steps, m, m), np.nan))
+                            for s, m in ((s, np.shape(model.R)[0]) for s, model in self.models.items())
+                            if s != self.input_sensor}
+        self.fix = config.sensors.position_fix  # the sensor every filter is scored on (position or gnss)
+        self.y, self.S = self.innovations.get(self.fix) or (np.full((n_steps, 2), np.nan),
+                                                            np.full((n_steps, 2, 2), np.nan))
         self.step_time_s = np.full(n_steps, np.nan)
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
         self.error: str | None = None
         self.dt_s = config.timing.control_step_s
-        self.fix = config.sensors.position_fix  # the sensor every filter is scored on (position or gnss)
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
         latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
@@ -371,14 +385,8 @@ class EstimatorRun:
                 self._record_update(f, sensor, k)
 
     def _record_update(self, f, sensor: str, k: int) -> None:
-        y, S = np.asarray(f.y, dtype=float), np.asarray(f.S, dtype=float)
-        if sensor == self.fix:  # the innovation scored and recorded with the estimate is the position fix's
-            self.y[k], self.S[k] = y, S
-        if sensor in self.nis:
-            try:
-                self.nis[sensor][k] = float(y @ np.linalg.solve(S, y))
-            except np.linalg.LinAlgError:
-                self.nis[sensor][k] = np.inf
+        y, S = self.innovations[sensor]
+        y[k], S[k] = f.y, f.S
 
     def _fuse_late(self, late: list):
         """The filter after fusing the ``late`` ``(step, (sensor, measurement))`` at their own steps and predicting forward
@@ -416,7 +424,7 @@ class EstimatorRun:
                             ess=self.ess, error=self.error, state_names=self.state_names, estimated=e,
                             x_all=self.x,
                             std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))),
-                            nis_by_sensor={s: (v, np.shape(self.models[s].R)[0]) for s, v in self.nis.items()})
+                            nis_by_sensor={s: (_nis(y, S), y.shape[1]) for s, (y, S) in self.innovations.items()})
 
 
 def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray | None:
