@@ -10,8 +10,10 @@ State ``x = [p_n, h, u, w, theta, q, b_fx, b_fz, b_q, b_baro]`` (``STRAPDOWN_STA
 IMU's biases and a barometer's drifting bias (which a barometer reading adds to h: its measurement model's
 ``bias_state``; without a barometer the state is never observed and stays at its prior). Input: one IMU reading
 ``imu = [f_x, f_z, omega]`` averaged over the filter step: body-frame specific force (m/s^2; body x forward, z
-down, so hovering reads ``f_z = -g``) and pitch rate (rad/s). With the bias-corrected readings
-``a = f - b_f``, ``omega_c = omega - b_q`` held over the step::
+down, so hovering reads ``f_z = -g``) and pitch rate (rad/s), optionally with a fourth entry ``omega_end``, the
+pitch rate at the step's end (the rate changes within a step: a vehicle that pitches hard turns its rate by more
+than the gyro's noise in one step). With the bias-corrected readings ``a = f - b_f``, ``omega_c = omega - b_q``
+held over the step::
 
     p_n'   = u cos(theta) + w sin(theta)
     h'     = u sin(theta) - w cos(theta)
@@ -20,8 +22,8 @@ down, so hovering reads ``f_z = -g``) and pitch rate (rad/s). With the bias-corr
     theta' = omega_c
     b'     = 0              (random walks: their process noise is in Q)
 
-integrated with classical RK4 over the step; ``q`` after the step is ``omega_c``, the gyro's bias-corrected rate
-(the vehicle's pitch rate as this filter knows it). Replace the thrust-and-torque rows of the analytic model
+integrated with classical RK4 over the step; ``q`` after the step is ``omega_end - b_q`` (or ``omega_c`` without
+it), the gyro's bias-corrected rate: the vehicle's pitch rate as this filter knows it. Replace the thrust-and-torque rows of the analytic model
 (``estimators.model``) by the IMU: with ``a = [0, -F/m]`` and ``omega_c = q`` the two agree.
 
 Process noise from the IMU's datasheet (``strapdown_q_diagonal``): white noise of density ``N`` (unit/sqrt(Hz))
@@ -42,7 +44,7 @@ from .ukf import UKF
 
 STRAPDOWN_STATE_NAMES = STATE_NAMES + ("b_fx", "b_fz", "b_q", "b_baro")
 N_STRAPDOWN = len(STRAPDOWN_STATE_NAMES)
-#: Size of the input: ``[f_x, f_z, omega]``
+#: Size of the input: ``[f_x, f_z, omega]`` (a fourth entry, ``omega_end``, is optional)
 N_IMU = 3
 
 
@@ -64,12 +66,14 @@ class StrapdownModel:
     gravity_mps2: float = 9.81
 
     def propagate(self, x: np.ndarray, imu: np.ndarray) -> np.ndarray:
-        """States ``(..., 10)`` one step ahead under the IMU reading ``imu`` ``(3,)`` or ``(..., 3)``."""
+        """States ``(..., 10)`` one step ahead under the IMU reading ``imu`` ``(3,)`` or ``(4,)`` (with
+        ``omega_end``), or batches of them ``(..., 3 or 4)``."""
         x = np.asarray(x, dtype=float)
         imu = np.asarray(imu, dtype=float)
         shape = np.broadcast_shapes(x.shape, imu.shape[:-1] + (N_STRAPDOWN,))
         x = np.broadcast_to(x, shape)
-        imu = np.broadcast_to(imu, shape[:-1] + (N_IMU,))
+        end_rate = imu[..., 3] if imu.shape[-1] > N_IMU else imu[..., 2]
+        imu = np.broadcast_to(imu[..., :N_IMU], shape[:-1] + (N_IMU,))
         bias = x[..., 6:9]
         corrected = np.moveaxis(imu - bias, -1, 0)  # a_x, a_z, omega_c
         k0 = np.moveaxis(x[..., :5], -1, 0)
@@ -84,7 +88,7 @@ class StrapdownModel:
         r4 = rates(k0 + h * r3)
         out = np.array(x, dtype=float, copy=True)
         out[..., :5] = np.moveaxis(k0 + (h / 6.0) * (r1 + 2.0 * r2 + 2.0 * r3 + r4), 0, -1)
-        out[..., 5] = corrected[2]
+        out[..., 5] = end_rate - bias[..., 2]
         return out
 
     def jacobian(self, x: np.ndarray, imu: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ the filter at each step equals one that had every reading delivered on time, les
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -185,3 +186,86 @@ def test_the_oracle_stays_the_truth_with_a_late_fix():
     config = with_sensor_preset(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), "px4_like")
     result = run_trial(config, seed=1, duration_s=1.0, filters={"oracle": default_params_for("oracle", config)})
     np.testing.assert_array_equal(result.filters["oracle"].x, result.truth.state[1:])
+
+
+# --- readings taken inside a control step ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("averaging", [True, False])
+def test_a_gyro_reading_carried_to_the_end_of_its_step_is_the_rate_there(averaging):
+    """The pitch rate changes within a control step (q' = tau / I_yy, the torque held over the step), so a gyro
+    reading taken before the step's end, or averaged over an interval that began in the step before, reads another
+    rate than the one the filter holds at the end. Carried by the commanded torques, a noise-free reading is the
+    truth's rate at the end of the step it was taken in, to rounding (1e-9 against |q| up to 0.3 rad/s)."""
+    from quadsim.config import CONFIG_DIR, SensorConfig, load_scenario
+    from quadsim.control.open_loop import Schedule
+    from quadsim.experiment.trial import fly
+    from quadsim.world.sensors import ImuSensor
+    from tests.test_sensors import carrying
+
+    hover = load_scenario(CONFIG_DIR / "paper_hover.yaml")
+    exact = dataclasses.replace(ImuSensor(accel_noise_mps2_per_rthz=0.0, gyro_noise_rps_per_rthz=0.0,
+                                          accel_bias_walk_mps3_per_rthz=0.0, gyro_bias_walk_rps2_per_rthz=0.0,
+                                          averaging=averaging), name="exact_imu")
+    rng = np.random.default_rng(4)
+    torques = rng.uniform(-0.05, 0.05, 200)  # a new torque every control step: the rate's slope jumps each step
+    with carrying(hover, exact) as config:
+        schedule = Schedule(lambda t, k: np.array([14.715, torques[k]]), config.timing.control_step_s)
+        truth, records = fly(config, schedule, duration_s=0.5)
+    imu, dt, h = records["exact_imu"], config.timing.control_step_s, config.timing.physics_step_s
+    inertia = config.vehicle.pitch_inertia_kgm2
+    assert np.ptp(truth.state[:, 5]) > 0.05
+    carried, moved = [], []
+    for z, t, k in zip(imu.z, imu.time_s, imu.step):
+        held = [(j * dt, truth.command[j, 1]) for j in range(max(k - 3, 0), k + 1)]
+        carried.append(exact.carried(z, t, (k + 1) * dt, held, inertia, h)[2] - truth.state[k + 1, 5])
+        moved.append(z[2] - truth.state[k + 1, 5])
+    assert np.max(np.abs(moved)) > 1e-3  # as read, the rate is off by more than a real gyro's noise
+    np.testing.assert_allclose(carried, 0.0, rtol=0, atol=1e-9)
+
+
+def test_several_readings_of_one_step_are_fused_as_one_after_another():
+    """Three rate readings in one step, fused as their mean with R / 3, give the posterior of three sequential
+    updates (the information form of the Kalman update: the same numbers to rounding)."""
+    from quadsim.config import CONFIG_DIR, load_scenario
+
+    @dataclass(frozen=True)
+    class Rate:
+        name: str = "rate"
+        latency_s: float = 0.0
+
+        def measurement_model(self, R=None):
+            return RATE
+
+    config = load_scenario(CONFIG_DIR / "paper_hover.yaml")
+    model, us, _ = _schedule(np.random.default_rng(8))
+    params = _params()
+    entry = FilterEntry("linear", lambda p, m, r: EKF(p, model))
+    run = EstimatorRun("linear", entry, params, config, 0, N, sensors=[Rate()])
+    ref = EKF(params, model)
+    rng = np.random.default_rng(9)
+    for k in range(N):
+        zs = rng.normal(0, 0.05, (3, 1))
+        run.step(k, (k + 1) * DT, us[k], [("rate", z, k * DT + (i + 1) * DT / 3) for i, z in enumerate(zs)])
+        ref.predict(us[k])
+        for i, z in enumerate(zs):
+            ref.update(Measurement(k * DT + (i + 1) * DT / 3, z, RATE))
+        np.testing.assert_allclose(run.x[k], ref.x, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(run.P[k], ref.P, rtol=0, atol=1e-12)
+    assert run.error is None
+
+
+@pytest.mark.parametrize("name", ["ekf", "ekf_strapdown"])
+def test_the_pitch_rate_stays_consistent_in_a_closed_loop_that_pitches_hard(name):
+    """Holding against severe gusts on the px4_like sensors the cascade turns the pitch rate by more than the gyro's
+    noise within one control step. With its readings carried to the step's end the pitch rate's normalised error
+    squared averages about 1, as a consistent filter's does (measured 0.87 for ekf, 1.03 for ekf_strapdown over these
+    5 s); fused as read it was 8e4 and 5e3. The bound 3 is far from both."""
+    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.experiment.trial import default_params_for, run_trial
+
+    config = with_sensor_preset(load_scenario(CONFIG_DIR / "hold_mil_severe.yaml"), "px4_like")
+    result = run_trial(config, seed=0, duration_s=5.0, filters={name: default_params_for(name, config)})
+    record, truth = result.filters[name], result.truth_of(name)
+    error = record.x[:, 5] - truth.state[1:, 5]
+    assert np.ptp(truth.state[:, 5]) > 0.5  # it pitched
+    assert np.mean(error**2 / record.P[:, 5, 5]) < 3.0

@@ -29,6 +29,7 @@ import numpy as np
 
 from estimators import FilterParams, Measurement, default_params
 from estimators.base import DEFAULT_P0_DIAG
+from estimators.measurement import LinearMeasurement
 from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
 from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
@@ -247,9 +248,17 @@ class EstimatorRun:
     is copied after every step, only when a sensor has latency). The estimates recorded at the steps in between
     stay what the filter said then: a real vehicle flew on them.
 
+    A reading taken inside the step describes an earlier instant than the step's end, where the filter stands. For
+    most sensors the difference is below their noise; the gyro's is not (a cascade turns the pitch rate by more
+    than its noise within one step), so a sensor that can be ``carried`` (``ImuSensor.carried``) has its readings
+    carried to the step's end under the commanded torques first. Several readings of one sensor in a step are
+    fused as one, their mean with ``R / n``: for a linear measurement the posterior of fusing them one after
+    another, at the cost of one update.
+
     A filter with ``input_sensor = "imu"`` (the strapdown filters) predicts with the mean of that sensor's
-    readings in the step instead of the command, and does not fuse them as measurements; every other filter
-    fuses each sensor's readings through that sensor's measurement model."""
+    readings in the step instead of the command, followed by their pitch rate carried to the step's end (its
+    ``omega_end``), and does not fuse them as measurements; every other filter fuses each sensor's readings
+    through that sensor's measurement model."""
 
     def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
                  n_steps: int, *, sensors: list | None = None):
@@ -292,6 +301,17 @@ class EstimatorRun:
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
         self.error: str | None = None
         self.dt_s = config.timing.control_step_s
+        #: sensors whose readings taken inside a control step are carried to its end (``_current``): the gyro's rate
+        self.carriers = {s.name: s for s in sensors if hasattr(s, "carried") and s.name != self.input_sensor}
+        self._input_carrier = next((s for s in sensors if s.name == self.input_sensor and hasattr(s, "carried")),
+                                   None)
+        self._inertia = model_params(config).pitch_inertia_kgm2
+        self._physics_step_s = config.timing.physics_step_s
+        # (start_s, tau) of the control steps back to the start of the longest interval a carried reading spans
+        carried = [s for s in (*self.carriers.values(), self._input_carrier) if s is not None]
+        self._torques = collections.deque(maxlen=2 + max((int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
+                                                          for s in carried), default=0))
+        self._means: dict = {}  # (sensor, n) -> the measurement model of the mean of n readings
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
         latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
@@ -330,22 +350,24 @@ class EstimatorRun:
         f = self.filter
         if self.wants_truth:
             f.truth = truth
-        current, late = [], []
+        self._torques.append((t_s - self.dt_s, float(command[1])))
+        current, late = {}, []
         for sensor, z, sample_s in readings:
             if sensor == self.input_sensor:
                 continue
             target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
-            rows = self.rows.get(sensor)
-            reading = (sensor, Measurement(sample_s, z if rows is None else z[rows], self.models[sensor]))
-            (current if target == k else late).append((target, reading))
-        u = self._prediction_input(command, readings)
+            if target == k:
+                current.setdefault(sensor, []).append((z, sample_s))
+            else:
+                late.append((target, (sensor, Measurement(sample_s, self._rows(sensor, z), self.models[sensor]))))
+        u = self._prediction_input(command, readings, t_s)
         if self._history is not None:
             u = np.array(u, dtype=float)  # kept for going back: a controller may hand the same array every step
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
             with np.errstate(all="ignore"):
-                fused = [reading for _, reading in current]
+                fused = [reading for sensor, taken in current.items() for reading in self._current(sensor, taken, t_s)]
                 self._advance(f, u, fused, k)
                 if self._history is not None:
                     self._history.append((k, copy.deepcopy(f), u, fused))
@@ -361,16 +383,47 @@ class EstimatorRun:
         if self.ess is not None:
             self.ess[k] = f.ess
 
+    def _rows(self, sensor: str, z: np.ndarray) -> np.ndarray:
+        rows = self.rows.get(sensor)
+        return z if rows is None else z[rows]
+
+    def _current(self, sensor: str, taken: list, end_s: float) -> list:
+        """``(sensor, Measurement)`` of the ``(z, sample_time_s)`` of one sensor taken in the step ending at
+        ``end_s``: each reading of a sensor that can be ``carried`` to the step's end first is (the gyro, under the
+        commanded torques); several readings of a linear measurement are then one, their mean with ``R / n`` (the
+        same posterior as fusing them one after another, at a fraction of the cost)."""
+        carrier, model = self.carriers.get(sensor), self.models[sensor]
+        if carrier is not None:
+            torques = list(self._torques)
+            taken = [(carrier.carried(z, t, end_s, torques, self._inertia, self._physics_step_s), end_s)
+                     for z, t in taken]
+        if len(taken) == 1 or not isinstance(model, LinearMeasurement):
+            return [(sensor, Measurement(t, self._rows(sensor, z), model)) for z, t in taken]
+        n = len(taken)
+        if (sensor, n) not in self._means:  # one model per count, kept: filters embed a model once
+            self._means[sensor, n] = LinearMeasurement(model.name, model.H, model.R / n, bias_state=model.bias_state)
+        z = np.mean([self._rows(sensor, z) for z, _ in taken], axis=0)
+        return [(sensor, Measurement(float(np.mean([t for _, t in taken])), z, self._means[sensor, n]))]
+
     def _step_of(self, time_s: float) -> int:
         """The control step at whose end a reading of ``time_s`` is fused: the first ending at or after it."""
         return max(int(math.ceil(time_s / self.dt_s - 1e-9)) - 1, 0)
 
-    def _prediction_input(self, command: np.ndarray, readings: list) -> np.ndarray:
+    def _prediction_input(self, command: np.ndarray, readings: list, end_s: float) -> np.ndarray:
+        """The command, or the mean of the input sensor's readings in the step, followed, for a sensor that can be
+        ``carried``, by the mean pitch rate carried to the step's end (``StrapdownModel``'s ``omega_end``)."""
         if self.input_sensor is None:
             return command
-        own = [z for sensor, z, _ in readings if sensor == self.input_sensor]
+        own = [(z, t) for sensor, z, t in readings if sensor == self.input_sensor]
         if own:
-            self._input = np.mean(own, axis=0)
+            mean = np.mean([z for z, _ in own], axis=0)
+            carrier = self._input_carrier
+            if carrier is not None:
+                torques = list(self._torques)
+                end = np.mean([carrier.carried(z, t, end_s, torques, self._inertia, self._physics_step_s)[2]
+                               for z, t in own])
+                mean = np.append(mean, end)
+            self._input = mean
         if self._input is None:
             raise ValueError(f"no {self.input_sensor} reading yet to predict with")
         return self._input

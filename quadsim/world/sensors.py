@@ -361,6 +361,35 @@ class ImuSensor(Sensor):
                            bias_std=[self.accel_bias_std_mps2, self.accel_bias_std_mps2, self.gyro_bias_std_rps],
                            bias_tau_s=self.bias_time_constant_s)
 
+    def rate_times(self, sample_s: float, physics_step_s: float) -> np.ndarray:
+        """The times whose true pitch rate went into a reading sampled at ``sample_s``: the starts of the physics
+        steps since the previous sample, whose mean an averaging reading is (``TruthWorld.imu_mean``), or the sample's
+        own instant."""
+        if not self.averaging:
+            return np.array([sample_s])
+        period = 1.0 / (self.rate_hz * physics_step_s)  # in physics steps, as ``sample_steps``
+        i = int(round(sample_s * self.rate_hz))
+        first, last = int(np.rint((i - 1) * period)) if i > 1 else 0, int(round(sample_s / physics_step_s))
+        return np.arange(first, max(last, first + 1)) * physics_step_s
+
+    def carried(self, z: np.ndarray, sample_s: float, end_s: float, torques: list, pitch_inertia_kgm2: float,
+                physics_step_s: float) -> np.ndarray:
+        """The reading with its pitch rate carried from the times it describes (``rate_times``) to ``end_s`` under
+        the commanded torques, ``q(end) = q(t) + int_t^end tau / I_yy`` (the model's pitch equation: the drag acts at
+        the centre of mass): what the gyro would have read at the end of the control step. ``torques``: ``(start_s,
+        tau)`` of the control steps, oldest first, the last one's ending at ``end_s``; the oldest also holds before
+        its start. The specific force is left as read."""
+        times = self.rate_times(sample_s, physics_step_s)
+        starts = np.array([s for s, _ in torques])
+        tau = np.array([t for _, t in torques])
+        stops = np.append(starts[1:], end_s)
+        starts[0] = -np.inf
+        # int_t^end tau for each t: each step's torque times its overlap with [t, end]
+        overlap = np.clip(stops[None, :] - np.maximum(times[:, None], starts[None, :]), 0.0, None)
+        out = np.array(z, dtype=float)
+        out[2] += float(np.mean(overlap @ tau)) / pitch_inertia_kgm2
+        return out
+
     def measurement_model(self, R: np.ndarray | None = None):
         """The gyro: ``z[2] = q`` with noise variance ``R`` (1, 1) (default the white part's). The accelerometer
         has none (class docstring)."""
