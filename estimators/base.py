@@ -273,7 +273,8 @@ def vehicle_index_of(state_names: tuple[str, ...]) -> np.ndarray:
 
 class EmbeddedMeasurement:
     """A measurement model on a filter's own state: ``h`` and ``jacobian`` of the vehicle sub-state
-    ``x[..., vehicle_index]``, the jacobian's six columns scattered into the filter's n_x.
+    ``x[..., vehicle_index]``, the jacobian's six columns scattered into the filter's n_x; a model that is
+    ``on_filter_state`` (a filter's own, of its whole state) is used as it is.
 
     For a ``LinearMeasurement`` also ``H`` ``(m, n_x)`` (the scattered matrix) and, when it picks states,
     ``rows``: their positions in the filter's state (so that ``H @ x`` is ``x[rows]``), and ``row_index``, the
@@ -288,6 +289,8 @@ class EmbeddedMeasurement:
         self.vehicle_index = vehicle_index
         self._identity = n_x == len(vehicle_index) and np.array_equal(vehicle_index, np.arange(n_x))
         self.H = self.rows = self.row_index = None
+        #: a model of the filter's whole state (``on_filter_state``, e.g. the wind filters' accelerometer): used as is
+        self.on_filter_state = bool(getattr(model, "on_filter_state", False))
         self.bias_index = bias_index  # the filter's state that adds to the reading (LinearMeasurement.bias_state)
         if bias_index is not None and not isinstance(model, LinearMeasurement):
             raise ValueError(f"measurement {model.name!r}: only a linear measurement takes a bias state")
@@ -309,6 +312,8 @@ class EmbeddedMeasurement:
     def h(self, x: np.ndarray) -> np.ndarray:
         """Expected readings ``(..., m)`` of the filter states ``x`` ``(..., n_x)``."""
         x = x if type(x) is np.ndarray else np.asarray(x, dtype=float)
+        if self.on_filter_state:
+            return self.model.h(x)
         if self.rows is not None:
             return x.take(self.rows, axis=-1)  # a copy, as H @ x would be (the UKF calls this per sigma point)
         z = self.model.h(x if self._identity else x[..., self.vehicle_index])
@@ -319,7 +324,7 @@ class EmbeddedMeasurement:
         if self.H is not None:
             return self.H
         x = np.asarray(x, dtype=float)
-        if self._identity:
+        if self._identity or self.on_filter_state:
             return np.asarray(self.model.jacobian(x), dtype=float)
         J = np.zeros((self.m, self.n_x))
         J[:, self.vehicle_index] = self.model.jacobian(x[self.vehicle_index])

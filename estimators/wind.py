@@ -23,6 +23,11 @@ stage times 0, dt/2, dt. The EKF's transition is the 4th-order Taylor series of 
 six states), with the gust block replaced by its exact expm(A_g dt). The gusts' noise within one step reaches the
 velocity only at second order in dt; the filter's vehicle Q covers it with everything else unmodelled.
 
+The accelerometer makes the gusts observable: the drag is what it senses beyond the thrust. ``DragAccelerometer``
+is an IMU reading ``[f_x, f_z, q]`` with the commanded thrust's part taken off (``f_z + F / m``; body x forward, z
+down) as this model explains it: the drag acceleration turned into the body frame, and the pitch rate. The wind
+filters fuse an IMU through it (``measurement_model_for``), on their whole state.
+
 ``WindModel.full_params`` turns ``FilterParams`` of the vehicle's six states into the filter's own: the gust block
 of Q is the exact discrete noise, of P0 the stationary covariance, of x0 zero (the gusts have zero mean).
 """
@@ -57,6 +62,10 @@ class WindParams:
     length_u_m, length_w_m, airspeed_mps : scale lengths L and the speed V of the frozen field (tau = L / V).
     mean_wind_mps : mean wind along +p_n (known, not estimated).
     gust_model : one of ``GUST_MODELS``.
+    drag_noise_mps2 : std (m/s^2, per body axis) of the drag model's error as an accelerometer sees it, beyond the
+        IMU's own noise (``DragAccelerometer``): the gusts change within a step and are not the shaping filter's,
+        so a model this simple cannot explain the drag to the IMU's 0.01 m/s^2 (PX4's EKF2 fuses its drag model
+        with a noise of its own too, ``EKF2_DRAG_NOISE``).
     """
 
     vehicle: QuadrotorParams = QuadrotorParams()
@@ -70,6 +79,7 @@ class WindParams:
     airspeed_mps: float = 10.0
     mean_wind_mps: float = 0.0
     gust_model: str = "gauss_markov"
+    drag_noise_mps2: float = 0.3
 
     def __post_init__(self):
         if self.gust_model not in GUST_MODELS:
@@ -78,7 +88,7 @@ class WindParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        for name in ("cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps"):
+        for name in ("cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps", "drag_noise_mps2"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -105,7 +115,7 @@ class WindParams:
 #: ``WindParams`` set to a value, ``mass_kg``, or a scale of the scenario's value per axis [u, w].
 SCALES = ("gust_sigma_scale", "gust_tau_scale")
 ABSOLUTE = ("air_density_kgpm3", "cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m",
-            "airspeed_mps", "mean_wind_mps", "gust_model", "mass_kg")
+            "airspeed_mps", "mean_wind_mps", "gust_model", "mass_kg", "drag_noise_mps2")
 SETTINGS = ABSOLUTE + SCALES
 
 
@@ -329,6 +339,53 @@ class WindModel:
         return np.stack([ax, az], axis=-1)
 
 
+#: The components of an IMU reading, as a sensor names them: specific force along body x and z, pitch rate
+IMU_FIELDS = ("f_x", "f_z", "q")
+
+
+@dataclass(frozen=True, eq=False)
+class DragAccelerometer:
+    """An IMU reading less the commanded thrust, ``z = [f_x, f_z + F / m, q]`` (body x forward, z down), as the
+    wind model explains it: ``h(x) = [R(theta)^T a_drag(x), q]``, the world drag acceleration ``[a_n, a_up]`` of
+    ``WindModel.drag_accel`` in the body frame, ``b_x = a_n cos(theta) + a_up sin(theta)``,
+    ``b_z = a_n sin(theta) - a_up cos(theta)``. It acts on the wind filter's whole state (``on_filter_state``);
+    R ``(3, 3)`` is the reading's noise covariance with the drag model's error (``WindParams.drag_noise_mps2``)."""
+
+    model: "WindModel"
+    R: np.ndarray
+    name: str = "imu"
+    on_filter_state = True
+
+    def h(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        a = self.model.drag_accel(x)
+        s, c = np.sin(x[..., 4]), np.cos(x[..., 4])
+        an, au = a[..., 0], a[..., 1]
+        return np.stack([an * c + au * s, an * s - au * c, x[..., 5]], axis=-1)
+
+    def jacobian(self, x: np.ndarray) -> np.ndarray:
+        """``dh/dx`` ``(3, n)`` at one state ``x`` ``(n,)``: the drag's derivatives through the air velocity and
+        the turn into the body frame."""
+        x = np.asarray(x, dtype=float)
+        model = self.model
+        wind_x, wind_z = model._wind(x[N_V:])
+        an, au, (s, c, vx, vz, rx, rz, kx, kz) = model._drag_world(x[:N_V], wind_x, wind_z)
+        dan, dau = -2.0 * kx * abs(rx), -2.0 * kz * abs(rz)  # d a / d r per axis
+        # d r / d [u, w, theta] (rx = u c + w s - wind_x, rz = u s - w c - wind_z)
+        drx, drz = np.array([c, s, -vz]), np.array([s, -c, vx])
+        J = np.zeros((3, model.n_x))
+        dn, du = dan * drx, dau * drz  # d a_n, d a_up / d [u, w, theta]
+        J[0, 2:5] = dn * c + du * s
+        J[1, 2:5] = dn * s - du * c
+        J[0, 4] += -an * s + au * c
+        J[1, 4] += an * c + au * s
+        if model.n_x > N_V:  # wind_x = u_g + mean, wind_z = -w_g
+            J[0, N_V], J[1, N_V] = -dan * c, -dan * s
+            J[0, N_V + 1], J[1, N_V + 1] = dau * s, -dau * c
+        J[2, 5] = 1.0
+        return J
+
+
 class _DisturbanceEstimate:
     """What the wind filters add to the EKF and UKF: the model must be a ``WindModel``, and
     ``disturbance_accel`` is the drag acceleration of the current estimate."""
@@ -343,6 +400,14 @@ class _DisturbanceEstimate:
         """World drag acceleration ``[a_x, a_z]`` (north, up; m/s^2) at the current estimate x: what the air does
         to the vehicle beyond gravity and thrust, for a controller's feed-forward."""
         return self.model.drag_accel(self.x)
+
+    def measurement_model_for(self, fields: tuple[str, ...], R: np.ndarray):
+        """This filter's own view of a sensor whose readings have these ``fields``, or None to take the sensor's: an
+        IMU (``IMU_FIELDS``) as ``DragAccelerometer``, its reading less the commanded thrust."""
+        if tuple(fields) != IMU_FIELDS:
+            return None
+        drag = self.model.params.drag_noise_mps2**2
+        return DragAccelerometer(self.model, np.asarray(R, dtype=float) + np.diag([drag, drag, 0.0]))
 
 
 class WindEKF(_DisturbanceEstimate, EKF):

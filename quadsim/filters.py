@@ -22,7 +22,7 @@ from estimators import (EKF, UKF, FilterParams, Measurement, ParticleFilter, Par
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.rbpf import RaoBlackwellisedParticleFilter, RaoBlackwellisedPopulation
 from estimators.strapdown import StrapdownEKF, StrapdownUKF
-from estimators.wind import WindEKF, WindUKF
+from estimators.wind import WindEKF, WindParams, WindUKF
 from quadsim.registry import FILTERS
 
 
@@ -54,7 +54,8 @@ def _model_setting(name: str, bounds: tuple[float, float], size: int, default: f
         return np.broadcast_to(np.asarray(p.model_settings.get(name, default), dtype=float), (size,)).copy()
 
     def put(p, v):
-        return p.replace(model_settings={**p.model_settings, name: [float(x) for x in v]})
+        value = float(v[0]) if size == 1 else [float(x) for x in v]
+        return p.replace(model_settings={**p.model_settings, name: value})
 
     return Tunable(name, bounds, size=lambda p: size, get=get, put=put, file_key=f"model.{name}")
 
@@ -72,6 +73,8 @@ SIGMA_POINTS = (_scalar("alpha", (0.01, 1.0)), _scalar("beta", (0.0, 4.0)), _sca
 BANDWIDTH = (_scalar("bandwidth_scale", (0.0, 2.0)),)
 #: the wind filters' gust model: scales [u, w] of the scenario's gust std sigma and correlation time L / V
 GUST_SCALES = (_model_setting("gust_sigma_scale", (0.2, 5.0), 2), _model_setting("gust_tau_scale", (0.2, 5.0), 2))
+#: ... and the noise (m/s^2) with which they fuse an accelerometer through their drag model
+DRAG_NOISE = (_model_setting("drag_noise_mps2", (0.01, 3.0), 1, default=WindParams.drag_noise_mps2),)
 
 
 @dataclass(frozen=True)
@@ -246,11 +249,12 @@ def wind_params(config, fraction: float) -> FilterParams:
 
 
 FILTERS.register("ekf_wind", FilterEntry(
-    "ekf_wind", lambda p, m, rng: WindEKF(p, m), tunable=NOISE + GUST_SCALES, colour=(213, 94, 0),
+    "ekf_wind", lambda p, m, rng: WindEKF(p, m), tunable=NOISE + GUST_SCALES + DRAG_NOISE, colour=(213, 94, 0),
     model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ekf_wind"]),
     description="EKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 FILTERS.register("ukf_wind", FilterEntry(
-    "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES, colour=(0, 114, 178),
+    "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES + DRAG_NOISE,
+    colour=(0, 114, 178),
     model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ukf_wind"]),
     description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 

@@ -191,36 +191,38 @@ def test_the_oracle_stays_the_truth_with_a_late_fix():
 # --- readings taken inside a control step ------------------------------------------------------------------------
 
 @pytest.mark.parametrize("averaging", [True, False])
-def test_a_gyro_reading_carried_to_the_end_of_its_step_is_the_rate_there(averaging):
+def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specific_force_less_the_thrust(averaging):
     """The pitch rate changes within a control step (q' = tau / I_yy, the torque held over the step), so a gyro
     reading taken before the step's end, or averaged over an interval that began in the step before, reads another
     rate than the one the filter holds at the end. Carried by the commanded torques, a noise-free reading is the
-    truth's rate at the end of the step it was taken in, to rounding (1e-9 against |q| up to 0.3 rad/s)."""
-    from quadsim.config import CONFIG_DIR, SensorConfig, load_scenario
+    truth's rate at the end of the step it was taken in, to rounding (1e-9 against |q| up to 0.3 rad/s); in calm air
+    its specific force less the commanded thrust (a new one every step) is zero, the drag's part, to 1e-9."""
+    from quadsim.config import CONFIG_DIR, load_scenario
     from quadsim.control.open_loop import Schedule
-    from quadsim.experiment.trial import fly
+    from quadsim.experiment.trial import fly, model_params
     from quadsim.world.sensors import ImuSensor
     from tests.test_sensors import carrying
 
-    hover = load_scenario(CONFIG_DIR / "paper_hover.yaml")
+    calm = load_scenario(CONFIG_DIR / "paper_hover.yaml")  # no wind
+    assert calm.wind.model == "none"
     exact = dataclasses.replace(ImuSensor(accel_noise_mps2_per_rthz=0.0, gyro_noise_rps_per_rthz=0.0,
                                           accel_bias_walk_mps3_per_rthz=0.0, gyro_bias_walk_rps2_per_rthz=0.0,
                                           averaging=averaging), name="exact_imu")
     rng = np.random.default_rng(4)
-    torques = rng.uniform(-0.05, 0.05, 200)  # a new torque every control step: the rate's slope jumps each step
-    with carrying(hover, exact) as config:
-        schedule = Schedule(lambda t, k: np.array([14.715, torques[k]]), config.timing.control_step_s)
+    commands = np.column_stack([rng.uniform(12.0, 17.0, 200), rng.uniform(-0.05, 0.05, 200)])
+    with carrying(calm, exact) as config:
+        schedule = Schedule(lambda t, k: commands[k], config.timing.control_step_s)
         truth, records = fly(config, schedule, duration_s=0.5)
     imu, dt, h = records["exact_imu"], config.timing.control_step_s, config.timing.physics_step_s
-    inertia = config.vehicle.pitch_inertia_kgm2
     assert np.ptp(truth.state[:, 5]) > 0.05
-    carried, moved = [], []
+    seen, moved = [], []
     for z, t, k in zip(imu.z, imu.time_s, imu.step):
-        held = [(j * dt, truth.command[j, 1]) for j in range(max(k - 3, 0), k + 1)]
-        carried.append(exact.carried(z, t, (k + 1) * dt, held, inertia, h)[2] - truth.state[k + 1, 5])
+        held = [(j * dt, truth.command[j]) for j in range(max(k - 3, 0), k + 1)]
+        seen.append(exact.at_step_end(z, t, (k + 1) * dt, held, model_params(config), h)
+                    - [0.0, 0.0, truth.state[k + 1, 5]])
         moved.append(z[2] - truth.state[k + 1, 5])
     assert np.max(np.abs(moved)) > 1e-3  # as read, the rate is off by more than a real gyro's noise
-    np.testing.assert_allclose(carried, 0.0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(seen, 0.0, rtol=0, atol=1e-9)
 
 
 def test_several_readings_of_one_step_are_fused_as_one_after_another():

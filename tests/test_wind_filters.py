@@ -297,8 +297,9 @@ def test_tune_cli_runs_on_a_wind_filter(tmp_path):
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     tuned = load_filter_params(out)
-    assert tuned.filter == "ekf_wind" and set(tuned.model) == {"gust_sigma_scale", "gust_tau_scale"}
-    assert len(tuned.q) == 6 and all(len(v) == 2 for v in tuned.model.values())
+    assert tuned.filter == "ekf_wind" and set(tuned.model) == {"gust_sigma_scale", "gust_tau_scale", "drag_noise_mps2"}
+    assert len(tuned.q) == 6 and len(tuned.model["gust_sigma_scale"]) == len(tuned.model["gust_tau_scale"]) == 2
+    assert 0.01 <= tuned.model["drag_noise_mps2"] <= 3.0
 
 
 def test_metrics_give_the_wind_rmse_of_filters_with_gust_states():
@@ -319,3 +320,43 @@ def test_metrics_give_the_wind_rmse_of_filters_with_gust_states():
     assert flatten_metrics(m, "ukf")["wind_rmse_u_g"] is None
     row = flatten_metrics(m, "ukf_wind")
     assert row["wind_rmse_u_g"] == m["filters"]["ukf_wind"]["wind_rmse"]["u_g"] and row["gust_rms_w_g"] > 0
+
+
+# --- the accelerometer --------------------------------------------------------------------------------------------
+
+def test_the_drag_accelerometer_jacobian_is_the_derivative_of_its_h():
+    """The EKF fuses an IMU reading less the thrust through ``DragAccelerometer``: its analytic Jacobian (through
+    the air velocity, the gusts and the turn into the body frame) against central differences, at states pitched
+    and moving through gusts of either sign (1e-7: the differences' rounding at step 1e-6)."""
+    from estimators.wind import DragAccelerometer, WindModel, WindParams
+
+    rng = np.random.default_rng(11)
+    for gust_model in ("gauss_markov", "dryden", "none"):
+        model = WindModel(WindParams(gust_model=gust_model, mean_wind_mps=3.0))
+        sensor = DragAccelerometer(model, np.eye(3))
+        for _ in range(5):
+            x = rng.normal(0.0, 4.0, model.n_x)
+            x[4] = rng.uniform(-0.6, 0.6)
+            numeric = np.empty((3, model.n_x))
+            for i in range(model.n_x):
+                step = np.zeros(model.n_x)
+                step[i] = 1e-6
+                numeric[:, i] = (sensor.h(x + step) - sensor.h(x - step)) / 2e-6
+            np.testing.assert_allclose(sensor.jacobian(x), numeric, rtol=0, atol=1e-7)
+
+
+def test_the_wind_filters_fuse_the_accelerometer_and_see_the_gusts():
+    """With the px4_like IMU the wind filters fuse the whole reading (the NIS of the imu has 3 degrees of freedom,
+    the gyro alone 1 for the others), and the accelerometer makes the gusts observable: over 10 s of severe gusts
+    ukf_wind's u_g error is below a quarter of the gusts' RMS (measured 0.18)."""
+    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.experiment.trial import default_params_for, run_trial
+
+    config = with_sensor_preset(load_scenario(CONFIG_DIR / "mil_severe.yaml"), "px4_like")
+    result = run_trial(config, seed=0, duration_s=10.0,
+                       filters={n: default_params_for(n, config) for n in ("ukf_wind", "ukf")})
+    assert result.filters["ukf_wind"].nis_by_sensor["imu"][1] == 3
+    assert result.filters["ukf"].nis_by_sensor["imu"][1] == 1
+    record, truth = result.filters["ukf_wind"], result.truth
+    gust, true = record.x_all[:, 6], truth.gust[1:, 0]
+    assert np.sqrt(np.mean((gust - true) ** 2)) < 0.25 * np.sqrt(np.mean(true**2))

@@ -29,7 +29,6 @@ import numpy as np
 
 from estimators import FilterParams, Measurement, default_params
 from estimators.base import DEFAULT_P0_DIAG
-from estimators.measurement import LinearMeasurement
 from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
 from quadsim import control  # noqa: F401  (registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
@@ -250,8 +249,9 @@ class EstimatorRun:
 
     A reading taken inside the step describes an earlier instant than the step's end, where the filter stands. For
     most sensors the difference is below their noise; the gyro's is not (a cascade turns the pitch rate by more
-    than its noise within one step), so a sensor that can be ``carried`` (``ImuSensor.carried``) has its readings
-    carried to the step's end under the commanded torques first. Several readings of one sensor in a step are
+    than its noise within one step), so the readings of a sensor that can say what it would read there
+    (``at_step_end``: ``ImuSensor.at_step_end``) are first carried to the step's end under the commanded torques,
+    the thrust's part taken off the specific force. Several readings of one sensor in a step are
     fused as one, their mean with ``R / n``: for a linear measurement the posterior of fusing them one after
     another, at the cost of one update.
 
@@ -264,15 +264,22 @@ class EstimatorRun:
                  n_steps: int, *, sensors: list | None = None):
         self.name = name
         sensors = sensors_of(config) if sensors is None else sensors  # (tests hand in sensors of their own)
-        # How this filter sees each sensor: the position fix with the filter's own (tunable) R, any other sensor
-        # with its true noise.
-        self.models = {s.name: s.measurement_model(params.R if s.name == "position" else None) for s in sensors}
-        #: the components of a sensor's reading that its measurement model explains (the IMU's: the gyro), if not all
-        self.rows = {s.name: np.asarray(s.model_rows) for s in sensors if getattr(s, "model_rows", None) is not None}
         try:
             self.filter = f = entry.build(params, model_of(entry, config), stream(seed, name))
         except Exception as err:  # a user's filter class that does not take (params, model[, rng])
             raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
+        # How this filter sees each sensor: its own model of the sensor where it has one (``measurement_model_for``:
+        # the wind filters' accelerometer), else the sensor's, the position fix with the filter's own (tunable) R,
+        # any other sensor with its true noise.
+        own = getattr(f, "measurement_model_for", None)
+        self.models = {}
+        #: the components of a sensor's reading that its measurement model explains (the IMU's: the gyro), if not all
+        self.rows = {}
+        for s in sensors:
+            mine = own(tuple(getattr(s, "fields", ())), s.R) if own is not None and hasattr(s, "R") else None
+            self.models[s.name] = mine or s.measurement_model(params.R if s.name == "position" else None)
+            if mine is None and getattr(s, "model_rows", None) is not None:
+                self.rows[s.name] = np.asarray(s.model_rows)
         self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
         #: a filter that is given the true state of each step (the oracle) before its predict and update
         self.wants_truth = bool(getattr(f, "wants_truth", False))
@@ -301,16 +308,16 @@ class EstimatorRun:
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
         self.error: str | None = None
         self.dt_s = config.timing.control_step_s
-        #: sensors whose readings taken inside a control step are carried to its end (``_current``): the gyro's rate
-        self.carriers = {s.name: s for s in sensors if hasattr(s, "carried") and s.name != self.input_sensor}
-        self._input_carrier = next((s for s in sensors if s.name == self.input_sensor and hasattr(s, "carried")),
+        #: sensors whose readings taken inside a control step are carried to its end (``_current``): the IMU
+        self.carriers = {s.name: s for s in sensors if hasattr(s, "at_step_end") and s.name != self.input_sensor}
+        self._input_carrier = next((s for s in sensors if s.name == self.input_sensor and hasattr(s, "at_step_end")),
                                    None)
-        self._inertia = model_params(config).pitch_inertia_kgm2
+        self._vehicle = model_params(config)
         self._physics_step_s = config.timing.physics_step_s
-        # (start_s, tau) of the control steps back to the start of the longest interval a carried reading spans
+        # (start_s, command) of the control steps back to the start of the longest interval a carried reading spans
         carried = [s for s in (*self.carriers.values(), self._input_carrier) if s is not None]
-        self._torques = collections.deque(maxlen=2 + max((int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
-                                                          for s in carried), default=0))
+        self._commands = collections.deque(maxlen=2 + max((int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
+                                                           for s in carried), default=0))
         self._means: dict = {}  # (sensor, n) -> the measurement model of the mean of n readings
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
@@ -350,7 +357,7 @@ class EstimatorRun:
         f = self.filter
         if self.wants_truth:
             f.truth = truth
-        self._torques.append((t_s - self.dt_s, float(command[1])))
+        self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
         current, late = {}, []
         for sensor, z, sample_s in readings:
             if sensor == self.input_sensor:
@@ -389,19 +396,20 @@ class EstimatorRun:
 
     def _current(self, sensor: str, taken: list, end_s: float) -> list:
         """``(sensor, Measurement)`` of the ``(z, sample_time_s)`` of one sensor taken in the step ending at
-        ``end_s``: each reading of a sensor that can be ``carried`` to the step's end first is (the gyro, under the
-        commanded torques); several readings of a linear measurement are then one, their mean with ``R / n`` (the
-        same posterior as fusing them one after another, at a fraction of the cost)."""
+        ``end_s``: each reading of a sensor that can say what it would read there first is (``at_step_end``, the
+        IMU); several readings of one measurement model are then one, their mean with ``R / n`` (the
+        same posterior as fusing them one after another for a linear one, to first order for another, at the cost
+        of one update)."""
         carrier, model = self.carriers.get(sensor), self.models[sensor]
         if carrier is not None:
-            torques = list(self._torques)
-            taken = [(carrier.carried(z, t, end_s, torques, self._inertia, self._physics_step_s), end_s)
+            commands = list(self._commands)
+            taken = [(carrier.at_step_end(z, t, end_s, commands, self._vehicle, self._physics_step_s), end_s)
                      for z, t in taken]
-        if len(taken) == 1 or not isinstance(model, LinearMeasurement):
+        if len(taken) == 1 or not _has_own_R(model):
             return [(sensor, Measurement(t, self._rows(sensor, z), model)) for z, t in taken]
         n = len(taken)
         if (sensor, n) not in self._means:  # one model per count, kept: filters embed a model once
-            self._means[sensor, n] = LinearMeasurement(model.name, model.H, model.R / n, bias_state=model.bias_state)
+            self._means[sensor, n] = dataclasses.replace(model, R=np.asarray(model.R) / n)
         z = np.mean([self._rows(sensor, z) for z, _ in taken], axis=0)
         return [(sensor, Measurement(float(np.mean([t for _, t in taken])), z, self._means[sensor, n]))]
 
@@ -411,7 +419,7 @@ class EstimatorRun:
 
     def _prediction_input(self, command: np.ndarray, readings: list, end_s: float) -> np.ndarray:
         """The command, or the mean of the input sensor's readings in the step, followed, for a sensor that can be
-        ``carried``, by the mean pitch rate carried to the step's end (``StrapdownModel``'s ``omega_end``)."""
+        ``at_step_end``, by the mean pitch rate carried to the step's end (``StrapdownModel``'s ``omega_end``)."""
         if self.input_sensor is None:
             return command
         own = [(z, t) for sensor, z, t in readings if sensor == self.input_sensor]
@@ -419,8 +427,8 @@ class EstimatorRun:
             mean = np.mean([z for z, _ in own], axis=0)
             carrier = self._input_carrier
             if carrier is not None:
-                torques = list(self._torques)
-                end = np.mean([carrier.carried(z, t, end_s, torques, self._inertia, self._physics_step_s)[2]
+                commands = list(self._commands)
+                end = np.mean([carrier.at_step_end(z, t, end_s, commands, self._vehicle, self._physics_step_s)[2]
                                for z, t in own])
                 mean = np.append(mean, end)
             self._input = mean
@@ -478,6 +486,12 @@ class EstimatorRun:
                             x_all=self.x,
                             std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))),
                             nis_by_sensor={s: (_nis(y, S), y.shape[1]) for s, (y, S) in self.innovations.items()})
+
+
+def _has_own_R(model) -> bool:
+    """Whether a measurement model is a dataclass with its noise covariance as the field R (so that a copy can
+    carry R / n)."""
+    return dataclasses.is_dataclass(model) and any(f.name == "R" for f in dataclasses.fields(model))
 
 
 def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray | None:

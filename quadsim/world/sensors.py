@@ -372,22 +372,29 @@ class ImuSensor(Sensor):
         first, last = int(np.rint((i - 1) * period)) if i > 1 else 0, int(round(sample_s / physics_step_s))
         return np.arange(first, max(last, first + 1)) * physics_step_s
 
-    def carried(self, z: np.ndarray, sample_s: float, end_s: float, torques: list, pitch_inertia_kgm2: float,
-                physics_step_s: float) -> np.ndarray:
-        """The reading with its pitch rate carried from the times it describes (``rate_times``) to ``end_s`` under
-        the commanded torques, ``q(end) = q(t) + int_t^end tau / I_yy`` (the model's pitch equation: the drag acts at
-        the centre of mass): what the gyro would have read at the end of the control step. ``torques``: ``(start_s,
-        tau)`` of the control steps, oldest first, the last one's ending at ``end_s``; the oldest also holds before
-        its start. The specific force is left as read."""
+    def at_step_end(self, z: np.ndarray, sample_s: float, end_s: float, commands: list, params,
+                    physics_step_s: float) -> np.ndarray:
+        """The reading as a filter standing at ``end_s``, the end of the control step it was taken in, sees it:
+        ``[f_x, f_z + F / m, q(end)]``. The pitch rate is carried from the times it describes (``rate_times``) to
+        ``end_s`` under the commanded torques, ``q(end) = q(t) + int_t^end tau / I_yy`` (the model's pitch equation:
+        the drag acts at the centre of mass); the specific force loses the commanded thrust's part (the thrust
+        along body -z, averaged as the reading averaged it), which leaves the drag's ``R^T drag / m``, what a filter
+        that carries the wind explains. ``commands``: ``(start_s, [F, tau])`` of the control steps, oldest first,
+        the last one's ending at ``end_s``; the oldest also holds before its start. ``params``: the vehicle's
+        ``mass_kg`` and ``pitch_inertia_kgm2`` (``estimators.model.QuadrotorParams``)."""
         times = self.rate_times(sample_s, physics_step_s)
-        starts = np.array([s for s, _ in torques])
-        tau = np.array([t for _, t in torques])
+        starts = np.array([s for s, _ in commands])
+        command = np.array([c for _, c in commands], dtype=float)
         stops = np.append(starts[1:], end_s)
         starts[0] = -np.inf
         # int_t^end tau for each t: each step's torque times its overlap with [t, end]
         overlap = np.clip(stops[None, :] - np.maximum(times[:, None], starts[None, :]), 0.0, None)
+        # the thrust of the physics step each time belongs to: the one starting there (averaged), ending there (point)
+        within = times + (0.5 if self.averaging else -0.5) * physics_step_s
+        held = np.clip(np.searchsorted(starts, within, side="right") - 1, 0, len(starts) - 1)
         out = np.array(z, dtype=float)
-        out[2] += float(np.mean(overlap @ tau)) / pitch_inertia_kgm2
+        out[1] += float(np.mean(command[held, 0])) / params.mass_kg
+        out[2] += float(np.mean(overlap @ command[:, 1])) / params.pitch_inertia_kgm2
         return out
 
     def measurement_model(self, R: np.ndarray | None = None):
