@@ -28,6 +28,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from . import kernels
+
 N_X = 6
 N_Z = 2
 STATE_NAMES = ("p_n", "h", "u", "w", "theta", "q")
@@ -280,7 +282,10 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
         return np.array(state)
     shape = np.broadcast_shapes(x.shape, u.shape[:-1] + (N_X,))
     if math.prod(shape[:-1]) <= _SMALL_BATCH:
-        # a few states (the UKF's 13 sigma points): per-call overhead of ~130 array operations dominates
+        # a few states (the UKF's 13 sigma points): per-call overhead of ~130 array operations dominates, so the
+        # compiled kernel (the same operations, ``estimators.kernels``) or one Python-float step per state
+        if kernels.AVAILABLE and u.shape == (2,):
+            return _compiled_steps(np.broadcast_to(x, shape), u, h, params, substeps)
         xs = np.broadcast_to(x, shape).reshape(-1, N_X)
         us = np.broadcast_to(u, shape[:-1] + (2,)).reshape(-1, 2)
         return np.array([propagate(xi, ui, dt_s, params, substeps=substeps) for xi, ui in zip(xs, us)]
@@ -292,6 +297,27 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
     for _ in range(substeps):
         rows = _rk4_step_rows(rows, thrust, torque, h, params, np.empty((N_X,) + shape[:-1]))
     return np.moveaxis(rows, 0, -1)
+
+
+def _compiled_steps(x: np.ndarray, u: np.ndarray, h: float, params: QuadrotorParams, substeps: int) -> np.ndarray:
+    """``substeps`` RK4 steps of ``h`` of the states ``x`` (..., 6) under one input ``u`` by the particle filter's
+    compiled step (``kernels.quadrotor_step``, without noise): the numbers of ``_rk4_step_rows`` bit for bit."""
+    rows = x.reshape(-1, N_X)
+    n = rows.shape[0]
+    X = np.empty((N_X, 1, n))
+    X[:, 0, :] = rows.T
+    thrust, torque = float(u[0]), float(u[1])
+    inertia = params.pitch_inertia_kgm2
+    c = 0.25 * h * h * (torque / inertia)
+    sc, cc = float(np.sin(c)), float(np.cos(c))  # as _rk4_step
+    t1, te, still, no_std = np.empty((1, n)), np.empty((1, n)), np.zeros((N_X, n)), np.zeros((N_X, 1))
+    for _ in range(substeps):
+        kernels.half_angle_tangents(X[4], X[5], torque, h, inertia, t1, te)
+        out = np.empty_like(X)
+        kernels.quadrotor_step(X, t1, te, still, no_std, out, thrust, torque, h, params.gravity_mps2,
+                               params.mass_kg, inertia, sc, cc)
+        X = out
+    return X[:, 0, :].T.reshape(x.shape)
 
 
 def transition_matrix(x: np.ndarray, dt_s: float, params: QuadrotorParams) -> np.ndarray:

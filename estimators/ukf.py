@@ -9,15 +9,52 @@ step are sequential: each later one draws its sigma points from the posterior of
 
 Speed: filterpy propagates the 2n + 1 sigma points one at a time in Python and forms the cross covariance in
 a Python loop. ``propagate`` is batched, so here all sigma points go through one call and the cross
-covariance is one matrix product: the same arithmetic (checked against filterpy's own loops in the tests).
+covariance is one matrix product: the same arithmetic (checked against filterpy's own loops in the tests); the
+sigma points are formed in two array operations with scipy's LAPACK Cholesky called directly (``SigmaPoints``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from scipy.linalg.lapack import dpotrf as _potrf
 
 from .base import FilterParams, FilterpyFilter, ProcessModel
+
+
+def upper_cholesky(A: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.cholesky(A)`` (upper, as filterpy's sigma points use it): the same LAPACK ``potrf`` call with
+    the same checks and errors, without the wrapper's per-call overhead (a third of the UKF's step)."""
+    a = np.asarray_chkfinite(A)
+    if a.ndim != 2 or a.shape[0] != a.shape[1]:
+        raise ValueError(f"Input array is expected to be square but has the shape: {a.shape}.")
+    c, info = _potrf(a, lower=False, overwrite_a=False, clean=True)
+    if info > 0:
+        raise np.linalg.LinAlgError(f"{info}-th leading minor of the array is not positive definite")
+    if info < 0:
+        raise ValueError(f'LAPACK reported an illegal value in {-info}-th argument on entry to "POTRF".')
+    return c
+
+
+class SigmaPoints(MerweScaledSigmaPoints):
+    """filterpy's ``MerweScaledSigmaPoints`` with the points formed in two array operations instead of a Python
+    loop over the states: ``x - (-U_k)`` is ``x + U_k`` exactly, so the points are filterpy's bit for bit (with the
+    default ``subtract``); the factor is ``upper_cholesky``."""
+
+    def __init__(self, n: int, alpha: float, beta: float, kappa: float):
+        super().__init__(n, alpha=alpha, beta=beta, kappa=kappa, sqrt_method=upper_cholesky)
+
+    def sigma_points(self, x, P):
+        n = self.n
+        if np.size(x) != n:
+            raise ValueError(f"expected size(x) {n}, but size is {np.size(x)}")
+        lambda_ = self.alpha**2 * (n + self.kappa) - n
+        U = self.sqrt((lambda_ + n) * np.atleast_2d(P))
+        sigmas = np.empty((2 * n + 1, n))
+        sigmas[0] = x
+        np.add(x, U, out=sigmas[1:n + 1])
+        np.subtract(x, U, out=sigmas[n + 1:])
+        return sigmas
 
 
 class BatchedUKF(UnscentedKalmanFilter):
@@ -45,7 +82,7 @@ class UKF(FilterpyFilter):
 
     def __init__(self, params: FilterParams, model: ProcessModel):
         params, model = self._setup(params, model)
-        points = MerweScaledSigmaPoints(params.n_x, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
+        points = SigmaPoints(params.n_x, alpha=params.alpha, beta=params.beta, kappa=params.kappa)
         kf = BatchedUKF(dim_x=params.n_x, dim_z=params.n_z, dt=model.dt_s,
                         hx=self.embedded(self.default_measurement).h,
                         fx=lambda x, dt, u: model.propagate(x, u), points=points)

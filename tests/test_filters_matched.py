@@ -128,3 +128,28 @@ def test_ekf_equals_textbook_extended_kalman_filter():
         np.testing.assert_allclose(f.x, x, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(f.P, P, rtol=0, atol=1e-12 * np.abs(P).max())
         np.testing.assert_allclose(f.y, y, rtol=1e-12, atol=1e-15)
+
+
+def test_the_ukf_sigma_points_are_filterpys_bit_for_bit():
+    """``estimators.ukf.SigmaPoints`` forms the points in two array operations and calls LAPACK's Cholesky directly:
+    the same numbers as filterpy's ``MerweScaledSigmaPoints`` with scipy's ``cholesky``, and the same errors."""
+    import scipy.linalg
+
+    from estimators.ukf import SigmaPoints
+
+    rng = np.random.default_rng(5)
+    for alpha, beta, kappa in ((1.0, 2.0, 0.0), (0.4, 2.0, 0.0), (0.1, 1.0, 2.0)):
+        ours, theirs = SigmaPoints(6, alpha, beta, kappa), MerweScaledSigmaPoints(6, alpha=alpha, beta=beta,
+                                                                                  kappa=kappa)
+        for _ in range(20):
+            A = rng.normal(size=(6, 6))
+            x, P = rng.normal(size=6), A @ A.T + 1e-6 * np.eye(6)
+            np.testing.assert_array_equal(ours.sigma_points(x, P), theirs.sigma_points(x, P))
+        np.testing.assert_array_equal(ours.Wm, theirs.Wm)
+    not_definite = -np.eye(6)
+    for points in (SigmaPoints(6, 1.0, 2.0, 0.0), MerweScaledSigmaPoints(6, alpha=1.0, beta=2.0, kappa=0.0)):
+        with pytest.raises(np.linalg.LinAlgError, match="leading minor"):
+            points.sigma_points(np.zeros(6), not_definite)
+        with pytest.raises(ValueError, match="infs or NaNs"):
+            points.sigma_points(np.zeros(6), np.full((6, 6), np.nan))
+    assert issubclass(scipy.linalg.LinAlgError, np.linalg.LinAlgError)
