@@ -8,8 +8,8 @@ The target: fusing a 250 Hz IMU costs at most twice the position fix, per EKF/UK
 Three sensor sets on the paper's scenario (configs/hurricane_cat5.yaml, open loop, ``--duration`` s, one seed):
 
   paper      the position fix at every control step (100 Hz): one update per step
-  imu        the same fix and an IMU at 250 Hz; the model-based filters (ekf, ukf) fuse its gyro, 2 or 3 updates
-             per step beside the fix; the strapdown filters predict with it instead
+  imu        the same fix and an IMU at 250 Hz; the model-based filters (ekf, ukf) fuse its gyro, the step's 2 or 3
+             readings as one update beside the fix; the strapdown filters predict with it instead
   px4_like   IMU 250 Hz, barometer 50 Hz, GNSS 10 Hz with 0.1 s latency (the preset of ``--sensors px4_like``):
              the delayed GNSS fix is fused by going back and predicting forward again
 
@@ -24,7 +24,7 @@ Two measurements of the step:
              this gives the time of one update of each kind, and of the copy of the filter that the loop keeps
              after every step when a sensor has latency (px4_like)
   sum        the medians of one call of each kind, weighted by the calls per step: predict + sum over the
-             sensors of (readings per step x one update); the least disturbed by other processes
+             sensors of (updates per step x one update); the least disturbed by other processes
 
 Figures are wall times in microseconds; nothing here asserts on time (a loaded machine would fail it).
 """
@@ -92,14 +92,10 @@ def time_filter(name: str, config, seed: int, result, arrivals) -> tuple[np.ndar
     f, clock = run.filter, time.perf_counter
     steps, by_sensor = np.empty(result.truth.n_steps), defaultdict(list)
     for k, now in enumerate(arrivals):
-        # the same input and measurements EstimatorRun.step builds, built before the clock starts
-        u = run._prediction_input(result.truth.command[k], now)
-        fused = []
-        for sensor, z, t in now:
-            if sensor == run.input_sensor:
-                continue
-            rows = run.rows.get(sensor)
-            fused.append((sensor, Measurement(t, z if rows is None else z[rows], run.models[sensor])))
+        # the same input and measurements EstimatorRun.step builds, built before the clock starts (a late reading
+        # fused as it arrives)
+        u, fused, late = run._inputs(k, (k + 1) * run.dt_s, result.truth.command[k], now)
+        fused += [reading for _, reading in late]
         with np.errstate(all="ignore"):
             t0 = clock()
             f.predict(u)
@@ -119,12 +115,14 @@ def time_filter(name: str, config, seed: int, result, arrivals) -> tuple[np.ndar
     return steps, by_sensor
 
 
-def per_step_sum(per_kind: dict, rates: dict) -> float:
-    """predict + sum of (readings per step x median update) (us), from the best repeat of each kind; a sensor
-    that is not fused (the strapdown filters' IMU, their input) adds nothing."""
+def per_step_sum(per_kind: dict) -> float:
+    """predict + sum of (updates per step x median update) (us), from the best repeat of each kind; a sensor that
+    is not fused (the strapdown filters' IMU, their input) adds nothing. A step's readings of one sensor are one
+    update (their mean: ``EstimatorRun._current``)."""
     def med(kind):
         return min(np.median(ts) for ts in per_kind[kind])
-    return med("predict") + sum(r * med(s) for s, r in rates.items() if s in per_kind)
+    steps = len(per_kind["predict"][0])
+    return med("predict") + sum(len(per_kind[s][0]) / steps * med(s) for s in per_kind if s not in ("predict", "copy"))
 
 
 def main(argv=None):
@@ -202,7 +200,7 @@ def main(argv=None):
         for kind, runs in (("loop", loop), ("filter", direct)):
             a, b = best(runs[name, "imu"]), best(runs[name, "paper"])
             ratios[kind] = np.median(a) / np.median(b), a.mean() / b.mean()
-        sums = {label: per_step_sum(updates[name, label], rates[label]) for label in ("paper", "imu")}
+        sums = {label: per_step_sum(updates[name, label]) for label in ("paper", "imu")}
         p4, pp = best(loop[name, "px4_like"]), best(loop[name, "paper"])
         r_sum = sums["imu"] / sums["paper"]
         measured = (ratios["loop"][0], ratios["filter"][0], r_sum)

@@ -218,7 +218,7 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
     seen, moved = [], []
     for z, t, k in zip(imu.z, imu.time_s, imu.step):
         held = [(j * dt, truth.command[j]) for j in range(max(k - 3, 0), k + 1)]
-        seen.append(exact.at_step_end(z, t, (k + 1) * dt, held, model_params(config), h)
+        seen.append(exact.at_step_end(z, t, (k + 1) * dt, held, model_params(config), h)[0]
                     - [0.0, 0.0, truth.state[k + 1, 5]])
         moved.append(z[2] - truth.state[k + 1, 5])
     assert np.max(np.abs(moved)) > 1e-3  # as read, the rate is off by more than a real gyro's noise

@@ -357,24 +357,11 @@ class EstimatorRun:
         f = self.filter
         if self.wants_truth:
             f.truth = truth
-        self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
-        current, late = {}, []
-        for sensor, z, sample_s in readings:
-            if sensor == self.input_sensor:
-                continue
-            target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
-            if target == k:
-                current.setdefault(sensor, []).append((z, sample_s))
-            else:
-                late.append((target, (sensor, Measurement(sample_s, self._rows(sensor, z), self.models[sensor]))))
-        u = self._prediction_input(command, readings, t_s)
-        if self._history is not None:
-            u = np.array(u, dtype=float)  # kept for going back: a controller may hand the same array every step
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
             with np.errstate(all="ignore"):
-                fused = [reading for sensor, taken in current.items() for reading in self._current(sensor, taken, t_s)]
+                u, fused, late = self._inputs(k, t_s, command, readings)
                 self._advance(f, u, fused, k)
                 if self._history is not None:
                     self._history.append((k, copy.deepcopy(f), u, fused))
@@ -390,6 +377,25 @@ class EstimatorRun:
         if self.ess is not None:
             self.ess[k] = f.ess
 
+    def _inputs(self, k: int, t_s: float, command: np.ndarray, readings: list) -> tuple[np.ndarray, list, list]:
+        """What step ``k`` (ending at ``t_s``) fuses: the prediction's input, the ``(sensor, Measurement)`` of the
+        readings taken in the step (``_current``) and the ``(step, (sensor, Measurement))`` of those taken before."""
+        self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
+        current, late = {}, []
+        for sensor, z, sample_s in readings:
+            if sensor == self.input_sensor:
+                continue
+            target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
+            if target == k:
+                current.setdefault(sensor, []).append((z, sample_s))
+            else:
+                late.append((target, (sensor, Measurement(sample_s, self._rows(sensor, z), self.models[sensor]))))
+        u = self._prediction_input(command, readings, t_s)
+        if self._history is not None:
+            u = np.array(u, dtype=float)  # kept for going back: a controller may hand the same array every step
+        fused = [reading for sensor, taken in current.items() for reading in self._current(sensor, taken, t_s)]
+        return u, fused, late
+
     def _rows(self, sensor: str, z: np.ndarray) -> np.ndarray:
         rows = self.rows.get(sensor)
         return z if rows is None else z[rows]
@@ -402,16 +408,17 @@ class EstimatorRun:
         of one update)."""
         carrier, model = self.carriers.get(sensor), self.models[sensor]
         if carrier is not None:
-            commands = list(self._commands)
-            taken = [(carrier.at_step_end(z, t, end_s, commands, self._vehicle, self._physics_step_s), end_s)
-                     for z, t in taken]
+            seen = carrier.at_step_end(np.array([z for z, _ in taken]), np.array([t for _, t in taken]), end_s,
+                                       list(self._commands), self._vehicle, self._physics_step_s)
+            taken = [(z, end_s) for z in seen]
         if len(taken) == 1 or not _has_own_R(model):
             return [(sensor, Measurement(t, self._rows(sensor, z), model)) for z, t in taken]
         n = len(taken)
         if (sensor, n) not in self._means:  # one model per count, kept: filters embed a model once
             self._means[sensor, n] = dataclasses.replace(model, R=np.asarray(model.R) / n)
-        z = np.mean([self._rows(sensor, z) for z, _ in taken], axis=0)
-        return [(sensor, Measurement(float(np.mean([t for _, t in taken])), z, self._means[sensor, n]))]
+        readings = [self._rows(sensor, z) for z, _ in taken]
+        z = sum(readings[1:], readings[0]) / n
+        return [(sensor, Measurement(sum(t for _, t in taken) / n, z, self._means[sensor, n]))]
 
     def _step_of(self, time_s: float) -> int:
         """The control step at whose end a reading of ``time_s`` is fused: the first ending at or after it."""
@@ -427,9 +434,9 @@ class EstimatorRun:
             mean = np.mean([z for z, _ in own], axis=0)
             carrier = self._input_carrier
             if carrier is not None:
-                commands = list(self._commands)
-                end = np.mean([carrier.at_step_end(z, t, end_s, commands, self._vehicle, self._physics_step_s)[2]
-                               for z, t in own])
+                seen = carrier.at_step_end(np.array([z for z, _ in own]), np.array([t for _, t in own]), end_s,
+                                           list(self._commands), self._vehicle, self._physics_step_s)
+                end = np.mean(seen[:, 2])
                 mean = np.append(mean, end)
             self._input = mean
         if self._input is None:

@@ -33,6 +33,7 @@ density ``N`` (per root hertz) becomes the standard deviation ``N sqrt(rate_hz)`
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -79,6 +80,29 @@ def sample_steps(rate_hz: float, n_physics: int, physics_step_s: float) -> np.nd
     count = int(math.floor(n_physics / period + 1e-9))
     steps = np.rint(np.arange(1, count + 1) * period).astype(np.int64)
     return steps[(steps >= 1) & (steps <= n_physics)]
+
+
+@functools.lru_cache(maxsize=64)
+def _end_weights(spans: tuple, starts: tuple, averaging: bool) -> tuple[np.ndarray, np.ndarray]:
+    """For readings whose pitch rate is the mean over the physics steps ``spans`` ``((first, stop), ...)`` and
+    control steps starting at ``starts`` (the oldest also before), all in physics steps relative to the last step's
+    end: ``(thrust, torque)`` (k, steps) weights, each reading's mean commanded thrust being ``thrust @ F`` and its
+    rate's change to the end ``torque @ tau * h / I`` (``ImuSensor.at_step_end``). The thrust of a time is that of
+    the physics step starting there (averaged: ``imu_mean`` reads each step's own forces) or ending there (a point
+    sample, the left limit)."""
+    bounds = np.array(starts[1:] + (0,), dtype=float)
+    first = np.array(starts, dtype=float)
+    first[0] = -np.inf
+    thrust, torque = np.zeros((len(spans), len(starts))), np.zeros((len(spans), len(starts)))
+    for r, (a, b) in enumerate(spans):
+        t = np.arange(a, b, dtype=float)[:, None]  # (L, 1)
+        torque[r] = np.clip(bounds - np.maximum(t, first), 0.0, None).mean(axis=0)  # mean overlap with [t, end]
+        within = t[:, 0] + (0.5 if averaging else -0.5)
+        held = np.minimum(np.searchsorted(bounds, within, side="right"), len(starts) - 1)
+        thrust[r] = np.bincount(held, minlength=len(starts)) / len(within)
+    thrust.setflags(write=False)
+    torque.setflags(write=False)
+    return thrust, torque
 
 
 def _bias_factors(dt_s: float, walk: np.ndarray, tau_s: float | None) -> tuple[float, np.ndarray]:
@@ -361,40 +385,40 @@ class ImuSensor(Sensor):
                            bias_std=[self.accel_bias_std_mps2, self.accel_bias_std_mps2, self.gyro_bias_std_rps],
                            bias_tau_s=self.bias_time_constant_s)
 
-    def rate_times(self, sample_s: float, physics_step_s: float) -> np.ndarray:
-        """The times whose true pitch rate went into a reading sampled at ``sample_s``: the starts of the physics
-        steps since the previous sample, whose mean an averaging reading is (``TruthWorld.imu_mean``), or the sample's
-        own instant."""
+    def rate_steps(self, sample_step: int, physics_step_s: float) -> tuple[int, int]:
+        """``(first, stop)``: the physics steps ``first .. stop - 1`` whose true pitch rate (at each step's start)
+        went into the reading sampled at physics step ``sample_step``: those since the previous sample, whose mean an
+        averaging reading is (``TruthWorld.imu_mean``); for a point sample ``(sample_step, sample_step + 1)``, the
+        sample's own instant."""
         if not self.averaging:
-            return np.array([sample_s])
+            return sample_step, sample_step + 1
         period = 1.0 / (self.rate_hz * physics_step_s)  # in physics steps, as ``sample_steps``
-        i = int(round(sample_s * self.rate_hz))
-        first, last = int(np.rint((i - 1) * period)) if i > 1 else 0, int(round(sample_s / physics_step_s))
-        return np.arange(first, max(last, first + 1)) * physics_step_s
+        i = int(round(sample_step / period))
+        first = int(np.rint((i - 1) * period)) if i > 1 else 0
+        return first, max(sample_step, first + 1)
 
-    def at_step_end(self, z: np.ndarray, sample_s: float, end_s: float, commands: list, params,
+    def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
                     physics_step_s: float) -> np.ndarray:
-        """The reading as a filter standing at ``end_s``, the end of the control step it was taken in, sees it:
-        ``[f_x, f_z + F / m, q(end)]``. The pitch rate is carried from the times it describes (``rate_times``) to
-        ``end_s`` under the commanded torques, ``q(end) = q(t) + int_t^end tau / I_yy`` (the model's pitch equation:
-        the drag acts at the centre of mass); the specific force loses the commanded thrust's part (the thrust
-        along body -z, averaged as the reading averaged it), which leaves the drag's ``R^T drag / m``, what a filter
-        that carries the wind explains. ``commands``: ``(start_s, [F, tau])`` of the control steps, oldest first,
-        the last one's ending at ``end_s``; the oldest also holds before its start. ``params``: the vehicle's
-        ``mass_kg`` and ``pitch_inertia_kgm2`` (``estimators.model.QuadrotorParams``)."""
-        times = self.rate_times(sample_s, physics_step_s)
-        starts = np.array([s for s, _ in commands])
+        """The readings ``z`` (k, 3) sampled at ``sample_s`` (k,) as a filter standing at ``end_s``, the end of the
+        control step they were taken in, sees them: ``[f_x, f_z + F / m, q(end)]``. The pitch rate is carried from
+        the times each describes (``rate_steps``) to ``end_s`` under the commanded torques, ``q(end) = q(t) +
+        int_t^end tau / I_yy`` (the model's pitch equation: the drag acts at the centre of mass); the specific force
+        loses the commanded thrust's part (the thrust along body -z, averaged as the reading averaged it), which
+        leaves the drag's ``R^T drag / m``, what a filter that carries the wind explains. ``commands``:
+        ``(start_s, [F, tau])`` of the control steps, oldest first, the last one's ending at ``end_s``; the oldest
+        also holds before its start. ``params``: the vehicle's ``mass_kg`` and ``pitch_inertia_kgm2``
+        (``estimators.model.QuadrotorParams``)."""
+        h = physics_step_s
+        end = int(round(end_s / h))
+        # everything on the physics grid, relative to the step's end: the weights repeat from step to step
+        spans = tuple((a - end, b - end)
+                      for a, b in (self.rate_steps(int(round(t / h)), h) for t in np.atleast_1d(sample_s)))
+        starts = tuple(int(round(s / h)) - end for s, _ in commands)
+        thrust_weights, torque_steps = _end_weights(spans, starts, self.averaging)
         command = np.array([c for _, c in commands], dtype=float)
-        stops = np.append(starts[1:], end_s)
-        starts[0] = -np.inf
-        # int_t^end tau for each t: each step's torque times its overlap with [t, end]
-        overlap = np.clip(stops[None, :] - np.maximum(times[:, None], starts[None, :]), 0.0, None)
-        # the thrust of the physics step each time belongs to: the one starting there (averaged), ending there (point)
-        within = times + (0.5 if self.averaging else -0.5) * physics_step_s
-        held = np.clip(np.searchsorted(starts, within, side="right") - 1, 0, len(starts) - 1)
-        out = np.array(z, dtype=float)
-        out[1] += float(np.mean(command[held, 0])) / params.mass_kg
-        out[2] += float(np.mean(overlap @ command[:, 1])) / params.pitch_inertia_kgm2
+        out = np.array(z, dtype=float).reshape(-1, 3)
+        out[:, 1] += thrust_weights @ command[:, 0] / params.mass_kg
+        out[:, 2] += torque_steps @ command[:, 1] * (h / params.pitch_inertia_kgm2)
         return out
 
     def measurement_model(self, R: np.ndarray | None = None):
