@@ -7,16 +7,19 @@ its ``h`` on the filter's state (``base.embed_measurement``) and ``R`` its noise
 any size m is fused (filterpy re-forms the measurement sigma points at every update). Several updates in one
 step are sequential: each later one draws its sigma points from the posterior of the one before.
 
-Speed: filterpy propagates the 2n + 1 sigma points one at a time in Python and forms the cross covariance in
-a Python loop. ``propagate`` is batched, so here all sigma points go through one call and the cross
-covariance is one matrix product: the same arithmetic (checked against filterpy's own loops in the tests); the
-sigma points are formed in two array operations with scipy's LAPACK Cholesky called directly (``SigmaPoints``).
+Speed: filterpy propagates the 2n + 1 sigma points one at a time in Python, reads them one at a time through the
+measurement function and forms the cross covariance in a Python loop. ``propagate`` and the measurement models are
+batched, so here all sigma points go through one call of each and the cross covariance is one matrix product: the
+same arithmetic (checked against filterpy's own loops in the tests); the sigma points are formed in two array
+operations with scipy's LAPACK Cholesky called directly (``SigmaPoints``), and the unscented transform weighs the
+residuals without forming a diagonal matrix (``unscented_transform``), bit for bit filterpy's numbers.
 """
 
 from __future__ import annotations
 
 import numpy as np
 from filterpy.kalman import MerweScaledSigmaPoints, UnscentedKalmanFilter
+from filterpy.kalman import unscented_transform as filterpy_unscented_transform
 from scipy.linalg.lapack import dpotrf as _potrf
 
 from .base import FilterParams, FilterpyFilter, ProcessModel
@@ -73,6 +76,44 @@ class BatchedUKF(UnscentedKalmanFilter):
     def cross_variance(self, x, z, sigmas_f, sigmas_h):
         # sum_i Wc_i (X_i - x)(Z_i - z)^T as one product
         return ((sigmas_f - x).T * self.Wc) @ (sigmas_h - z)
+
+    def predict(self, dt=None, UT=None, fx=None, **fx_args):
+        super().predict(dt=dt, UT=UT or unscented_transform, fx=fx, **fx_args)
+
+    def update(self, z, R=None, UT=None, hx=None, **hx_args):
+        """filterpy's update, its operations in its order, with the measurement function applied to all sigma points
+        at once (``hx`` must take a batch ``(2n + 1, n)``, as every measurement model here does)."""
+        if z is None:  # (filterpy's: no measurement)
+            return super().update(z, R=R, UT=UT, hx=hx, **hx_args)
+        hx = self.hx if hx is None else hx
+        UT = unscented_transform if UT is None else UT
+        R = self.R if R is None else np.eye(self._dim_z) * R if np.isscalar(R) else R
+        self.sigmas_h = np.atleast_2d(hx(self.sigmas_f, **hx_args))
+        zp, self.S = UT(self.sigmas_h, self.Wm, self.Wc, R, self.z_mean, self.residual_z)
+        self.SI = self.inv(self.S)
+        Pxz = self.cross_variance(self.x, zp, self.sigmas_f, self.sigmas_h)
+        self.K = np.dot(Pxz, self.SI)
+        self.y = self.residual_z(z, zp)
+        self.x = self.state_add(self.x, np.dot(self.K, self.y))
+        self.P = self.P - np.dot(self.K, np.dot(self.S, self.K.T))
+        self.z = np.array(z, copy=True)
+        self.x_post = self.x.copy()
+        self.P_post = self.P.copy()
+        self._log_likelihood = self._likelihood = self._mahalanobis = None
+
+
+def unscented_transform(sigmas, Wm, Wc, noise_cov=None, mean_fn=None, residual_fn=None):
+    """filterpy's ``unscented_transform`` for the default mean and residual (plain weighted sums and differences),
+    with ``dot(diag(Wc), y)`` formed as ``Wc[:, None] * y``: the same numbers for finite sigma points (a product with
+    a diagonal matrix adds only exact zeros), without the (2n + 1)^2 matrix."""
+    if mean_fn is not None or residual_fn not in (None, np.subtract):
+        return filterpy_unscented_transform(sigmas, Wm, Wc, noise_cov, mean_fn, residual_fn)
+    x = np.dot(Wm, sigmas)
+    y = sigmas - x[np.newaxis, :]
+    P = np.dot(y.T, Wc[:, None] * y)
+    if noise_cov is not None:
+        P += noise_cov
+    return x, P
 
 
 class UKF(FilterpyFilter):

@@ -153,3 +153,37 @@ def test_the_ukf_sigma_points_are_filterpys_bit_for_bit():
         with pytest.raises(ValueError, match="infs or NaNs"):
             points.sigma_points(np.zeros(6), np.full((6, 6), np.nan))
     assert issubclass(scipy.linalg.LinAlgError, np.linalg.LinAlgError)
+
+
+def test_the_ukf_step_is_filterpys_step_bit_for_bit():
+    """``estimators.ukf.BatchedUKF`` applies the measurement function to all sigma points at once and forms the
+    unscented transform without the diagonal matrix of weights: the same numbers as filterpy's own ``predict`` and
+    ``update`` of the same class (its cross covariance and batched process function), step after step."""
+    from filterpy.kalman import unscented_transform as filterpy_ut
+
+    from estimators.ukf import BatchedUKF, SigmaPoints, unscented_transform
+
+    rng = np.random.default_rng(8)
+    for _ in range(10):
+        sigmas, Wm, Wc = rng.normal(size=(13, 6)), rng.normal(size=13), rng.normal(size=13)
+        Q = np.diag(rng.uniform(0.1, 1.0, 6))
+        for ours, theirs in zip(unscented_transform(sigmas, Wm, Wc, Q, None, np.subtract),
+                                filterpy_ut(sigmas, Wm, Wc, Q, None, np.subtract)):
+            np.testing.assert_array_equal(ours, theirs)
+    params = PARAMS.replace(alpha=0.4)
+    us, _, zs = matched_truth(params, np.random.default_rng(22), n_steps=100)
+
+    def make():
+        kf = BatchedUKF(dim_x=6, dim_z=2, dt=MODEL.dt_s, points=SigmaPoints(6, 0.4, 2.0, 0.0),
+                        fx=lambda x, dt, u: MODEL.propagate(x, u), hx=lambda x: x[..., :2])
+        kf.x, kf.P, kf.Q, kf.R = params.x0.copy(), params.P0.copy(), params.Q.copy(), params.R.copy()
+        return kf
+
+    ours, theirs = make(), make()
+    for u, z in zip(us, zs):
+        ours.predict(u=u)
+        UnscentedKalmanFilter.predict(theirs, u=u)
+        ours.update(z)
+        UnscentedKalmanFilter.update(theirs, z)
+        for name in ("x", "P", "S", "K", "y"):
+            np.testing.assert_array_equal(getattr(ours, name), getattr(theirs, name))
