@@ -311,7 +311,10 @@ def _live_processes_in_group(pgid: int) -> list[int]:
 
 
 def _start_campaign(out):
-    args = ["--filters", "ekf", "--seeds", "40", "--duration", "1", "--config", CAT5, "--out", out, "--no-progress"]
+    # 40 closed-loop holds of 20 s (none crashes): some 10-20 s of work on two workers, far more than the signals
+    # below need to land in it
+    args = ["--filters", "ekf", "--seeds", "40", "--duration", "20", "--config", CONFIG_DIR / "hold_mil_severe.yaml",
+            "--out", out, "--no-progress"]
     return subprocess.Popen([sys.executable, "-m", "quadsim.campaign", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
 

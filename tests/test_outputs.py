@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from quadsim.cli import PACKAGE_CONFIGS
+from quadsim.config import CONFIG_DIR
 
 
 def run_cli(*args, module="quadsim.run"):
@@ -129,7 +130,10 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
     out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
     out.write_bytes(b"earlier recording")
     metrics.write_text("{}\n")
-    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--filter", "ukf", "--duration", "600",
+    # ten minutes of closed-loop hold (about 20 s of CPU; the paper's open loop reaches the ground at 297 s and its
+    # replay ends within a few seconds, too soon for the signal on a quiet machine)
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--config", str(CONFIG_DIR / "hold_mil_severe.yaml"),
+                             "--filter", "ukf", "--duration", "600",
                              "--out", str(out), "--metrics", str(metrics), "--no-progress"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     busy_for(proc.pid, 4.0)  # past the imports (about 2 s of CPU) and into the trial, however loaded the machine
