@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 from quadsim.cli import PACKAGE_CONFIGS
-from quadsim.config import CONFIG_DIR
 
 
 def run_cli(*args, module="quadsim.run"):
@@ -109,6 +108,13 @@ def test_a_rerun_over_an_earlier_output_replaces_it(tmp_path):
     assert out.stat().st_size > 0 and [p.name for p in tmp_path.iterdir()] == ["r.rrd"]
 
 
+def interruptible() -> None:
+    """``preexec_fn`` of a command a test interrupts: SIGINT back to its default, as a terminal gives it. A shell
+    running the suite in the background (``cmd &``) hands its children SIGINT ignored, and Python then installs no
+    KeyboardInterrupt for it: the command would not see the test's Ctrl-C."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def busy_for(pid: int, cpu_s: float, *, timeout_s: float = 120.0) -> None:
     """Wait until process ``pid`` has run ``cpu_s`` seconds of CPU: a point in its work that a fixed sleep would
     miss on a busy machine (the signal would land in its imports)."""
@@ -130,12 +136,9 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
     out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
     out.write_bytes(b"earlier recording")
     metrics.write_text("{}\n")
-    # ten minutes of closed-loop hold (about 20 s of CPU; the paper's open loop reaches the ground at 297 s and its
-    # replay ends within a few seconds, too soon for the signal on a quiet machine)
-    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--config", str(CONFIG_DIR / "hold_mil_severe.yaml"),
-                             "--filter", "ukf", "--duration", "600",
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--filter", "ukf", "--duration", "600",
                              "--out", str(out), "--metrics", str(metrics), "--no-progress"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=interruptible)
     busy_for(proc.pid, 4.0)  # past the imports (about 2 s of CPU) and into the trial, however loaded the machine
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)
@@ -149,7 +152,7 @@ def test_tune_interrupted_is_one_line_130_and_writes_nothing(tmp_path):
     out = tmp_path / "tuned.yaml"
     proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "20",
                              "--out", str(out), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=interruptible)
     busy_for(proc.pid, 5.0)  # past the imports and the tuning trajectory's truth, into the GA
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
