@@ -76,15 +76,19 @@ class Cascade(ClosedLoop):
         k, g = self.gains, self.g
         p_n, h, vn, vu, theta, q = self.read(estimate)
         ref = self.reference.at(t_s)
-        v_sp = np.clip(k.position_p * (ref.position - (p_n, h)) + ref.velocity, -k.max_velocity_mps,
-                       k.max_velocity_mps)
-        error = v_sp - (vn, vu)
-        self.internal = np.clip(self.internal + k.velocity_i * self.dt_s * error, -k.max_integral_mps2,
-                                k.max_integral_mps2)
-        a_sp = k.velocity_p * error + self.internal + ref.acceleration
+        # per axis [north, up] in Python floats (a few operations each: numpy's per-call overhead would dominate)
+        v_max, i_max, gain_i = k.max_velocity_mps, k.max_integral_mps2, k.velocity_i * self.dt_s
         d = self.disturbance_accel
-        if d is not None and k.feed_forward:  # the thrust need not give what the air already gives
-            a_sp = a_sp - k.feed_forward * d
+        feed = d is not None and k.feed_forward  # the thrust need not give what the air already gives
+        a_sp, internal = [], []
+        for axis, x, v in ((0, p_n, vn), (1, h, vu)):
+            v_sp = min(max(k.position_p * (float(ref.position[axis]) - x) + float(ref.velocity[axis]), -v_max), v_max)
+            error = v_sp - v
+            i = min(max(float(self.internal[axis]) + gain_i * error, -i_max), i_max)
+            a = k.velocity_p * error + i + float(ref.acceleration[axis])
+            a_sp.append(a - k.feed_forward * float(d[axis]) if feed else a)
+            internal.append(i)
+        self.internal = np.array(internal)
         # thrust per unit mass in world (north, up); its direction is (-sin theta, cos theta)
         up = max(a_sp[1] + g, k.min_thrust_fraction * g)
         side = math.tan(k.tilt_max_rad) * up

@@ -116,21 +116,24 @@ class WindForce:
 
     def __init__(self, world: "TruthWorld", wind_xz: np.ndarray, *, air_density_kgpm3: float, cda_x_m2: float,
                  cda_z_m2: float, cop_offset_m: float = 0.0):
-        self._drag = drag_xz
         self._wind_x = wind_xz[:, 0].tolist()  # plain floats: this runs once per millisecond of simulated time
         self._wind_z = wind_xz[:, 1].tolist()
-        self._rho, self._cda_x, self._cda_z = air_density_kgpm3, cda_x_m2, cda_z_m2
+        # drag_xz's 1/2 rho CdA per axis, formed once (the same numbers)
+        self._half_rho_cda = (0.5 * air_density_kgpm3 * cda_x_m2, 0.5 * air_density_kgpm3 * cda_z_m2)
         self._cop = cop_offset_m
         self._body = world.body_id
+        self._data = world.data
+        self._wrench = world.data.xfrc_applied[self._body]  # a view into MuJoCo's buffer, which does not move
         self._vx, self._vz = world._qvel[0], world._qvel[1]
         self._pitch = world._qpos[2]
         self.force_xz = np.zeros((len(wind_xz), 2))
 
     def __call__(self, data: "mujoco.MjData", step: int) -> None:
         qvel = data.qvel
-        fx, fz = self._drag(qvel[self._vx], qvel[self._vz], self._wind_x[step], self._wind_z[step], self._rho,
-                            self._cda_x, self._cda_z)
-        wrench = data.xfrc_applied[self._body]
+        kx, kz = self._half_rho_cda
+        fx = _quadratic_drag(qvel[self._vx] - self._wind_x[step], kx)  # drag_xz, without its call
+        fz = _quadratic_drag(qvel[self._vz] - self._wind_z[step], kz)
+        wrench = self._wrench if data is self._data else data.xfrc_applied[self._body]
         wrench[0], wrench[2] = fx, fz
         if self._cop:
             # Force at r = d (-sin theta, 0, cos theta) from the centre of mass: world moment (r x F)_y, which is
