@@ -156,7 +156,7 @@ def _rk4_step(pn, hh, vu, vw, th, q, thrust, torque, h, params):
 
 
 _N_WORK = 27
-_SMALL_BATCH = 16  # below this many states, one Python-float step per state is faster
+_SMALL_BATCH = 16  # at most this many states: the compiled step (with numba), else one Python-float step each
 _workspace = threading.local()
 
 
@@ -267,7 +267,9 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
     A large batch is computed on contiguous state rows (a ``(6, ...)`` array inside), and the result is a view
     of that array with the state axis last: correct values, but not C-contiguous (copy it if you need that).
     Passing ``x`` as such a view (e.g. ``X.T`` of a C-contiguous ``(6, N)`` array) avoids a transpose copy.
-    Every path performs the same floating-point operations: batched and one-at-a-time results are identical.
+    A small batch under one input (the UKF's sigma points) goes through the particle filter's compiled step when
+    numba is there (``estimators.kernels``). Every path performs the same floating-point operations: batched,
+    compiled and one-at-a-time results are identical.
     """
     if substeps < 1:
         raise ValueError(f"substeps must be >= 1, got {substeps}")
