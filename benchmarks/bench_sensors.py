@@ -39,7 +39,6 @@ from collections import defaultdict
 
 import numpy as np
 
-from estimators import Measurement
 from quadsim.config import CONFIG_DIR, ConfigError, ImuConfig, SensorConfig, load_scenario, with_sensor_preset
 from quadsim.experiment.trial import EstimatorRun, default_params_for, replay, run_trial
 from quadsim.filters import resolve

@@ -237,7 +237,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
 
     def predict(self, u: np.ndarray) -> None:
         u = np.asarray(u, dtype=float)
-        a, b = self._a, self._b
+        b = self._b
         with np.errstate(all="ignore"):  # diverging particles are the update's business
             X = self._X
             if self._compiled and u.shape == (2,):
@@ -351,7 +351,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         """``_update`` for a linear sensor in one compiled pass (``kernels.rbpf_linear_update``)."""
         X, W = self._X, self.weights
         _, mean, Sigma = self._parts(X)
-        a, b, m = self._a, self._b, z.size
+        a, m = self._a, z.size
         Pn, N = self.n_candidates, self.n_particles
         H = np.asarray(sensor.H, dtype=float)
         logw = np.empty((Pn, N))

@@ -627,7 +627,7 @@ def _longest_lines(flown, table) -> list[str]:
     if not estimators:
         return []
     if not crash_levels:
-        return [f"**Longest aloft**: no estimator's vehicle crashed at any level flown.", ""]
+        return ["**Longest aloft**: no estimator's vehicle crashed at any level flown.", ""]
     at = table[table.scenario.isin(crash_levels)]
     mean_aloft = {n: float(at.loc[at["filter"] == n, "time_aloft_s"].mean()) for n in estimators}
     ranked = sorted(estimators, key=lambda n: -mean_aloft[n])

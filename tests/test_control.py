@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from estimators.model import QuadrotorModel
-from quadsim.config import CONFIG_DIR, VehicleConfig, load_scenario
+from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.control.cascade import Cascade
 from quadsim.control.lqr import Lqr, hover_linearisation, zoh
 from quadsim.control.references import Figure8, Hold, Step

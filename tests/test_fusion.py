@@ -57,7 +57,7 @@ def closed_form_last(model, params, us, readings):
     n = 6
     Phi, Gam, Q = model.Phi, model.Gamma, params.Q
     # x_k = Phi^k x0 + sum Phi^(k-j) (Gam u_j + w_j): mean and covariance of the stacked trajectory
-    mean, blocks = [], []
+    mean = []
     m, T = params.x0.copy(), []
     A0 = np.eye(n)
     for k in range(N):

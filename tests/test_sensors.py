@@ -10,8 +10,6 @@ and 15 % (random walk, seen within 7.5 %).
 import contextlib
 import dataclasses
 import math
-import subprocess
-import sys
 import types
 
 import numpy as np

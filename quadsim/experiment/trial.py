@@ -316,8 +316,8 @@ class EstimatorRun:
         self._physics_step_s = config.timing.physics_step_s
         # (start_s, command) of the control steps back to the start of the longest interval a carried reading spans
         carried = [s for s in (*self.carriers.values(), self._input_carrier) if s is not None]
-        self._commands = collections.deque(maxlen=2 + max((int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
-                                                           for s in carried), default=0))
+        self._commands = collections.deque(maxlen=2 + max(int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
+                                                          for s in carried)) if carried else None
         self._means: dict = {}  # (sensor, n) -> the measurement model of the mean of n readings
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
@@ -380,7 +380,8 @@ class EstimatorRun:
     def _inputs(self, k: int, t_s: float, command: np.ndarray, readings: list) -> tuple[np.ndarray, list, list]:
         """What step ``k`` (ending at ``t_s``) fuses: the prediction's input, the ``(sensor, Measurement)`` of the
         readings taken in the step (``_current``) and the ``(step, (sensor, Measurement))`` of those taken before."""
-        self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
+        if self._commands is not None:  # kept only for a sensor whose readings are carried
+            self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
         current, late = {}, []
         for sensor, z, sample_s in readings:
             if sensor == self.input_sensor:
