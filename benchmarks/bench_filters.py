@@ -10,7 +10,7 @@ thread (what the step costs when the machine is shared: time spent waiting for a
 plain use of filterpy for the Kalman filters (EKF: filterpy's update after a hand-written nonlinear
 prediction; UKF: filterpy's UnscentedKalmanFilter calling fx once per sigma point). The particle filters run
 twice, on the plain-numpy path and with the compiled kernels (``estimators.kernels``, numba), which give the
-same numbers: the two rows side by side are the kernels' gain.
+same particles (the moments to rounding): the two rows side by side are the kernels' gain.
 """
 
 from __future__ import annotations

@@ -1,14 +1,21 @@
-"""Compiled kernels (numba) for the particle filter's predict step, and the plain-numpy reference they equal.
+"""Compiled kernels (numba) for the particle filters' steps, and the plain-numpy reference they equal.
 
 The bootstrap PF's predict is the quadrotor's RK4 step and the process noise, for every particle. In numpy both
 are memory-bound chains of whole-array operations (~130 for the RK4 step), and numpy's ``standard_normal``
-costs ~10 ns a number here. Two kernels do the same arithmetic in one pass each:
+costs ~10 ns a number here. The kernels do the same arithmetic in one pass each. They compile with numba's
+``error_model="numpy"`` (a division by zero gives inf or NaN, as in numpy, instead of raising): without the
+check on every division the particle loops vectorise, ~3.7x faster for the RK4 step, with the same operations
+in the same order, so the same numbers.
 
 * ``fill_normals(state, out)``: standard normals from an SFC64 state (4 uint64 words, advanced in place),
   numpy's own algorithm: SFC64's output function and numpy's 256-layer ziggurat with numpy's tables (as numba
   ships them). The numbers equal ``np.random.Generator(np.random.SFC64(...)).standard_normal`` bit for bit,
   and the generator's state after the draw is the same; the process-noise stream of a particle filter is an
   SFC64 generator for this reason (``noise_stream``).
+* ``weighted_moments(X, W, mean, cov)``: the weighted mean and covariance of a six-state cloud, one pass each per
+  candidate. Its sums over the particles are reassociated (so that they run in SIMD lanes, ~6x faster than the
+  numpy path's products), so they equal the numpy path's to rounding (~1e-15 of the spread), not bit for bit;
+  they are outputs only, no particle or weight depends on them.
 * ``systematic_gather(X, W, rows, u, out)``: systematic resampling and the gather of the resampled cloud in
   one pass, the arithmetic of ``estimators.resampling.systematic`` (the same particles, in the same order).
 * ``rbpf_quadrotor_predict``: the Rao-Blackwellised filter's predict for the quadrotor, each particle's Kalman
@@ -91,7 +98,7 @@ if AVAILABLE:
         return b ^ (b >> np.uint64(11)), c + (c << np.uint64(3)), ((c << np.uint64(24)) | (c >> np.uint64(40))) + tmp, \
             w + np.uint64(1), tmp
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True, error_model="numpy")
     def fill_normals(s, out):
         """numpy's ``random_standard_normal`` (ziggurat, 256 layers) into ``out`` (1-D) from the SFC64 state
         s (4 uint64, advanced in place). The state lives in locals during the loop (the compiler cannot keep it
@@ -127,7 +134,7 @@ if AVAILABLE:
             out[j] = x
         s[0], s[1], s[2], s[3] = a, b, c, w
 
-    @numba.njit(cache=True)
+    @numba.njit(cache=True, error_model="numpy")
     def quadrotor_step(X, t1, te, noise, q_std, out, thrust, torque, h, g, mass, inertia, sc, cc):
         """One RK4 step of every particle X (6, P, N) into out (6, P, N), plus noise (6, N) * q_std (6, P);
         t1 = tan(theta / 2), te = tan(e / 2) (P, N); sc, cc = sin, cos of h^2 a / 4. The operations of
@@ -187,7 +194,66 @@ if AVAILABLE:
                 out[3, p, i] = (vw + (((kw2 + kw3) * 2.0 + kw1) + kw4) * h6) + noise[3, i] * s3_
                 out[4, p, i] = (X[4, p, i] + ((q2 * 4.0 + q) + q4) * h6) + noise[4, i] * s4_
                 out[5, p, i] = (q + h * a) + noise[5, i] * s5
-    @numba.njit(cache=True)
+    # reassociation lets the sums over particles run in SIMD lanes: the moments equal the numpy path's to
+    # rounding, not bit for bit (they are outputs: no particle or weight depends on them)
+    @numba.njit(cache=True, error_model="numpy", fastmath={"reassoc", "contract"})
+    def weighted_moments(X, W, mean, cov):
+        """Per candidate p of a six-state cloud X (6, P, N) with weights W (P, N): the mean
+        mean[p] = sum_i W[p, i] X[:, p, i] (P, 6) and, when cov has candidates ((P, 6, 6); else (0, 6, 6)), the
+        weighted covariance sum_i W[p, i] (X[:, p, i] - mean[p]) (...)^T, exactly symmetric. One pass for the
+        mean, one for the 21 products (six rows written out: one loop with 21 accumulators, which vectorises)."""
+        N = X.shape[2]
+        for p in range(X.shape[1]):
+            w = W[p]
+            r0, r1, r2, r3, r4, r5 = X[0, p], X[1, p], X[2, p], X[3, p], X[4, p], X[5, p]
+            m0 = m1 = m2 = m3 = m4 = m5 = 0.0
+            for i in range(N):
+                wi = w[i]
+                m0 += wi * r0[i]
+                m1 += wi * r1[i]
+                m2 += wi * r2[i]
+                m3 += wi * r3[i]
+                m4 += wi * r4[i]
+                m5 += wi * r5[i]
+            mean[p, 0], mean[p, 1], mean[p, 2], mean[p, 3], mean[p, 4], mean[p, 5] = m0, m1, m2, m3, m4, m5
+            if cov.shape[0] == 0:
+                continue
+            c00 = c10 = c11 = c20 = c21 = c22 = c30 = c31 = c32 = c33 = 0.0
+            c40 = c41 = c42 = c43 = c44 = c50 = c51 = c52 = c53 = c54 = c55 = 0.0
+            for i in range(N):
+                wi = w[i]
+                d0, d1, d2, d3, d4, d5 = r0[i] - m0, r1[i] - m1, r2[i] - m2, r3[i] - m3, r4[i] - m4, r5[i] - m5
+                e0, e1, e2, e3, e4, e5 = wi * d0, wi * d1, wi * d2, wi * d3, wi * d4, wi * d5
+                c00 += e0 * d0
+                c10 += e1 * d0
+                c11 += e1 * d1
+                c20 += e2 * d0
+                c21 += e2 * d1
+                c22 += e2 * d2
+                c30 += e3 * d0
+                c31 += e3 * d1
+                c32 += e3 * d2
+                c33 += e3 * d3
+                c40 += e4 * d0
+                c41 += e4 * d1
+                c42 += e4 * d2
+                c43 += e4 * d3
+                c44 += e4 * d4
+                c50 += e5 * d0
+                c51 += e5 * d1
+                c52 += e5 * d2
+                c53 += e5 * d3
+                c54 += e5 * d4
+                c55 += e5 * d5
+            lower = np.array((c00, c10, c11, c20, c21, c22, c30, c31, c32, c33, c40, c41, c42, c43, c44,
+                              c50, c51, c52, c53, c54, c55))  # row by row
+            C = cov[p]
+            at = 0
+            for j in range(6):
+                for k in range(j + 1):
+                    C[j, k] = C[k, j] = lower[at]
+                    at += 1
+    @numba.njit(cache=True, error_model="numpy")
     def systematic_gather(X, W, rows, u, out):
         """Systematic resampling of the candidates ``rows`` of the cloud X (n, P, N) by their weights W (P, N),
         candidate rows[j] with the uniform u[j], gathered into out[:, j] (n, k, N). ``estimators.resampling``'s
@@ -213,7 +279,7 @@ if AVAILABLE:
             for s in range(n):  # one state row at a time: contiguous writes
                 for pos in range(N):
                     out[s, j, pos] = X[s, p, src[pos]]
-    @numba.njit(cache=True)
+    @numba.njit(cache=True, error_model="numpy")
     def rbpf_quadrotor_predict(X, t1, te, xi_noise, q_lin, out, thrust, torque, h, g, mass, inertia, sc, cc):
         """The Rao-Blackwellised PF's predict for the quadrotor (``estimators.rbpf``), cloud rows
         [theta, q, p_n, h, u, w, Sigma (16, row-major over p_n, h, u, w)] (22, P, N) into out: each particle's
@@ -335,7 +401,7 @@ if AVAILABLE:
                         v = 0.5 * (acc1 + acc2) + q_lin[r, c, p]
                         out[6 + 4 * r + c, p, i] = v
                         out[6 + 4 * c + r, p, i] = v
-    @numba.njit(cache=True)
+    @numba.njit(cache=True, error_model="numpy")
     def rbpf_linear_update(X, n_sampled, H_N, H_L, z, R, logdet_R, logw, mean_out, sigma_out, z_hat, S_out):
         """The Rao-Blackwellised PF's update for a linear sensor z = H_N xi + H_L x_L + v (``estimators.rbpf``),
         every particle of the cloud X (rows: the sampled states, the b linear means, Sigma's b^2 entries):
@@ -431,7 +497,7 @@ if AVAILABLE:
                         sigma_out[r, c, p, i] = v
                         sigma_out[c, r, p, i] = v
 else:
-    fill_normals = quadrotor_step = systematic_gather = rbpf_quadrotor_predict = rbpf_linear_update = None
+    fill_normals = quadrotor_step = weighted_moments = systematic_gather = rbpf_quadrotor_predict = rbpf_linear_update = None
 
 
 def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray,

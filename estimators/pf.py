@@ -49,8 +49,9 @@ resamplings: candidate i of a population built from ``rng`` equals,
 bit for bit, ``ParticleFilter(population[i], model, rng')`` with ``rng'`` in the same state as ``rng``.
 
 Speed: with numba installed (``estimators.kernels``), the quadrotor's RK4 step with the diagonal process noise,
-the normals and systematic resampling with its gather run as compiled kernels that give the same numbers bit
-for bit; ``compiled=False`` (or ``QUADSIM_NO_NUMBA=1``) runs the plain-numpy path, the tested reference.
+the normals and systematic resampling with its gather run as compiled kernels that give the same particles and
+weights bit for bit, and the moments of a six-state cloud as one that gives them to rounding (its sums run in
+SIMD lanes); ``compiled=False`` (or ``QUADSIM_NO_NUMBA=1``) runs the plain-numpy path, the tested reference.
 
 When no particle has a finite log-likelihood (a non-finite measurement, or a distance so large that its
 square overflows), the update keeps the prior weights instead of producing NaN and counts the event in
@@ -168,10 +169,10 @@ class ParticlePopulation(FilterLayout):
         unused).
     shrink : with ``regularised``, pull the resampled particles towards the mean so that the kernel keeps the
         covariance (see the module docstring); without it the plain kernel, which adds ``h^2 S``.
-    compiled : run the predict as one compiled kernel (``estimators.kernels``; the same numbers): None (default)
+    compiled : run the predict as one compiled kernel (``estimators.kernels``; the same particles): None (default)
         when numba is there, the model is the quadrotor's with one RK4 step per filter step and every Q is
-        diagonal; True insists (ValueError if it cannot), False runs the plain-numpy path everywhere (normals
-        and resampling too).
+        diagonal; True insists (ValueError if it cannot), False runs the plain-numpy path everywhere (normals,
+        resampling and moments too).
     covariance : also form the covariance ``P`` of each candidate, the predicted moments ``x_prior``,
         ``P_prior`` and the innovation ``y``, ``S`` (what a single filter reports); without it (tuning) only
         the posterior mean ``x`` is formed, after each update.
@@ -262,7 +263,8 @@ class ParticlePopulation(FilterLayout):
         first = resampling_stream(rng)  # as every single filter of this seed derives it, before any draw
         self.resample_rngs = [first] + [copy.deepcopy(first) for _ in range(Pn - 1)]
         self.regularised = False
-        self._compiled_resampling = kernels.AVAILABLE and compiled is not False  # systematic: one compiled pass
+        # kernels that need no particular model: systematic resampling in one pass, the moments of six states
+        self._kernels = kernels.AVAILABLE and compiled is not False
         self._R = _stack(population, "R")
         self._logw_prior = np.empty((Pn, N))
         self._spare = None  # a cloud's memory for the next gather when every candidate resamples
@@ -318,7 +320,15 @@ class ParticlePopulation(FilterLayout):
         return v
 
     def _moments(self, X: np.ndarray, W: np.ndarray) -> None:
-        """``x`` (P, n), and with ``covariance`` ``P`` (P, n, n), of the (n, P, N) cloud ``X`` weighted by ``W``."""
+        """``x`` (P, n), and with ``covariance`` ``P`` (P, n, n), of the (n, P, N) cloud ``X`` weighted by ``W``
+        (for six states, one compiled pass per candidate when the kernels are on: the same to rounding)."""
+        if self._kernels and X.shape[0] == 6:
+            self.x = np.empty((self.n_candidates, 6))
+            P = np.empty((self.n_candidates if self.covariance else 0, 6, 6))
+            kernels.weighted_moments(X, W, self.x, P)
+            if self.covariance:
+                self.P = P
+            return
         mean = _matmul(X.transpose(1, 0, 2), W[:, :, None])[:, :, 0]
         self.x = mean
         if self.covariance:
@@ -552,7 +562,7 @@ class ParticlePopulation(FilterLayout):
             if self._picked.size < n * k * N:
                 self._picked = np.empty(n * k * N)
             out = self._picked[:n * k * N].reshape(n, k, N)
-        if self._compiled_resampling and self._scheme == "systematic":
+        if self._kernels and self._scheme == "systematic":
             u = np.array([self.resample_rngs[i].random() for i in rows])  # the draws resampling.systematic makes
             kernels.systematic_gather(X, W, rows, u, out)
         else:

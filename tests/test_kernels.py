@@ -1,4 +1,5 @@
-"""The compiled kernels (estimators.kernels) equal the plain-numpy path they replace, bit for bit."""
+"""The compiled kernels (estimators.kernels) equal the plain-numpy path they replace: the particles and their
+weights bit for bit, the moments (sums over particles in SIMD lanes) to rounding."""
 
 from __future__ import annotations
 
@@ -21,6 +22,14 @@ pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="no compiled kerne
                                 "QUADSIM_NO_NUMBA is set (the numpy path runs, tested by the other PF tests)")
 
 MODEL = QuadrotorModel(dt_s=0.01)
+
+
+def assert_moments_close(x, P, x_ref, P_ref, rel=1e-12):
+    """Means within ``rel`` of (|x| + the spread), covariances within ``rel`` of sqrt(P_jj P_kk): rounding only."""
+    spread = np.sqrt(np.diagonal(P_ref, axis1=-2, axis2=-1))
+    assert np.all(np.abs(x - x_ref) <= rel * (np.abs(x_ref) + spread)), x - x_ref
+    scale = spread[..., :, None] * spread[..., None, :]
+    assert np.all(np.abs(P - P_ref) <= rel * scale), P - P_ref
 
 
 def test_normals_equal_numpy_sfc64_bit_for_bit():
@@ -77,7 +86,8 @@ def inputs(n):
 
 @pytest.mark.parametrize("cls, threshold", [(ParticleFilter, 1.0), (ParticleFilter, 0.5),
                                              (RegularisedParticleFilter, 0.5)])
-def test_compiled_filter_equals_numpy_filter_bit_for_bit(cls, threshold):
+def test_compiled_filter_equals_numpy_filter(cls, threshold):
+    """Particles and weights bit for bit, every step; the estimate and its covariance to rounding."""
     params = paper_params(0.01, pitch_accel_radps2=1.0, n_particles=2000, resample_threshold=threshold)
     fast = cls(params, MODEL, np.random.default_rng(3), compiled=True)
     plain = cls(params, MODEL, np.random.default_rng(3), compiled=False)
@@ -87,8 +97,8 @@ def test_compiled_filter_equals_numpy_filter_bit_for_bit(cls, threshold):
             f.update(z)
         np.testing.assert_array_equal(fast.particles, plain.particles)
         np.testing.assert_array_equal(fast.weights, plain.weights)
-        np.testing.assert_array_equal(fast.x, plain.x)
-        np.testing.assert_array_equal(fast.P, plain.P)
+        assert_moments_close(fast.x, fast.P, plain.x, plain.P)
+        np.testing.assert_array_equal(fast.P, fast.P.T)
     assert fast.n_resamples == plain.n_resamples > 0
 
 
@@ -103,7 +113,7 @@ def test_compiled_population_equals_numpy_population():
 
     fast = run_population(ParticlePopulation, population, MODEL, us, zs, seed=np.random.default_rng(2))
     plain = run_population(Plain, population, MODEL, us, zs, seed=np.random.default_rng(2))
-    np.testing.assert_array_equal(fast, plain)
+    assert np.all(np.abs(fast - plain) <= 1e-12 * (1 + np.abs(plain)))  # the means to rounding
 
 
 def test_compiled_needs_what_it_compiles():
@@ -114,7 +124,7 @@ def test_compiled_needs_what_it_compiles():
 
 
 def test_switch_off_by_environment_gives_the_same_numbers():
-    """QUADSIM_NO_NUMBA=1: no compiled kernel at all (numpy's own normals), the same estimate."""
+    """QUADSIM_NO_NUMBA=1: no compiled kernel at all (numpy's own normals), the same estimate (to rounding)."""
     code = ("import numpy as np; from estimators import ParticleFilter, kernels; "
             "from estimators.model import QuadrotorModel; from tests.conftest import paper_params; "
             "f = ParticleFilter(paper_params(0.01, n_particles=300), QuadrotorModel(dt_s=0.01), "
@@ -133,7 +143,7 @@ def test_switch_off_by_environment_gives_the_same_numbers():
         f.predict(u)
         f.update(np.array([0.01 * k, 10.0]))
     assert f._pop._compiled
-    assert eval(x) == f.x.tolist()
+    assert np.all(np.abs(np.array(eval(x)) - f.x) <= 1e-12 * (1 + np.abs(f.x)))
 
 
 def test_compiled_rbpf_equals_numpy_rbpf_to_rounding():
@@ -162,3 +172,39 @@ def test_compiled_rbpf_equals_numpy_rbpf_to_rounding():
         np.testing.assert_allclose(fast.linear_covariances, plain.linear_covariances, rtol=0,
                                    atol=1e-12 * np.abs(plain.linear_covariances).max())
     assert fast.n_resamples == plain.n_resamples == 200
+
+
+@pytest.mark.parametrize("n_candidates", [1, 3])
+def test_weighted_moments_equal_numpy_moments(n_candidates):
+    """The compiled moments of a six-state cloud equal the numpy path's (``ParticlePopulation._moments`` with the
+    kernels off) to rounding, candidate by candidate, with states of very different sizes and offsets."""
+    rng = np.random.default_rng(8)
+    X = rng.standard_normal((6, n_candidates, 3001)) * np.logspace(-4, 1, 6)[:, None, None]
+    X += np.array([1e3, -50.0, 0.0, 3.0, 0.5, 1e-3])[:, None, None]
+    W = rng.random((n_candidates, 3001)) ** 4
+    W /= W.sum(axis=1, keepdims=True)
+    mean, cov = np.empty((n_candidates, 6)), np.empty((n_candidates, 6, 6))
+    kernels.weighted_moments(X, W, mean, cov)
+    for p in range(n_candidates):
+        x_ref = X[:, p] @ W[p]
+        D = X[:, p] - x_ref[:, None]
+        assert_moments_close(mean[p], cov[p], x_ref, (D * W[p]) @ D.T)
+    np.testing.assert_array_equal(cov, cov.transpose(0, 2, 1))
+    only_mean = np.empty((n_candidates, 6))
+    kernels.weighted_moments(X, W, only_mean, np.empty((0, 6, 6)))
+    np.testing.assert_array_equal(only_mean, mean)
+
+
+def test_weighted_moments_propagate_a_diverged_particle_as_numpy_does():
+    """A NaN or infinite particle (a diverged one, weight 0) makes the moments NaN on both paths: the compiled sums
+    assume nothing about finiteness."""
+    X = np.ones((6, 1, 100))
+    W = np.full((1, 100), 0.01)
+    for bad in (np.nan, np.inf):
+        X[2, 0, 7], W[0, 7] = bad, 0.0
+        mean, cov = np.empty((1, 6)), np.empty((1, 6, 6))
+        kernels.weighted_moments(X, W, mean, cov)
+        with np.errstate(invalid="ignore"):
+            ref = X[:, 0] @ W[0]
+        np.testing.assert_array_equal(np.isnan(mean[0]), np.isnan(ref))
+        assert np.isnan(mean[0, 2]) and np.isnan(cov[0, 2, 2]) and np.isfinite(cov[0, 0, 0])
