@@ -319,6 +319,12 @@ class EmbeddedMeasurement:
         z = self.model.h(x if self._identity else x[..., self.vehicle_index])
         return z if self.bias_index is None else z + x[..., self.bias_index, None]
 
+    def R_at(self, x: np.ndarray) -> np.ndarray:
+        """The noise covariance of a reading for a filter at ``x`` ``(n_x,)``: the model's own ``R_at(x)`` when
+        it has one (a noise that depends on the state, e.g. the wind filters' accelerometer), else ``R``."""
+        noise = getattr(self.model, "R_at", None) if self.on_filter_state else None
+        return self.R if noise is None else noise(np.asarray(x, dtype=float))
+
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """``dh/dx`` ``(m, n_x)`` at one filter state ``x`` ``(n_x,)``."""
         if self.H is not None:

@@ -50,4 +50,4 @@ class EKF(FilterpyFilter):
         z, sensor, _ = self._reading(measurement, self.default_measurement)
         self._next_update()
         with np.errstate(all="ignore"):  # a diverged filter reports inf/NaN, silently
-            self.kf.update(z, HJacobian=sensor.jacobian, Hx=sensor.h, R=sensor.R)
+            self.kf.update(z, HJacobian=sensor.jacobian, Hx=sensor.h, R=sensor.R_at(self.kf.x))

@@ -139,4 +139,4 @@ class UKF(FilterpyFilter):
             kf.sigmas_f = kf.points_fn.sigma_points(kf.x, kf.P)
         self._next_update()
         with np.errstate(all="ignore"):  # a diverged filter reports inf/NaN, silently
-            kf.update(z, R=sensor.R, hx=sensor.h)
+            kf.update(z, R=sensor.R_at(kf.x), hx=sensor.h)

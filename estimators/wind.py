@@ -63,9 +63,10 @@ class WindParams:
     mean_wind_mps : mean wind along +p_n (known, not estimated).
     gust_model : one of ``GUST_MODELS``.
     drag_noise_mps2 : std (m/s^2, per body axis) of the drag model's error as an accelerometer sees it, beyond the
-        IMU's own noise (``DragAccelerometer``): the gusts change within a step and are not the shaping filter's,
-        so a model this simple cannot explain the drag to the IMU's 0.01 m/s^2 (PX4's EKF2 fuses its drag model
-        with a noise of its own too, ``EKF2_DRAG_NOISE``).
+        IMU's own noise and the gusts' change since the reading (``DragAccelerometer``): the gusts are not the
+        shaping filter's and the air speed changes within a reading too, so a model this simple cannot explain
+        the drag to the IMU's 0.01 m/s^2 (PX4's EKF2 fuses its drag model with a noise of its own too,
+        ``EKF2_DRAG_NOISE``).
     """
 
     vehicle: QuadrotorParams = QuadrotorParams()
@@ -202,6 +203,24 @@ class WindModel:
     @property
     def gust_stationary_covariance(self) -> np.ndarray:
         return self._gusts[4]
+
+    def gust_change_covariance(self, age_s: float) -> np.ndarray:
+        """Covariance (2, 2) of how far u_g and w_g move in ``age_s``: the gust states' exact process noise over
+        that time (Van Loan), ``sigma^2 (1 - exp(-2 age / tau))`` per axis for Gauss-Markov gusts; zeros
+        without gust states or at age 0. Kept per age (a trial's readings have a few ages)."""
+        cache = self.__dict__.setdefault("_gust_change", {})  # a frozen dataclass: its own memo, as cached_property
+        hit = cache.get(age_s)
+        if hit is None:
+            if not self._gusts[1] or age_s <= 0:
+                hit = np.zeros((2, 2))
+            else:
+                A, Qc, _ = _gust_system(self.params)
+                i = np.array(self.gust_index) - N_V
+                hit = _van_loan(A, Qc, age_s)[1][np.ix_(i, i)]
+            hit.setflags(write=False)
+            if len(cache) < 64:
+                cache[age_s] = hit
+        return hit
 
     @property
     def gust_transition(self) -> np.ndarray:
@@ -349,11 +368,18 @@ class DragAccelerometer:
     wind model explains it: ``h(x) = [R(theta)^T a_drag(x), q]``, the world drag acceleration ``[a_n, a_up]`` of
     ``WindModel.drag_accel`` in the body frame, ``b_x = a_n cos(theta) + a_up sin(theta)``,
     ``b_z = a_n sin(theta) - a_up cos(theta)``. It acts on the wind filter's whole state (``on_filter_state``);
-    R ``(3, 3)`` is the reading's noise covariance with the drag model's error (``WindParams.drag_noise_mps2``)."""
+    R ``(3, 3)`` is the reading's noise covariance with the drag model's error (``WindParams.drag_noise_mps2``).
+
+    ``age_s``: how long before the filter's state the reading saw the gusts (0: at the same instant; a trial sets
+    it per reading, ``ImuSensor.seen_age_s``). In that time the gusts moved on, by
+    ``WindModel.gust_change_covariance(age_s)``, and ``R_at(x)`` adds that, through the drag's sensitivity to the
+    gusts at x: at Category 5 the vertical gust moves by 0.26 of its sigma in 2 ms, far more than the IMU's noise
+    (``benchmarks/gust_floor.py``)."""
 
     model: "WindModel"
     R: np.ndarray
     name: str = "imu"
+    age_s: float = 0.0
     on_filter_state = True
 
     def h(self, x: np.ndarray) -> np.ndarray:
@@ -384,6 +410,17 @@ class DragAccelerometer:
             J[0, N_V + 1], J[1, N_V + 1] = dau * s, -dau * c
         J[2, 5] = 1.0
         return J
+
+    def R_at(self, x: np.ndarray) -> np.ndarray:
+        """The noise covariance for a filter at ``x`` (n,): ``R + J_g C J_g^T``, C the gusts' change over the
+        reading's age (``WindModel.gust_change_covariance``) and J_g the drag's sensitivity to u_g, w_g at x. The
+        reading saw the gusts earlier than the state the filter holds; the faster the gusts and the higher the air
+        speed, the less it tells of them now."""
+        index = self.model.gust_index
+        if index is None or self.age_s <= 0:
+            return self.R
+        J = self.jacobian(x)[:, index]  # (3, 2)
+        return self.R + J @ self.model.gust_change_covariance(self.age_s) @ J.T
 
 
 class _DisturbanceEstimate:

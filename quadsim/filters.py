@@ -231,11 +231,16 @@ def wind_model(config):
 #: (over-confident where the air speed crosses zero). Chosen on seeds 0-3 of the paper's scenario (20 s) for a
 #: vehicle NEES near 6: the UKF's 0.1 gives 5.2 (0.3: 4.2), the EKF's 0.5 gives 7.8 (0.3: 15, 0.1: 46).
 WIND_RESIDUAL_FRACTION = {"ekf_wind": 0.5, "ukf_wind": 0.1}
+#: ... and the noise (m/s^2) with which each fuses an accelerometer through its drag model (``drag_noise_mps2``):
+#: the UKF sees the gusts best at 0.05 (at Category 5 and MIL severe, px4_like); the EKF, linearising the quadratic
+#: drag, loses the gusts at Category 5 below about 0.3 (at 0.05, u_g RMSE 0.51 of sigma and a median NEES of 62)
+WIND_DRAG_NOISE = {"ekf_wind": 0.3, "ukf_wind": 0.05}
 
 
-def wind_params(config, fraction: float) -> FilterParams:
-    """The wind filters' default params: those of the vehicle's six states (``trial.default_filter_params``) with
-    the unmodelled acceleration cut to ``fraction`` of it; the gust blocks come from the model."""
+def wind_params(config, name: str) -> FilterParams:
+    """The wind filter ``name``'s default params: those of the vehicle's six states (``trial.default_filter_params``)
+    with the unmodelled acceleration cut to its ``WIND_RESIDUAL_FRACTION``, and its ``WIND_DRAG_NOISE``; the gust
+    blocks come from the model."""
     from estimators import default_params
     from quadsim.experiment.trial import default_filter_params, unmodelled_wind
 
@@ -243,19 +248,19 @@ def wind_params(config, fraction: float) -> FilterParams:
     wind = unmodelled_wind(config)
     floor = 0.01  # m/s^2, as unmodelled_wind's floor in calm air
     for axis in ("accel_x_mps2", "accel_z_mps2"):
-        wind[axis] = max(fraction * wind[axis], floor)
+        wind[axis] = max(WIND_RESIDUAL_FRACTION[name] * wind[axis], floor)
     q = default_params(config.timing.control_step_s, **wind, measurement_var_m2=1.0).Q
-    return base.replace(Q=q)
+    return base.replace(Q=q, model_settings={"drag_noise_mps2": WIND_DRAG_NOISE[name]})
 
 
 FILTERS.register("ekf_wind", FilterEntry(
     "ekf_wind", lambda p, m, rng: WindEKF(p, m), tunable=NOISE + GUST_SCALES + DRAG_NOISE, colour=(213, 94, 0),
-    model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ekf_wind"]),
+    model_for=wind_model, params_for=lambda config: wind_params(config, "ekf_wind"),
     description="EKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 FILTERS.register("ukf_wind", FilterEntry(
     "ukf_wind", lambda p, m, rng: WindUKF(p, m), tunable=NOISE + SIGMA_POINTS + GUST_SCALES + DRAG_NOISE,
     colour=(0, 114, 178),
-    model_for=wind_model, params_for=lambda config: wind_params(config, WIND_RESIDUAL_FRACTION["ukf_wind"]),
+    model_for=wind_model, params_for=lambda config: wind_params(config, "ukf_wind"),
     description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 
 

@@ -211,12 +211,18 @@ def test_settings_scale_the_model_and_unknown_ones_are_refused():
 
 def test_params_file_model_settings(tmp_path):
     from quadsim.experiment.trial import default_params_for
+    from quadsim.filters import WIND_DRAG_NOISE
 
     good = tmp_path / "wind.yaml"
     good.write_text("filter: ukf_wind\nmodel:\n  cda_x_m2: 0.04\n  gust_tau_scale: [2.0, 1.0]\n  gust_model: dryden\n")
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     params = load_filter_params(good).apply(default_params_for("ukf_wind", config))
-    assert dict(params.model_settings) == {"cda_x_m2": 0.04, "gust_model": "dryden", "gust_tau_scale": (2.0, 1.0)}
+    # the file's settings join the filter's default ones (its drag noise)
+    assert dict(params.model_settings) == {"drag_noise_mps2": WIND_DRAG_NOISE["ukf_wind"], "cda_x_m2": 0.04,
+                                           "gust_model": "dryden", "gust_tau_scale": (2.0, 1.0)}
+    good.write_text("filter: ukf_wind\nmodel:\n  drag_noise_mps2: 0.2\n")
+    assert load_filter_params(good).apply(default_params_for("ukf_wind", config)).model_settings == \
+        {"drag_noise_mps2": 0.2}
     bad = tmp_path / "bad.yaml"
     bad.write_text("model:\n  cda: 0.04\n")
     with pytest.raises(ConfigError) as err:
@@ -348,7 +354,7 @@ def test_the_drag_accelerometer_jacobian_is_the_derivative_of_its_h():
 def test_the_wind_filters_fuse_the_accelerometer_and_see_the_gusts():
     """With the px4_like IMU the wind filters fuse the whole reading (the NIS of the imu has 3 degrees of freedom,
     the gyro alone 1 for the others), and the accelerometer makes the gusts observable: over 10 s of severe gusts
-    ukf_wind's u_g error is below a quarter of the gusts' RMS (measured 0.18)."""
+    ukf_wind's u_g error is below 0.15 of the gusts' RMS and its w_g error below 0.35 (measured 0.10 and 0.23)."""
     from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
     from quadsim.experiment.trial import default_params_for, run_trial
 
@@ -358,5 +364,85 @@ def test_the_wind_filters_fuse_the_accelerometer_and_see_the_gusts():
     assert result.filters["ukf_wind"].nis_by_sensor["imu"][1] == 3
     assert result.filters["ukf"].nis_by_sensor["imu"][1] == 1
     record, truth = result.filters["ukf_wind"], result.truth
-    gust, true = record.x_all[:, 6], truth.gust[1:, 0]
-    assert np.sqrt(np.mean((gust - true) ** 2)) < 0.25 * np.sqrt(np.mean(true**2))
+    for i, bound in ((0, 0.15), (1, 0.35)):
+        gust, true = record.x_all[:, 6 + i], truth.gust[1:, i]
+        assert np.sqrt(np.mean((gust - true) ** 2)) < bound * np.sqrt(np.mean(true**2))
+
+
+# --- readings of the past: the gusts' change since the reading ----------------------------------------------------
+
+def test_gust_change_covariance_is_the_shaping_filters_own():
+    """Gauss-Markov gusts move by sigma^2 (1 - exp(-2 age / tau)) per axis in ``age`` (exact, Van Loan), nothing at
+    age 0 or without gust states; the Dryden w_g by its filter's own one-step noise."""
+    model = wind_model()
+    tau_u, tau_w = model.params.tau_s
+    for age in (1e-3, 4e-3, 0.05):
+        expected = np.diag([13.2**2 * (1 - np.exp(-2 * age / tau_u)), 7.0**2 * (1 - np.exp(-2 * age / tau_w))])
+        np.testing.assert_allclose(model.gust_change_covariance(age), expected, rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(model.gust_change_covariance(0.0), np.zeros((2, 2)))
+    np.testing.assert_array_equal(wind_model(gust_model="none").gust_change_covariance(0.004), np.zeros((2, 2)))
+    dryden = wind_model(gust_model="dryden")
+    one_step = WindModel(dryden.params, 0.004).gust_process_noise  # (u_g, w_g, w_g_aux) over 4 ms
+    np.testing.assert_allclose(dryden.gust_change_covariance(0.004), one_step[np.ix_([0, 1], [0, 1])], rtol=1e-10)
+
+
+def test_an_old_drag_reading_is_fused_with_the_gusts_change_since():
+    """``DragAccelerometer.R_at``: at age 0 the reading's own R; older, R plus the gusts' change through the drag's
+    sensitivity. Against simulation: a Gauss-Markov gust path, the drag seen ``age`` earlier against the drag of
+    the gust now, at a state with 6 m/s of air speed along each axis; 40,000 exact gust pairs per age, so the
+    residual's variance is known to ~0.7% (one sigma): the linearised covariance is within 5% of it (a 7-sigma
+    bound; the drag is quadratic, so the linearisation is exact only to first order in the change)."""
+    from estimators.wind import DragAccelerometer
+
+    model = wind_model()
+    R = np.diag([1e-4, 1e-4, 1e-8])
+    x = np.array([0.0, 10.0, 0.0, 0.0, 0.05, 0.0, -6.0, 6.0])  # u_g -6 (air speed +6 along x), w_g +6 (down)
+    assert np.array_equal(DragAccelerometer(model, R).R_at(x), R)
+    rng = np.random.default_rng(5)
+    tau = np.array(model.params.tau_s)
+    for age in (0.002, 0.005):
+        sensor = DragAccelerometer(model, R, age_s=age)
+        blur = sensor.R_at(x) - R
+        rho = np.exp(-age / tau)
+        change = rng.standard_normal((40_000, 2)) * np.sqrt(np.diag(model.gust_change_covariance(age)))
+        # the gust then, given the gust now: the same Gauss-Markov backwards (stationary, reversible)
+        then = np.tile(x, (40_000, 1))
+        then[:, 6:] = rho * x[6:] + change
+        residual = sensor.h(then)[:, :2] - sensor.h(x)[:2]
+        np.testing.assert_allclose(np.cov(residual.T), blur[:2, :2], rtol=0.05, atol=1e-6 * blur[:2, :2].max())
+        assert blur[2, 2] == 0.0  # the gyro does not see the gusts
+
+
+def test_seen_age_of_an_imu_reading():
+    """A point sample saw the air at its sample time; an averaging one, in effect, a third of its interval before."""
+    from quadsim.world.sensors import ImuSensor
+
+    assert ImuSensor(rate_hz=250.0, averaging=False).seen_age_s(0.098, 0.1) == pytest.approx(0.002)
+    assert ImuSensor(rate_hz=250.0, averaging=True).seen_age_s(0.1, 0.1) == pytest.approx(0.004 / 3)
+
+
+def test_the_wind_filters_fuse_the_newest_imu_reading_of_a_step_with_its_age(monkeypatch):
+    """px4_like: 250 Hz readings, 100 Hz steps, so 2 or 3 readings a step; ``ukf_wind`` is given one IMU measurement
+    per step, the newest, aged by the time since it (0 or 2 ms, with a 4 ms averaging interval: plus 4/3 ms);
+    ``ukf`` fuses the step's gyro readings as one, their mean."""
+    from quadsim.config import with_sensor_preset
+    from quadsim.experiment.trial import EstimatorRun, default_params_for, run_trial
+
+    given = {"ukf_wind": [], "ukf": []}
+    original = EstimatorRun._current
+
+    def spy(self, sensor, taken, end_s):
+        out = original(self, sensor, taken, end_s)
+        if sensor == "imu":
+            given[self.name].append((len(taken), [m for _, m in out]))
+        return out
+
+    monkeypatch.setattr(EstimatorRun, "_current", spy)
+    config = with_sensor_preset(load_scenario(CONFIG_DIR / "mil_severe.yaml"), "px4_like")
+    run_trial(config, seed=0, duration_s=0.5, filters={n: default_params_for(n, config) for n in given})
+    for name, steps in given.items():
+        assert len(steps) == 50 and {n for n, _ in steps} == {2, 3}
+        assert all(len(ms) == 1 for _, ms in steps)  # one update a step
+    ages = {round(ms[0].model.age_s * 1e6) for _, ms in given["ukf_wind"]}
+    assert ages == {1333, 3333}
+    assert all(not hasattr(ms[0].model, "age_s") for _, ms in given["ukf"])

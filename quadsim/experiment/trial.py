@@ -253,7 +253,11 @@ class EstimatorRun:
     (``at_step_end``: ``ImuSensor.at_step_end``) are first carried to the step's end under the commanded torques,
     the thrust's part taken off the specific force. Several readings of one sensor in a step are
     fused as one, their mean with ``R / n``: for a linear measurement the posterior of fusing them one after
-    another, at the cost of one update.
+    another, at the cost of one update. A filter's model of such a sensor that reads the past (an ``age_s``
+    field: the wind filters' accelerometer, whose error is the gusts' change since the reading) is given the step's
+    newest reading instead, with its age (``seen_age_s``): the older readings' errors are that same change, only
+    longer, so fusing them as independent would overstate what they tell (at Category 5 a median NEES of 34
+    against 8 with the newest alone).
 
     A filter with ``input_sensor = "imu"`` (the strapdown filters) predicts with the mean of that sensor's
     readings in the step instead of the command, followed by their pitch rate carried to the step's end (its
@@ -318,7 +322,7 @@ class EstimatorRun:
         carried = [s for s in (*self.carriers.values(), self._input_carrier) if s is not None]
         self._commands = collections.deque(maxlen=2 + max(int(math.ceil(1.0 / (s.rate_hz * self.dt_s)))
                                                           for s in carried)) if carried else None
-        self._means: dict = {}  # (sensor, n) -> the measurement model of the mean of n readings
+        self._means: dict = {}  # (sensor, n) -> the model of the mean of n readings; (sensor, "age", s) of one s old
         self._input = None  # the last input-sensor reading (held through a step without one)
         # Delayed readings: (filter copy after step k, command, readings fused at k) for the last steps
         latency = max((getattr(s, "latency_s", 0.0) for s in sensors), default=0.0)
@@ -411,8 +415,14 @@ class EstimatorRun:
         if carrier is not None:
             seen = carrier.at_step_end(np.array([z for z, _ in taken]), np.array([t for _, t in taken]), end_s,
                                        list(self._commands), self._vehicle, self._physics_step_s)
+            if _has_field(model, "age_s"):  # the newest reading, with its age
+                newest = int(np.argmax([t for _, t in taken]))
+                age = round(carrier.seen_age_s(taken[newest][1], end_s), 9)
+                if (sensor, "age", age) not in self._means:  # one model per age, kept, as per count below
+                    self._means[sensor, "age", age] = dataclasses.replace(model, age_s=age)
+                return [(sensor, Measurement(end_s, self._rows(sensor, seen[newest]), self._means[sensor, "age", age]))]
             taken = [(z, end_s) for z in seen]
-        if len(taken) == 1 or not _has_own_R(model):
+        if len(taken) == 1 or not _has_field(model, "R"):
             return [(sensor, Measurement(t, self._rows(sensor, z), model)) for z, t in taken]
         n = len(taken)
         if (sensor, n) not in self._means:  # one model per count, kept: filters embed a model once
@@ -496,10 +506,10 @@ class EstimatorRun:
                             nis_by_sensor={s: (_nis(y, S), y.shape[1]) for s, (y, S) in self.innovations.items()})
 
 
-def _has_own_R(model) -> bool:
-    """Whether a measurement model is a dataclass with its noise covariance as the field R (so that a copy can
-    carry R / n)."""
-    return dataclasses.is_dataclass(model) and any(f.name == "R" for f in dataclasses.fields(model))
+def _has_field(model, name: str) -> bool:
+    """Whether a measurement model is a dataclass with the field ``name`` (so that a copy can carry another value:
+    ``R / n``, a reading's ``age_s``)."""
+    return dataclasses.is_dataclass(model) and any(f.name == name for f in dataclasses.fields(model))
 
 
 def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray | None:

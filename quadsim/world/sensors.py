@@ -397,6 +397,13 @@ class ImuSensor(Sensor):
         first = int(np.rint((i - 1) * period)) if i > 1 else 0
         return first, max(sample_step, first + 1)
 
+    def seen_age_s(self, sample_s: float, end_s: float) -> float:
+        """How long before ``end_s`` the reading sampled at ``sample_s`` saw the air, in effect: ``end_s -
+        sample_s``, plus a third of the sample interval for an averaging reading (a mean over an interval misses
+        the value at the interval's end as a sample a third of the interval earlier does, for a change that grows
+        like a random walk's)."""
+        return (end_s - sample_s) + (1.0 / (3.0 * self.rate_hz) if self.averaging else 0.0)
+
     def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
                     physics_step_s: float) -> np.ndarray:
         """The readings ``z`` (k, 3) sampled at ``sample_s`` (k,) as a filter standing at ``end_s``, the end of the
