@@ -410,7 +410,8 @@ class EstimatorRun:
         ``end_s``: each reading of a sensor that can say what it would read there first is (``at_step_end``, the
         IMU); several readings of one measurement model are then one, their mean with ``R / n`` (the
         same posterior as fusing them one after another for a linear one, to first order for another, at the cost
-        of one update)."""
+        of one update), except for a model that reads the past (``age_s``), which is given the newest alone, with
+        its age (the class docstring says why)."""
         carrier, model = self.carriers.get(sensor), self.models[sensor]
         if carrier is not None:
             seen = carrier.at_step_end(np.array([z for z, _ in taken]), np.array([t for _, t in taken]), end_s,
