@@ -1,7 +1,7 @@
 """The wind-augmented process model: the vehicle's six states, gust states from a shaping filter, and the gusts'
 quadratic drag in the vehicle's dynamics.
 
-State ``[p_n, h, u, w, theta, q, u_g, w_g (, w_g_aux)]``. The gusts ``[u_g, w_g]`` (m/s) are along +p_n (north)
+State ``[p_n, h, u, w, theta, q, u_g, w_g (, w_g_aux) (, b_baro)]``. The gusts ``[u_g, w_g]`` (m/s) are along +p_n (north)
 and positive DOWN, like the body velocity w. Their dynamics are a shaping filter driven by white noise, chosen by
 ``WindParams.gust_model``:
 
@@ -28,8 +28,15 @@ is an IMU reading ``[f_x, f_z, q]`` with the commanded thrust's part taken off (
 down) as this model explains it: the drag acceleration turned into the body frame, and the pitch rate. The wind
 filters fuse an IMU through it (``measurement_model_for``), on their whole state.
 
+A barometer whose bias drifts (``WindParams.baro_bias_walk_m_per_rts`` or ``baro_bias_std_m`` above 0; a trial
+sets them from the scenario's barometer) adds a last state ``b_baro``, a random walk, which the barometer's reading
+``h + b_baro`` reads (its ``bias_state``). Without it a filter that fuses a 50 Hz barometer averages the drift
+away as if it were noise, and its altitude covariance shrinks below the drift: ``ukf_wind``'s median NEES at MIL
+severe with px4_like was 18 for this reason (seeds 3, 5 and 7: 45 to 67, and 2.3 to 3.0 with the drift switched off).
+
 ``WindModel.full_params`` turns ``FilterParams`` of the vehicle's six states into the filter's own: the gust block
-of Q is the exact discrete noise, of P0 the stationary covariance, of x0 zero (the gusts have zero mean).
+of Q is the exact discrete noise, of P0 the stationary covariance, of x0 zero (the gusts have zero mean); the
+bias's block of Q is the walk's variance over a step, of P0 its starting variance plus that.
 """
 
 from __future__ import annotations
@@ -62,6 +69,8 @@ class WindParams:
     length_u_m, length_w_m, airspeed_mps : scale lengths L and the speed V of the frozen field (tau = L / V).
     mean_wind_mps : mean wind along +p_n (known, not estimated).
     gust_model : one of ``GUST_MODELS``.
+    baro_bias_walk_m_per_rts, baro_bias_std_m : the barometer's bias, a random walk (m per root second) from
+        ``N(0, std^2)``; either above 0 adds the state ``b_baro`` (module docstring).
     drag_noise_mps2 : std (m/s^2, per body axis) of the drag model's error as an accelerometer sees it, beyond the
         IMU's own noise and the gusts' change since the reading (``DragAccelerometer``): the gusts are not the
         shaping filter's and the air speed changes within a reading too, so a model this simple cannot explain
@@ -81,6 +90,8 @@ class WindParams:
     mean_wind_mps: float = 0.0
     gust_model: str = "gauss_markov"
     drag_noise_mps2: float = 0.3
+    baro_bias_walk_m_per_rts: float = 0.0
+    baro_bias_std_m: float = 0.0
 
     def __post_init__(self):
         if self.gust_model not in GUST_MODELS:
@@ -89,7 +100,8 @@ class WindParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-        for name in ("cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps", "drag_noise_mps2"):
+        for name in ("cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps", "drag_noise_mps2",
+                     "baro_bias_walk_m_per_rts", "baro_bias_std_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
@@ -182,8 +194,18 @@ class WindModel:
         return A, names, stages, Qd, 0.5 * (P_stat + P_stat.T)
 
     @property
+    def baro_bias(self) -> bool:
+        """Whether the state carries the barometer's bias ``b_baro`` (last)."""
+        return self.params.baro_bias_walk_m_per_rts > 0 or self.params.baro_bias_std_m > 0
+
+    @cached_property
+    def _gust_slice(self) -> slice:
+        """Where the gust states are in the state."""
+        return slice(N_V, N_V + len(self._gusts[1]))
+
+    @property
     def state_names(self) -> tuple[str, ...]:
-        return STATE_NAMES + self._gusts[1]
+        return STATE_NAMES + self._gusts[1] + (("b_baro",) if self.baro_bias else ())
 
     @property
     def n_x(self) -> int:
@@ -272,8 +294,11 @@ class WindModel:
         if k != N_V:
             raise ValueError(f"the wind model has {n} states {self.state_names}; params must have {N_V} (the "
                              f"vehicle's, the gust blocks added) or {n}, got {k}")
-        Q = linalg.block_diag(params.Q, self.gust_process_noise)
-        P0 = linalg.block_diag(params.P0, self.gust_stationary_covariance)
+        walk = self.params.baro_bias_walk_m_per_rts**2 * self.dt_s  # the bias's variance over one step
+        bias_q = np.full((1, 1), walk) if self.baro_bias else np.zeros((0, 0))
+        bias_p0 = bias_q + self.params.baro_bias_std_m**2
+        Q = linalg.block_diag(params.Q, self.gust_process_noise, bias_q)
+        P0 = linalg.block_diag(params.P0, self.gust_stationary_covariance, bias_p0)
         x0 = np.concatenate([params.x0, np.zeros(n - N_V)])
         return params.replace(Q=Q, P0=P0, x0=x0)
 
@@ -308,7 +333,8 @@ class WindModel:
         """State after one step: gusts exact, the vehicle by RK4 driven by the gusts at the stage times."""
         x = np.asarray(x, dtype=float)
         u = np.asarray(u, dtype=float)
-        xv, xg = x[..., :N_V], x[..., N_V:]
+        gusts = self._gust_slice
+        xv, xg = x[..., :N_V], x[..., gusts]
         stages = self._gusts[2]
         winds = {s: self._wind(xg @ T.T) for s, T in stages.items()}
 
@@ -317,14 +343,16 @@ class WindModel:
 
         out = np.empty(np.broadcast_shapes(x.shape, u.shape[:-1] + (x.shape[-1],)))
         out[..., :N_V] = rk4_step(derivative, xv, self.dt_s)
-        out[..., N_V:] = xg @ stages[self.dt_s].T
+        out[..., gusts] = xg @ stages[self.dt_s].T
+        out[..., gusts.stop:] = x[..., gusts.stop:]  # the barometer's bias: a random walk
         return out
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
         """Continuous Jacobian of the augmented dynamics at one state ``x`` (n,), shape (n, n)."""
         x = np.asarray(x, dtype=float)
         n = self.n_x
-        xv, xg = x[:N_V], x[N_V:]
+        gusts = self._gust_slice
+        xv, xg = x[:N_V], x[gusts]
         A = np.zeros((n, n))
         A[:N_V, :N_V] = jacobian(xv, self.params.vehicle)
         ax, az, (s, c, vx, vz, rx, rz, kx, kz) = self._drag_world(xv, *self._wind(xg))
@@ -336,25 +364,25 @@ class WindModel:
         A[3, 2:5] += dax_v * s - daz_v * c
         A[2, 4] += -ax * s + az * c  # the rotation's own derivative
         A[3, 4] += ax * c + az * s
-        if n > N_V:
+        if self._gusts[1]:
             iu, iw = self.gust_index
             A[2, iu], A[3, iu] = -dax * c, -dax * s
             A[2, iw], A[3, iw] = daz * s, -daz * c
-            A[N_V:, N_V:] = self._gusts[0]
+            A[gusts, gusts] = self._gusts[0]
         return A
 
     def transition_matrix(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """4th-order Taylor series of expm(A dt) (as ``estimators.model.transition_matrix``), the gust block
         exact."""
         Phi = taylor_transition(self.jacobian(x) * self.dt_s)
-        if self.n_x > N_V:
-            Phi[N_V:, N_V:] = self.gust_transition
+        if self._gusts[1]:
+            Phi[self._gust_slice, self._gust_slice] = self.gust_transition
         return Phi
 
     def drag_accel(self, x: np.ndarray) -> np.ndarray:
         """World drag acceleration ``[a_x, a_z]`` (north, up; m/s^2) at states ``x`` (..., n)."""
         x = np.asarray(x, dtype=float)
-        ax, az, _ = self._drag_world(x[..., :N_V], *self._wind(x[..., N_V:]))
+        ax, az, _ = self._drag_world(x[..., :N_V], *self._wind(x[..., self._gust_slice]))
         return np.stack([ax, az], axis=-1)
 
 
@@ -394,7 +422,7 @@ class DragAccelerometer:
         the turn into the body frame."""
         x = np.asarray(x, dtype=float)
         model = self.model
-        wind_x, wind_z = model._wind(x[N_V:])
+        wind_x, wind_z = model._wind(x[model._gust_slice])
         an, au, (s, c, vx, vz, rx, rz, kx, kz) = model._drag_world(x[:N_V], wind_x, wind_z)
         dan, dau = -2.0 * kx * abs(rx), -2.0 * kz * abs(rz)  # d a / d r per axis
         # d r / d [u, w, theta] (rx = u c + w s - wind_x, rz = u s - w c - wind_z)
@@ -405,7 +433,7 @@ class DragAccelerometer:
         J[1, 2:5] = dn * s - du * c
         J[0, 4] += -an * s + au * c
         J[1, 4] += an * c + au * s
-        if model.n_x > N_V:  # wind_x = u_g + mean, wind_z = -w_g
+        if model.gust_index is not None:  # wind_x = u_g + mean, wind_z = -w_g
             J[0, N_V], J[1, N_V] = -dan * c, -dan * s
             J[0, N_V + 1], J[1, N_V + 1] = dau * s, -dau * c
         J[2, 5] = 1.0

@@ -208,7 +208,9 @@ FILTERS.register("rpf", FilterEntry(
 
 def wind_model(config):
     """The wind filters' process model in scenario ``config``: the vehicle's constants, the scenario's air density,
-    drag areas and mean wind, and its gusts' stationary std and L / V (Gauss-Markov; no gust states in calm air)."""
+    drag areas and mean wind, its gusts' stationary std and L / V (Gauss-Markov; no gust states in calm air), and
+    the bias of its barometer, if it has one whose bias drifts or starts off zero (a state ``b_baro``, a random
+    walk; a Gauss-Markov bias is taken as the walk it is over times below its time constant)."""
     from estimators.wind import WindModel, WindParams
     from quadsim.experiment.trial import model_params
     from quadsim.wind import gust_model, turbulence_params
@@ -220,9 +222,12 @@ def wind_model(config):
         sigma = gust_model(w).stationary_std()
         gusts = {"sigma_u_mps": float(sigma[0]), "sigma_w_mps": float(sigma[1]), "length_u_m": p.length_u_m,
                  "length_w_m": p.length_w_m, "airspeed_mps": p.airspeed_mps}
+    baro = config.sensors.barometer
+    bias = {} if baro is None else {"baro_bias_walk_m_per_rts": baro.bias_walk_m_per_rts,
+                                    "baro_bias_std_m": baro.bias_std_m}
     return WindModel(WindParams(vehicle=model_params(config), air_density_kgpm3=w.air_density_kgpm3,
-                                cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2, mean_wind_mps=w.mean_wind_mps, **gusts),
-                     dt_s=config.timing.control_step_s)
+                                cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2, mean_wind_mps=w.mean_wind_mps, **gusts,
+                                **bias), dt_s=config.timing.control_step_s)
 
 
 #: The wind filters' vehicle Q: the 6-state default's unmodelled acceleration scaled by this fraction. Their model

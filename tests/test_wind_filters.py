@@ -446,3 +446,42 @@ def test_the_wind_filters_fuse_the_newest_imu_reading_of_a_step_with_its_age(mon
     ages = {round(ms[0].model.age_s * 1e6) for _, ms in given["ukf_wind"]}
     assert ages == {1333, 3333}
     assert all(not hasattr(ms[0].model, "age_s") for _, ms in given["ukf"])
+
+
+# --- the barometer's bias ---------------------------------------------------------------------------------------
+
+def test_a_drifting_barometer_bias_is_a_state_the_barometer_reads():
+    """With a barometer bias the model carries ``b_baro`` last: a random walk (Q its variance over a step, P0 the
+    starting variance plus that), untouched by the dynamics, identity in the transition; the barometer's reading
+    ``h + b_baro`` reads it through its ``bias_state``."""
+    from quadsim.world.sensors import BarometerSensor
+
+    model = wind_model(baro_bias_walk_m_per_rts=0.02, baro_bias_std_m=0.5)
+    assert model.state_names[-1] == "b_baro" and model.n_x == 9 and model.gust_index == (6, 7)
+    assert wind_model().n_x == 8 and not wind_model().baro_bias
+    p = model.full_params(vehicle_params())
+    assert p.Q[8, 8] == pytest.approx(0.02**2 * DT) and p.P0[8, 8] == pytest.approx(0.25 + 0.02**2 * DT)
+    assert np.count_nonzero(p.Q[8, :8]) == np.count_nonzero(p.P0[8, :8]) == 0
+    x = np.array([0.0, 10.0, 1.0, -0.5, 0.1, 0.2, 3.0, -2.0, 0.7])
+    assert model.propagate(x, HOVER)[8] == 0.7
+    np.testing.assert_array_equal(model.propagate(x, HOVER)[:8], wind_model().propagate(x[:8], HOVER))
+    Phi = model.transition_matrix(x, HOVER)
+    assert Phi[8, 8] == 1.0 and np.count_nonzero(Phi[8, :8]) == np.count_nonzero(Phi[:8, 8]) == 0
+    f = WindUKF(vehicle_params(), model)
+    baro = BarometerSensor().measurement_model()
+    np.testing.assert_array_equal(f.embedded(baro).h(x), [x[1] + x[8]])
+
+
+def test_the_wind_filters_carry_the_barometer_bias_and_stay_consistent():
+    """px4_like at MIL severe, seed 3, 30 s: the barometer's bias drifts 0.02 m per root second, and a filter that
+    does not carry it averages the drift away at 50 Hz as if it were noise (``ukf_wind``'s mean NEES there was 51.5,
+    the altitude's normalised error 28). Carrying ``b_baro``, it is 3.0: within 12 (twice the 6 of a consistent
+    filter's vehicle states)."""
+    from quadsim.config import with_sensor_preset
+    from quadsim.experiment.metrics import metrics_dict
+    from quadsim.experiment.trial import default_params_for, run_trial
+
+    config = with_sensor_preset(load_scenario(CONFIG_DIR / "mil_severe.yaml"), "px4_like")
+    result = run_trial(config, seed=3, duration_s=30.0, filters={"ukf_wind": default_params_for("ukf_wind", config)})
+    assert result.filters["ukf_wind"].state_names[-1] == "b_baro"
+    assert metrics_dict(result, 30.0)["filters"]["ukf_wind"]["nees_mean"] < 12.0
