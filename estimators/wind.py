@@ -1,8 +1,8 @@
 """The wind-augmented process model: the vehicle's six states, gust states from a shaping filter, and the gusts'
 quadratic drag in the vehicle's dynamics.
 
-State ``[p_n, h, u, w, theta, q, u_g, w_g (, w_g_aux) (, b_baro)]``. The gusts ``[u_g, w_g]`` (m/s) are along +p_n (north)
-and positive DOWN, like the body velocity w. Their dynamics are a shaping filter driven by white noise, chosen by
+State ``[p_n, h, u, w, theta, q, u_g, w_g (, w_g_aux) (, b_baro)]``. The gusts ``[u_g, w_g]`` (m/s) are along
++p_n (north) and positive DOWN, like the body velocity w. Their dynamics are a shaping filter driven by white noise, chosen by
 ``WindParams.gust_model``:
 
 * ``"gauss_markov"``: first-order Gauss-Markov per axis, ``g' = -g / tau + noise``, tau = L / V, stationary std
@@ -32,7 +32,8 @@ A barometer whose bias drifts (``WindParams.baro_bias_walk_m_per_rts`` or ``baro
 sets them from the scenario's barometer) adds a last state ``b_baro``, a random walk, which the barometer's reading
 ``h + b_baro`` reads (its ``bias_state``). Without it a filter that fuses a 50 Hz barometer averages the drift
 away as if it were noise, and its altitude covariance shrinks below the drift: ``ukf_wind``'s median NEES at MIL
-severe with px4_like was 18 for this reason (seeds 3, 5 and 7: 45 to 67, and 2.3 to 3.0 with the drift switched off).
+severe with px4_like was 29 for this reason (30 seeds; on seeds 3, 5 and 7 45 to 67, and 2.3 to 3.0 with the drift
+switched off), and is 3.7 with the state.
 
 ``WindModel.full_params`` turns ``FilterParams`` of the vehicle's six states into the filter's own: the gust block
 of Q is the exact discrete noise, of P0 the stationary covariance, of x0 zero (the gusts have zero mean); the
