@@ -497,7 +497,8 @@ if AVAILABLE:
                         sigma_out[r, c, p, i] = v
                         sigma_out[c, r, p, i] = v
 else:
-    fill_normals = quadrotor_step = weighted_moments = systematic_gather = rbpf_quadrotor_predict = rbpf_linear_update = None
+    fill_normals = quadrotor_step = weighted_moments = systematic_gather = None
+    rbpf_quadrotor_predict = rbpf_linear_update = None
 
 
 def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray,

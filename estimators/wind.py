@@ -2,8 +2,8 @@
 quadratic drag in the vehicle's dynamics.
 
 State ``[p_n, h, u, w, theta, q, u_g, w_g (, w_g_aux) (, b_baro)]``. The gusts ``[u_g, w_g]`` (m/s) are along
-+p_n (north) and positive DOWN, like the body velocity w. Their dynamics are a shaping filter driven by white noise, chosen by
-``WindParams.gust_model``:
++p_n (north) and positive DOWN, like the body velocity w. Their dynamics are a shaping filter driven by white
+noise, chosen by ``WindParams.gust_model``:
 
 * ``"gauss_markov"``: first-order Gauss-Markov per axis, ``g' = -g / tau + noise``, tau = L / V, stationary std
   sigma (states u_g, w_g);
