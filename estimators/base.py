@@ -321,7 +321,8 @@ class EmbeddedMeasurement:
 
     def R_at(self, x: np.ndarray) -> np.ndarray:
         """The noise covariance of a reading for a filter at ``x`` ``(n_x,)``: the model's own ``R_at(x)`` when
-        it has one (a noise that depends on the state, e.g. the wind filters' accelerometer), else ``R``."""
+        it has one (a noise that depends on the state, e.g. the wind filters' accelerometer), else ``R``. The EKF
+        and UKF read it at their prior; the batched populations of ``estimators.batched`` use ``R``."""
         noise = getattr(self.model, "R_at", None) if self.on_filter_state else None
         return self.R if noise is None else noise(np.asarray(x, dtype=float))
 
