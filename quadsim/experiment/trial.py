@@ -414,15 +414,14 @@ class EstimatorRun:
         its age (the class docstring says why)."""
         carrier, model = self.carriers.get(sensor), self.models[sensor]
         if carrier is not None:
-            seen = carrier.at_step_end(np.array([z for z, _ in taken]), np.array([t for _, t in taken]), end_s,
-                                       list(self._commands), self._vehicle, self._physics_step_s)
             if _has_field(model, "age_s"):  # the newest reading, with its age
-                newest = int(np.argmax([t for _, t in taken]))
-                age = round(carrier.seen_age_s(taken[newest][1], end_s), 9)
+                newest = max(taken, key=lambda reading: reading[1])
+                age = round(carrier.seen_age_s(newest[1], end_s), 9)
                 if (sensor, "age", age) not in self._means:  # one model per age, kept, as per count below
                     self._means[sensor, "age", age] = dataclasses.replace(model, age_s=age)
-                return [(sensor, Measurement(end_s, self._rows(sensor, seen[newest]), self._means[sensor, "age", age]))]
-            taken = [(z, end_s) for z in seen]
+                z = self._carried(carrier, [newest], end_s)[0]
+                return [(sensor, Measurement(end_s, self._rows(sensor, z), self._means[sensor, "age", age]))]
+            taken = [(z, end_s) for z in self._carried(carrier, taken, end_s)]
         if len(taken) == 1 or not _has_field(model, "R"):
             return [(sensor, Measurement(t, self._rows(sensor, z), model)) for z, t in taken]
         n = len(taken)
@@ -431,6 +430,11 @@ class EstimatorRun:
         readings = [self._rows(sensor, z) for z, _ in taken]
         z = sum(readings[1:], readings[0]) / n
         return [(sensor, Measurement(sum(t for _, t in taken) / n, z, self._means[sensor, n]))]
+
+    def _carried(self, carrier, taken: list, end_s: float) -> np.ndarray:
+        """The ``(z, sample_time_s)`` readings ``taken`` as seen at ``end_s`` (``carrier.at_step_end``), (k, m)."""
+        return carrier.at_step_end(np.array([z for z, _ in taken]), np.array([t for _, t in taken]), end_s,
+                                   list(self._commands), self._vehicle, self._physics_step_s)
 
     def _step_of(self, time_s: float) -> int:
         """The control step at whose end a reading of ``time_s`` is fused: the first ending at or after it."""
@@ -446,10 +450,7 @@ class EstimatorRun:
             mean = np.mean([z for z, _ in own], axis=0)
             carrier = self._input_carrier
             if carrier is not None:
-                seen = carrier.at_step_end(np.array([z for z, _ in own]), np.array([t for _, t in own]), end_s,
-                                           list(self._commands), self._vehicle, self._physics_step_s)
-                end = np.mean(seen[:, 2])
-                mean = np.append(mean, end)
+                mean = np.append(mean, np.mean(self._carried(carrier, own, end_s)[:, 2]))
             self._input = mean
         if self._input is None:
             raise ValueError(f"no {self.input_sensor} reading yet to predict with")

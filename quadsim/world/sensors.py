@@ -297,8 +297,8 @@ class BarometerSensor(Sensor):
 
     def measurement_model(self, R: np.ndarray | None = None):
         """``z = [h + b_baro]`` with noise covariance ``R`` (default the white part's): a filter that carries a
-        state ``b_baro`` (the strapdown and the wind filters) estimates the drifting bias; the others see ``h`` alone. The
-        dynamic-pressure error is a mismatch no filter models."""
+        state ``b_baro`` (the strapdown and the wind filters) estimates the drifting bias; the others see ``h``
+        alone. The dynamic-pressure error is a mismatch no filter models."""
         return LinearMeasurement("barometer", [[0.0, 1.0, 0.0, 0.0, 0.0, 0.0]], self.R if R is None else R,
                                  bias_state="b_baro")
 
