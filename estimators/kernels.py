@@ -39,10 +39,23 @@ import os
 
 import numpy as np
 
+
+
+def _user_cache_dir() -> str:
+    """Where numba keeps the compiled kernels: the user's cache directory (``$XDG_CACHE_HOME`` or ``~/.cache``),
+    never the checkout, unless ``NUMBA_CACHE_DIR`` says otherwise."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "quadsim", "numba")
+
+
 try:  # optional: a compiled path; the numpy path is the reference
     if os.environ.get("QUADSIM_NO_NUMBA"):
         raise ImportError("QUADSIM_NO_NUMBA is set")
+    os.environ.setdefault("NUMBA_CACHE_DIR", _user_cache_dir())
     import numba
+
+    if not numba.config.CACHE_DIR:  # numba was imported before this module, without NUMBA_CACHE_DIR
+        numba.config.CACHE_DIR = _user_cache_dir()
     from numba.np.random import _constants as _zig
 except ImportError:
     numba = None

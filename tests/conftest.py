@@ -1,10 +1,60 @@
+import contextlib
 import dataclasses
 import functools
+import importlib
+import io
+import os
+import subprocess
+import sys
+import warnings
+from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, ScenarioConfig, load_scenario
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def _outputs_in_the_tests_own_directory(tmp_path, monkeypatch):
+    """Nothing a test runs writes into the checkout: each test (and every command it starts, which inherits the
+    working directory) runs in its own temporary directory, MuJoCo's log file included. The checkout stays
+    importable from there (``examples``, ``tests``) through PYTHONPATH."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
+    log = mujoco.MjLogConfig.get()
+    previous = log.logfile
+    log.logfile = str(tmp_path / "MUJOCO_LOG.TXT")
+    log.set()
+    yield
+    log.logfile = previous
+    log.set()
+
+
+def run_command(module: str, *args: str) -> subprocess.CompletedProcess:
+    """``python -m <module> *args`` run in this process through the command's ``main()``: its exit status and what
+    it printed, as ``subprocess.run`` gives them (warnings as Python would print them, on stderr).
+
+    A started interpreter spends seconds importing the stack before it reads its options; tests about what a
+    command says and writes need none of that. Tests about the process itself (signals, the interpreter's own
+    exit path) start a real one; each command keeps at least one such test."""
+    main = importlib.import_module(module).main
+    out, err = io.StringIO(), io.StringIO()
+    with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err):
+        warnings.simplefilter("default")
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as stop:
+            code = stop.code if isinstance(stop.code, int) else (0 if stop.code is None else 1)
+    for w in caught:
+        err.write(warnings.formatwarning(w.message, w.category, w.filename, w.lineno))
+    return subprocess.CompletedProcess([sys.executable, "-m", module, *map(str, args)], code or 0, out.getvalue(),
+                                       err.getvalue())
 
 
 @pytest.fixture

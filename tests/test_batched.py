@@ -96,7 +96,13 @@ def test_failing_ukf_candidate_gets_nan_and_leaves_the_others_alone(data):
         for k, (u, zk) in enumerate(zip(commands, z)):
             f.predict(u)
             f.update(zk)
-    assert np.all(np.isnan(batched[1, k:])) and np.all(np.isfinite(batched[1, :k]))
+    # The step at which a Cholesky first fails depends on the last bits of P (BLAS, SIMD width), so the batched
+    # candidate may fail one step either side of filterpy's: the property is NaN from its first failure on, finite
+    # before it, and the others untouched.
+    finite = np.all(np.isfinite(batched[1]), axis=1)
+    first_nan = int(np.argmin(finite)) if not finite.all() else len(finite)
+    assert abs(first_nan - k) <= 1, (first_nan, k)
+    assert np.all(np.isnan(batched[1, first_nan:])) and finite[:first_nan].all()
     for i, params in ((0, good[0]), (2, good[1])):
         np.testing.assert_allclose(batched[i], run_single(UKF(params, MODEL), commands, z), rtol=1e-9, atol=1e-9)
 

@@ -1,18 +1,16 @@
 """Configuration and command-line errors: one clear line, exit status 2, no traceback."""
 
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from quadsim.config import CONFIG_DIR, ConfigError, load_filter_params, load_scenario
 from quadsim.experiment.record import read_scalars
+from tests.conftest import run_command
 
 
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "quadsim.run", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120)
+def run_cli(*args):
+    return run_command("quadsim.run", *args)
 
 
 def write(tmp_path, text, name="bad.yaml"):

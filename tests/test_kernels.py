@@ -132,8 +132,7 @@ def test_switch_off_by_environment_gives_the_same_numbers():
             "[(f.predict(u), f.update(np.array([0.01 * k, 10.0]))) for k in range(20)]; "
             "print(kernels.AVAILABLE, f._pop._compiled, repr(f.x.tolist()))")
     env = dict(os.environ, QUADSIM_NO_NUMBA="1")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120,
-                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     available, compiled, x = out.stdout.split(" ", 2)
     assert (available, compiled) == ("False", "False")

@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 from quadsim.cli import PACKAGE_CONFIGS
+from tests.conftest import run_command
 
 
 def run_cli(*args, module="quadsim.run"):
-    return subprocess.run([sys.executable, "-m", module, *args, "--no-progress"], capture_output=True, text=True,
-                          timeout=300)
+    return run_command(module, *args, "--no-progress")
 
 
 def one_line_error(result, *fragments):

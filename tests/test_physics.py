@@ -15,12 +15,13 @@ from tests.conftest import with_timing
 PARAMS = model.QuadrotorParams()
 
 
-def test_hover_holds_for_5000_s(hover_config):
-    # The paper's Fig. 1: F = m g, tau = 0 keeps every state constant. A 1 s control step holds the same
-    # constant command as 10 ms would, with fewer Python round trips; the physics is 5e6 RK4 steps either way.
-    config = with_timing(hover_config, control_step_s=1.0, duration_s=5000.0)
+def test_hover_holds(hover_config):
+    # The paper's Fig. 1: F = m g, tau = 0 keeps every state constant. 300 s (3e5 RK4 steps) shows it; the
+    # paper's full 5000 s is benchmarks/hover_5000s.py. A 1 s control step holds the same constant command as
+    # 10 ms would, with fewer Python round trips.
+    config = with_timing(hover_config, control_step_s=1.0, duration_s=300.0)
     truth = simulate_truth(config)
-    assert truth.time_s[-1] == pytest.approx(5000.0)
+    assert truth.time_s[-1] == pytest.approx(300.0)
     assert np.abs(truth.state - truth.state[0]).max() <= 1e-9
 
 

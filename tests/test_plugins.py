@@ -86,7 +86,7 @@ CV = "examples.cv_filter:ConstantVelocityKF"
 def test_the_example_filter_runs_through_quadsim_run(tmp_path):
     result = subprocess.run([sys.executable, "-m", "quadsim.run", "--filter", CV, "--duration", "5", "--seed", "5",
                              "--out", str(tmp_path / "cv.rrd"), "--metrics", str(tmp_path / "cv.json"),
-                             "--no-progress"], capture_output=True, text=True, timeout=300, cwd=ROOT)
+                             "--no-progress"], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     cv = json.loads((tmp_path / "cv.json").read_text())["filters"][CV]
     assert cv["status"] == "ok"
@@ -101,7 +101,7 @@ def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     out = tmp_path / "campaign"
     result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filters", f"ekf,{CV}", "--seeds", "2",
                              "--duration", "2", "--workers", "1", "--out", str(out), "--no-progress"],
-                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+                            capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     import pandas as pd
 
@@ -233,7 +233,7 @@ def test_the_example_filter_is_tuned_by_quadsim_tune(tmp_path):
     out = tmp_path / "cv.yaml"
     result = subprocess.run([sys.executable, "-m", "quadsim.tune", "--filter", CV, "--generations", "2",
                              "--population", "4", "--duration", "2", "--out", str(out), "--no-progress"],
-                            capture_output=True, text=True, timeout=300, cwd=ROOT)
+                            capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
     rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in result.stdout.splitlines()
             if line.split() and line.split()[0] in ("default", "tuned")}

@@ -2,8 +2,6 @@
 
 import json
 from pathlib import Path
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -13,13 +11,13 @@ from quadsim.experiment.metrics import metrics_dict
 from quadsim.experiment.record import read_scalars
 from quadsim.experiment.trial import default_filter_params, default_params_for, run_trial
 from quadsim.filters import estimator_names
+from tests.conftest import run_command
 
 STATES = ("p_n", "h", "u", "w", "theta", "q")
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "quadsim.run", *args, "--no-progress"], capture_output=True,
-                          text=True, timeout=300)
+    return run_command("quadsim.run", *args, "--no-progress")
 
 
 @pytest.fixture(scope="module")
@@ -166,14 +164,33 @@ def test_paper_presets_load_and_run(tmp_path):
         assert got["cost_j1"] == want["cost_j1"] != default["filters"][name]["cost_j1"], preset
 
 
-def test_open_loop_ekf_and_ukf_are_bit_identical_to_the_reference():
+def _flatten(tree, prefix=""):
+    """{"rmse": {"p_n": 1.0}} -> {"rmse.p_n": 1.0}."""
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[prefix + key] = value
+    return flat
+
+
+# The stored reference was written on another machine with other library builds: SIMD width, BLAS kernels and
+# numba's vectorisation change the last bits of a 2000-step flight (seen: the 14th significant digit), so equality
+# with it is to a relative tolerance far below any effect a change of the model or the filters could have.
+REFERENCE_RTOL = 1e-9
+
+
+def test_open_loop_ekf_and_ukf_agree_with_the_stored_reference():
     # The numbers of the paper's open-loop case before the stepped loop and the plug-in registry (commit
-    # 8e52dfb): restructuring must not change one bit of them.
+    # 8e52dfb): restructuring must not change them.
     reference = json.loads((Path(__file__).parent / "data" / "open_loop_seed5_reference.json").read_text())
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     params = default_filter_params(config)
     result = run_trial(config, seed=5, duration_s=20.0, filters={"ekf": params, "ukf": params})
     metrics = metrics_dict(result, 20.0)
     for name, expected in reference["filters"].items():
-        got = metrics["filters"][name]
-        assert {k: got[k] for k in expected} == expected, name
+        want = _flatten(expected)
+        got = {key: value for key, value in _flatten(metrics["filters"][name]).items() if key in want}
+        assert got.keys() == want.keys(), name
+        assert got == pytest.approx(want, rel=REFERENCE_RTOL, abs=0), name

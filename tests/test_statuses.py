@@ -3,8 +3,6 @@ collapsed), in the table, the metrics file (strict JSON) and the exit status."""
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -14,6 +12,7 @@ from quadsim.experiment import trial
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.experiment.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
 from quadsim.experiment.trial import ExitStatus, simulate_truth
+from tests.conftest import run_command as run_in_process
 
 
 def strict_json(text: str):
@@ -23,9 +22,8 @@ def strict_json(text: str):
     return json.loads(text, parse_constant=refuse)
 
 
-def run_cli(*args, timeout=300):
-    return subprocess.run([sys.executable, "-m", "quadsim.run", *args, "--no-progress"], capture_output=True,
-                          text=True, timeout=timeout)
+def run_cli(*args):
+    return run_in_process("quadsim.run", *args, "--no-progress")
 
 
 def test_a_vehicle_that_cannot_hover_crashes_at_the_free_fall_time(tmp_path):

@@ -15,6 +15,7 @@ from quadsim.filters import resolve
 from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
                           tune)
 from quadsim.tune import main as tune_main
+from tests.conftest import run_command
 
 CONFIG = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -83,8 +84,7 @@ def test_tuned_cost_never_above_default_or_preset(data, name, preset):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "quadsim.tune", *args, "--no-progress"], capture_output=True,
-                          text=True, timeout=300)
+    return run_command("quadsim.tune", *args, "--no-progress")
 
 
 def test_cli_writes_a_params_file_that_run_loads(tmp_path):
