@@ -1,8 +1,12 @@
-"""What the commands share: one-line errors (exit status 2), signals (130, 143), output checks, a progress bar.
+"""What the commands share: one-line errors (exit status 2), signals (130, 143), output checks, outputs written
+together, the filter-list option, a progress bar.
 
-Exit statuses of every command: 0 done, 2 bad input (one line naming it, before any work), 3 the work itself failed
-(run: unstable or non-finite physics, its files still written; tune: a tuning truth that failed, nothing written;
-campaign: trials lost for good), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM).
+Exit statuses of every command: 0 done, 2 bad input (one line naming it, before any work; an output that would
+replace one of the command's inputs too), 3 the work itself failed (run: unstable or non-finite physics, its files
+still written; tune: a tuning truth that failed, or no candidate with a finite cost, nothing written; campaign:
+trials lost for good), 4 an output could not be written (a full disk, say: one line naming the file and the
+reason; every earlier output is kept), 130 interrupted (Ctrl-C), 143 terminated (SIGTERM; also while the command
+is still importing).
 """
 
 from __future__ import annotations
@@ -29,6 +33,26 @@ if sys.excepthook is sys.__excepthook__:
     sys.excepthook = _quiet_interrupts
 
 
+def _terminated_while_loading(signum, frame):
+    """SIGTERM before a command's ``handled_signals``: nothing is written yet, so one line and 143 at once."""
+    command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
+    try:
+        sys.stderr.write(f"\npython -m quadsim.{command}: terminated\n")
+        sys.stderr.flush()
+    finally:
+        os._exit(128 + signal.SIGTERM)
+
+
+# Python's default for SIGTERM is to die silently. Only a command (``python -m quadsim.X``, whose argv[0] is then
+# quadsim/X.py) gets this handler; a program that imports the package keeps its own.
+if (signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and sys.argv and sys.argv[0]
+        and Path(sys.argv[0]).parent.name == "quadsim"):
+    try:
+        signal.signal(signal.SIGTERM, _terminated_while_loading)
+    except ValueError:  # imported outside the main thread: signals are not ours to handle there
+        pass
+
+
 # the hook is installed before the slower imports: an interrupt while they load is one line too
 from tqdm import tqdm  # noqa: E402
 
@@ -36,6 +60,7 @@ from quadsim.config import ConfigError  # noqa: E402
 
 EXIT_USAGE = 2
 EXIT_FAILED_RUN = 3
+EXIT_WRITE_FAILED = 4
 EXIT_INTERRUPTED = 128 + signal.SIGINT  # 130
 EXIT_TERMINATED = 128 + signal.SIGTERM  # 143
 #: Where the shipped scenarios and presets live: no command ever writes there.
@@ -85,13 +110,27 @@ def check_writable(prog: str, path: Path) -> None:
         fail(prog, f"cannot write {path}: {err.strerror or err}")
 
 
-def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]]) -> None:
-    """Refuse, before any work, outputs that would destroy something: ``outputs[option] = (path, suffix)``.
+def _same_file(a: Path, b: Path) -> bool:
+    """One file under two names: the same path once resolved (symbolic links), or a hard link to it."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # one of them does not exist yet: then they are not one file
+        return False
+
+
+def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]],
+                  inputs: dict[str, Path | None] | None = None) -> None:
+    """Refuse, before any work, outputs that would destroy something: ``outputs[option] = (path, suffix)``,
+    ``inputs[option] = path`` every file the command reads (its --config, --params, --tuning, ...).
 
     Each path must end in its suffix (``""`` for a directory), must not be an existing directory (for a file) or
-    file (for a directory), must not lie inside the package's shipped ``configs/``, and no two options may name
-    the same path. Overwriting an earlier output of the same kind is allowed (it is replaced in one step).
+    file (for a directory), must not lie inside the package's shipped ``configs/``, must not be one of the
+    command's inputs (the same path, a symbolic or a hard link to it), and no two options may name the same path.
+    Overwriting an earlier output of the same kind is allowed (it is replaced in one step).
     """
+    inputs = {option: path for option, path in (inputs or {}).items() if path is not None}
     seen: dict[Path, str] = {}
     for option, (path, suffix) in outputs.items():
         if path is None:
@@ -106,11 +145,118 @@ def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]]) -> Non
         if resolved == PACKAGE_CONFIGS or PACKAGE_CONFIGS in resolved.parents:
             fail(prog, f"{option} {path} is inside the shipped configs/ folder; write outputs elsewhere "
                        "(e.g. runs/)")
+        for source, read in inputs.items():
+            if _same_file(path, read):
+                same = f"both name {read}" if path == read else f"{path} and {source} {read} are one file"
+                fail(prog, f"{option} and {source} {same}: the output would replace the input; write it elsewhere"
+                     if path == read else f"{option} {same}: the output would replace the input; write it elsewhere")
         if resolved in seen:
             fail(prog, f"{option} and {seen[resolved]} both name {path}; give each output its own file")
         seen[resolved] = option
         check_writable(prog, path / ".probe-dir" if not suffix else path)
 
+
+class OutputGroup:
+    """The outputs of one command, replaced together: each is written to a hidden partial file beside its
+    target (``partial``), and ``commit`` moves them all into place at the end; until then every earlier output
+    is as it was. Use it through ``written_together``."""
+
+    def __init__(self):
+        self._partials: dict[Path, Path] = {}  # target -> partial, in the order given
+
+    def partial(self, path: Path, *, suffix: str = "") -> Path:
+        """The hidden partial file to write ``path``'s content to; ``suffix`` keeps an extension that a writer
+        needs to see (``.png`` for matplotlib)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        partial = path.with_name(f".{path.name}.partial{suffix}")
+        self._partials[path] = partial
+        return partial
+
+    def write_text(self, path: Path, text: str) -> None:
+        self.partial(path).write_text(text)
+
+    def target_of(self, filename) -> Path | None:
+        """The output a failed write's file name belongs to (its partial or itself); the last one begun if the
+        error names no file."""
+        for target, partial in self._partials.items():
+            if filename is not None and Path(filename).name in (partial.name, target.name):
+                return target
+        return next(reversed(self._partials), None) if self._partials else None
+
+    def discard(self) -> None:
+        for partial in self._partials.values():
+            partial.unlink(missing_ok=True)
+
+    def commit(self) -> None:
+        """Every partial into place, with Ctrl-C and SIGTERM held back meanwhile so that a signal cannot land
+        between two of them (it is acted on right after)."""
+        signals = {signal.SIGINT, signal.SIGTERM}
+        blocked = hasattr(signal, "pthread_sigmask")
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+        try:
+            for target, partial in self._partials.items():
+                os.replace(partial, target)
+        finally:
+            if blocked:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, signals)
+
+
+@contextmanager
+def written_together(prog: str):
+    """Yield an ``OutputGroup``; when the block ends normally, its outputs replace the earlier ones together.
+    Anything raised in the block (an interrupt included) removes the partial files and keeps every earlier
+    output; an ``OSError`` (a full disk, a quota, a folder gone) is one line naming the file and the reason and
+    exit status 4 (``EXIT_WRITE_FAILED``)."""
+    group = OutputGroup()
+    try:
+        yield group
+        group.commit()
+    except OSError as err:
+        group.discard()
+        target = group.target_of(getattr(err, "filename", None))
+        print(f"{prog}: error: cannot write {target if target is not None else err.filename}: "
+              f"{err.strerror or err}; earlier outputs were kept", file=sys.stderr)
+        raise SystemExit(EXIT_WRITE_FAILED) from None
+    except BaseException:
+        group.discard()
+        raise
+
+
+def filter_list_option(value: str) -> str | tuple[str, ...]:
+    """argparse type of a ``--filter`` that takes several: ``all``, ``none``, or a comma-separated list of
+    registered names or ``module:attribute`` (one name is a list of one), each validated by the filter registry,
+    none twice. ``filters_chosen`` turns it into names."""
+    import argparse
+
+    from quadsim.filters import filter_option  # here: the registry's imports are slow, and this module loads first
+
+    if value in ("all", "none"):
+        return value
+    names = tuple(name.strip() for name in value.split(","))
+    if any(not name for name in names):
+        raise argparse.ArgumentTypeError(f"an empty name in the list {value!r}")
+    for name in names:
+        if name in ("all", "none"):
+            raise argparse.ArgumentTypeError(f"{name} stands alone, not in a list: got {value!r}")
+        filter_option(name)
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise argparse.ArgumentTypeError(f"{', '.join(repeated)} given twice in {value!r}")
+    return names
+
+
+def filters_chosen(choice: str | tuple[str, ...], config=None) -> tuple[str, ...]:
+    """The filter names of a ``filter_list_option`` value: ``all`` is every estimator the scenario ``config``
+    can run (``quadsim.filters.estimator_names``), ``none`` is none."""
+    from quadsim.filters import estimator_names
+
+    if choice == "all":
+        return estimator_names(config)
+    if choice == "none":
+        return ()
+    return (choice,) if isinstance(choice, str) else tuple(choice)
 
 
 class Terminated(BaseException):

@@ -22,11 +22,10 @@ import numpy as np
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
 from quadsim.world.truth import mix
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
-                         reported_errors, write_text_atomically)
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, filter_list_option, filters_chosen,
+                         handled_signals, progress_bar, reported_errors, written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
                             with_sensor_preset)
-from quadsim.filters import estimator_names, filter_option
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
@@ -40,23 +39,25 @@ def parse_args(argv: list[str] | None):
     p = ArgumentParser(prog=PROG, description="Simulate the MuJoCo quadrotor in turbulence, estimate its position "
                        "with the paper's filters, print a table and write a Rerun recording (open it with "
                        "`rerun FILE.rrd`).")
-    p.add_argument("--filter", default="ukf", type=lambda v: v if v in ("all", "none") else filter_option(v),
-                   metavar="NAME",
-                   help=f"estimator: {', '.join(FILTERS.names())}, all (every registered estimator the scenario can run, the oracle "
-                        "aside, on the same truth and measurements; with a closed-loop controller each flies its own "
-                        "vehicle), none (truth only), or module:attribute (a filter class of your own, "
-                        "see README 'Your own filter'); default: ukf")
+    p.add_argument("--filter", default="ukf", type=filter_list_option, metavar="NAME[,NAME...]",
+                   help=f"estimators: one or a comma-separated list of {', '.join(FILTERS.names())} or "
+                        "module:attribute (a filter class of your own, see README 'Your own filter'), all on the same "
+                        "truth and measurements (with a closed-loop controller each flies its own vehicle); all "
+                        "(every registered estimator the scenario can run, the oracle aside); none (truth only). "
+                        "Default: ukf")
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                    help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
     p.add_argument("--params", type=Path, default=None,
-                   help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml); default: R = the true "
-                        "measurement covariance, Q sized to the scenario's wind")
+                   help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml), for every filter given "
+                        "(default: none; each filter's own defaults, R = the true measurement covariance, Q sized to "
+                        "the scenario's wind)")
     p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                    help="simulated time (default: the config's timing.duration_s)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default: 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
-                   help="also write the metrics as strict JSON (fields: docs/reference.md)")
+                   help="also write the metrics as strict JSON (fields: docs/reference.md; default: none); it "
+                        "and the recording replace earlier files together, at the end")
     p.add_argument("--controller", default=None, choices=CONTROLLERS.names(), metavar="NAME",
                    help=f"what flies the vehicle: {', '.join(CONTROLLERS.names())} (default: the scenario's "
                         "control.controller, else open_loop, the paper's hover F = m g, tau = 0); a closed-loop "
@@ -67,7 +68,8 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
                         "scenario's sensors: section, else paper, the position fix every control step)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="do not show the progress bar on stderr (default: shown for runs long enough to need it)")
     args = p.parse_args(argv)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
@@ -78,9 +80,9 @@ def parse_args(argv: list[str] | None):
     return args
 
 
-def filter_names(choice: str, config=None) -> tuple[str, ...]:
+def filter_names(choice, config=None) -> tuple[str, ...]:
     """The filters of ``--filter``: "all" is every estimator the scenario ``config`` can run."""
-    return estimator_names(config) if choice == "all" else () if choice == "none" else (choice,)
+    return filters_chosen(choice, config)
 
 
 def write_recording(path: Path, result: TrialResult) -> Path:
@@ -186,7 +188,8 @@ def _main(args) -> int:
     n_steps = config.timing.n_control_steps(duration_s)
     if n_steps < 1:
         fail(PROG, f"--duration {duration_s:g} s is shorter than one control step ({config.timing.control_step_s:g} s)")
-    check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")})
+    check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")},
+                  inputs={"--config": args.config, "--params": args.params})
     with reported_errors(PROG):
         check_memory(config, n_steps, params, duration_option="--duration" if args.duration else "timing.duration_s",
                      params_source=str(args.params) if args.params else None)
@@ -204,10 +207,12 @@ def _main(args) -> int:
         with reported_errors(PROG):  # a filter that cannot be built is named before any step is taken
             result = run_trial(config, seed=args.seed, duration_s=duration_s, filters=params, controller=controller,
                                progress=progress)
-    out = write_recording(args.out, result)
-    if args.metrics:
-        metrics = metrics_dict(result, duration_s)
-        write_text_atomically(args.metrics, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    with written_together(PROG) as outputs:  # an interrupt or a full disk keeps both earlier files
+        write_recording(outputs.partial(args.out), result)
+        if args.metrics:
+            metrics = metrics_dict(result, duration_s)
+            outputs.write_text(args.metrics, json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    out = args.out
 
     truth = result.truth
     print(f"{config.name}: {truth.time_s[-1]:g} s simulated, {truth.n_steps} steps of "

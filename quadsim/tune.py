@@ -42,8 +42,8 @@ import yaml
 
 from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
-                         reported_errors, write_text_atomically, written_atomically)
+from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, ArgumentParser, Terminated,
+                         check_outputs, fail, handled_signals, progress_bar, reported_errors, written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
                             require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
@@ -130,6 +130,19 @@ class SearchSpace:
 
     def encode(self, params: FilterParams) -> np.ndarray:
         return np.clip(np.concatenate([t.get(params) for t in self.blocks]), self.lower, self.upper)
+
+    def outside(self, params: FilterParams) -> list[str]:
+        """The variables of ``params`` that lie outside the search bounds (``encode`` clips them)."""
+        v = np.concatenate([t.get(params) for t in self.blocks])
+        return [name for name, x, lo, hi in zip(self.names, v, self.lower, self.upper) if not lo <= x <= hi]
+
+    def clipped(self, params: FilterParams) -> FilterParams:
+        """``params`` with every searched variable clipped to the bounds, its other fields as they were."""
+        v, i = self.encode(params), 0
+        for t, size in zip(self.blocks, self.sizes):
+            params = t.put(params, v[i:i + size])
+            i += size
+        return params
 
     def decode(self, v: np.ndarray) -> FilterParams:
         params, i = self.base, 0
@@ -271,11 +284,15 @@ class TuningResult:
     trace: list[dict]  # per generation: generation, evaluations, best, mean
     seeds_cost: dict[str, float]  # named starting candidates and their cost on the tuning data
     stopped: str
+    interrupted: BaseException | None = None  # the Ctrl-C or SIGTERM that ended the search early (best so far)
 
 
 def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *, seed: int,
          starts: dict[str, FilterParams], progress=None) -> TuningResult:
-    """Run pymoo's GA (ask and tell) from a first population that holds ``starts``."""
+    """Run pymoo's GA (ask and tell) from a first population that holds ``starts``.
+
+    A Ctrl-C or SIGTERM during the search ends it: the best of the finished generations is returned with the
+    signal in ``interrupted`` (re-raised if no generation has finished)."""
     from pymoo.algorithms.soo.nonconvex.ga import GA
     from pymoo.core.population import Population
     from pymoo.core.problem import Problem
@@ -301,29 +318,37 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
     start_costs = evaluate(np.array([space.encode(p) for p in starts.values()]))
     trace, history, evaluations = [], [], 0
     stopped = f"{tuning.generations} generations"
+    interrupted, best_x, best = None, None, float("inf")
     t0 = time.perf_counter()
-    while algorithm.has_next():
-        pop = algorithm.ask()
-        F = evaluate(pop.get("X"))
-        pop.set("F", F[:, None])
-        algorithm.tell(infills=pop)
-        evaluations += len(pop)
-        best = float(algorithm.opt.get("F")[0, 0])
-        finite = F[np.isfinite(F)]
-        trace.append({"generation": len(trace) + 1, "evaluations": evaluations, "best": best,
-                      "mean": float(finite.mean()) if finite.size else float("inf")})
-        history.append(best)
-        if progress is not None:
-            progress(trace[-1], evaluations / (time.perf_counter() - t0))
-        window = tuning.stall_generations
-        if len(history) > window:
-            old = history[-window - 1]
-            if abs(old - best) <= tuning.tolerance * max(abs(old), 1e-300):
-                stopped = f"best cost changed by less than {tuning.tolerance:g} over {window} generations"
-                break
-    best_x = algorithm.opt.get("X")[0]
-    return TuningResult(best=space.decode(best_x), best_cost=float(algorithm.opt.get("F")[0, 0]), trace=trace,
-                        seeds_cost=dict(zip(starts, map(float, start_costs))), stopped=stopped)
+    try:
+        while algorithm.has_next():
+            pop = algorithm.ask()
+            F = evaluate(pop.get("X"))
+            pop.set("F", F[:, None])
+            algorithm.tell(infills=pop)
+            evaluations += len(pop)
+            # copied after each generation: a signal inside the next ask/tell may leave pymoo's state half-updated
+            best_x, best = algorithm.opt.get("X")[0].copy(), float(algorithm.opt.get("F")[0, 0])
+            finite = F[np.isfinite(F)]
+            trace.append({"generation": len(trace) + 1, "evaluations": evaluations, "best": best,
+                          "mean": float(finite.mean()) if finite.size else float("inf")})
+            history.append(best)
+            if progress is not None:
+                progress(trace[-1], evaluations / (time.perf_counter() - t0))
+            window = tuning.stall_generations
+            if len(history) > window:
+                old = history[-window - 1]
+                if abs(old - best) <= tuning.tolerance * max(abs(old), 1e-300):
+                    stopped = f"best cost changed by less than {tuning.tolerance:g} over {window} generations"
+                    break
+    except (KeyboardInterrupt, Terminated) as signal_:
+        if best_x is None:
+            raise
+        interrupted = signal_
+        stopped = f"interrupted after generation {len(trace)}"
+    return TuningResult(best=space.decode(best_x), best_cost=best, trace=trace,
+                        seeds_cost=dict(zip(starts, map(float, start_costs))), stopped=stopped,
+                        interrupted=interrupted)
 
 
 # --- output ------------------------------------------------------------------------------------------------------
@@ -395,50 +420,83 @@ def plot_trace(path: Path, trace: list[dict], title: str) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    with written_atomically(path, suffix=".png") as partial:
-        fig.savefig(partial, dpi=110)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=110, format="png")
+    finally:
+        plt.close(fig)
 
 
 # --- command -----------------------------------------------------------------------------------------------------
+
+
+def tunable_names() -> list[str]:
+    """The registered filters that tune can tune: not the oracle (given the true state, it has nothing to tune),
+    nor a filter that predicts with a sensor (tuning replays the commands and the position fix only)."""
+    return [name for name in FILTERS.names() if resolve(name).tunable and resolve(name).needs_sensor is None]
+
+
+def tunable_filter_option(value: str) -> str:
+    """argparse type of tune's ``--filter``: a registered name or ``module:attribute`` with a search space."""
+    import argparse
+
+    filter_option(value)
+    entry = resolve(value)
+    if not entry.tunable:
+        raise argparse.ArgumentTypeError(f"{value} has nothing to tune ({entry.description}); tunable: "
+                                         f"{', '.join(tunable_names())} or module:attribute")
+    if entry.needs_sensor is not None:
+        raise argparse.ArgumentTypeError(f"{value} predicts with the {entry.needs_sensor}, and tuning replays the "
+                                         "commands and the position fix only")
+    return value
 
 
 def parse_args(argv):
     p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa, the "
                        "regularised PF's bandwidth_scale) with a genetic algorithm on fixed trajectories (open loop) or "
                        "with every candidate flying its own vehicle (closed loop), and write a --params file for "
-                       "quadsim.run.")
-    p.add_argument("--filter", required=True, type=filter_option, metavar="NAME",
-                   help=f"filter to tune: {', '.join(FILTERS.names())} or module:attribute")
+                       "quadsim.run, with its trace (PATH.trace.csv, PATH.trace.png). The three replace earlier "
+                       "files together, at the end. A Ctrl-C or SIGTERM during the search writes the best so far, "
+                       "marked interrupted, and exits 130 / 143. A tuned filter that ends lost or collapsed on the "
+                       "held-out seeds is still written, with a warning line.")
+    p.add_argument("--filter", required=True, type=tunable_filter_option, metavar="NAME",
+                   help=f"filter to tune (required): {', '.join(tunable_names())} or module:attribute")
     p.add_argument("--cost", default=None, help="j1 (squared position error, needs truth) or j2 (the paper's "
                    "smoothness cost, no truth) for an open-loop scenario (default j1); tracking (each candidate "
                    "flies its own vehicle: RMSE of its truth against the reference, a crash ranked by its time) "
                    "for a closed-loop one (its default; ekf and ukf, the paper's position fix)")
-    p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml", help="scenario YAML")
-    p.add_argument("--tuning", type=Path, default=None, help="YAML with GA settings and bounds (TuningConfig keys)")
-    p.add_argument("--generations", type=int, default=None, help="at most this many generations (paper: 600)")
-    p.add_argument("--population", type=int, default=None, help="population size (paper: 50)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per trajectory (default 30)")
-    p.add_argument("--seeds", type=int, default=1, metavar="K", help="trajectories to tune on (default 1)")
+    p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml",
+                   help="scenario YAML (default: configs/hurricane_cat5.yaml, the paper's case)")
+    p.add_argument("--tuning", type=Path, default=None,
+                   help="YAML with GA settings and bounds (TuningConfig keys; default: none, the paper's settings "
+                        "and the filter's own bounds)")
+    p.add_argument("--generations", type=int, default=None,
+                   help="at most this many generations (default: the --tuning file's, else 600, the paper's)")
+    p.add_argument("--population", type=int, default=None,
+                   help="population size, at least the number of starting points (the defaults and the paper "
+                        "preset where one exists) (default: the --tuning file's, else 50, the paper's)")
+    p.add_argument("--duration", type=float, default=30.0, help="seconds per trajectory (default: 30)")
+    p.add_argument("--seeds", type=int, default=1, metavar="K", help="trajectories to tune on (default: 1)")
     p.add_argument("--seed", type=int, default=0, metavar="S",
-                   help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default 0)")
-    p.add_argument("--particles", type=int, default=None, help="PF particle count, fixed during tuning "
-                   "(default: the preset's or 5000)")
+                   help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default: 0)")
+    p.add_argument("--particles", type=int, default=None, help="particle count of a particle filter, fixed during "
+                   "tuning (default: the preset's, else the filter's default); refused for a filter without particles")
     p.add_argument("--out", type=Path, default=None, metavar="PATH.yaml",
-                   help="params file to write (default runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
+                   help="params file to write (default: runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
     p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
-                        "scenario's sensors: section, else paper, the position fix every control step)")
-    p.add_argument("--no-progress", action="store_true")
+                        "scenario's sensors: section, else paper, the position fix every control step); tuning "
+                        "scores the position fix only")
+    p.add_argument("--no-progress", action="store_true",
+                   help="do not show the progress bar on stderr (default: shown)")
     args = p.parse_args(argv)
-    if not resolve(args.filter).tunable:  # the oracle: given the true state, it has nothing to tune
-        p.error(f"--filter {args.filter} has nothing to tune ({resolve(args.filter).description})")
     if args.cost is not None and args.cost not in COSTS:
         p.error(f"--cost must be j1, j2 or tracking, got {args.cost!r}")
     for name in ("generations", "population", "seeds", "particles"):
         value = getattr(args, name)
         if value is not None and value < 1:
             p.error(f"--{name} must be at least 1, got {value}")
+    if args.particles is not None and not resolve(args.filter).particles:
+        p.error(f"--particles {args.particles}: --filter {args.filter} has no particles")
     if not (args.duration > 0 and np.isfinite(args.duration)):
         p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
     if args.seed < 0:
@@ -452,6 +510,39 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     with handled_signals(PROG):
         return _main(args)
+
+
+def trace_paths(out: Path) -> tuple[Path, Path]:
+    return out.with_suffix(".trace.csv"), out.with_suffix(".trace.png")
+
+
+def write_outputs(out: Path, filter_name: str, params: FilterParams, comment: str, trace: list[dict],
+                  title: str) -> None:
+    """The params file and its trace, replaced together (``written_together``): an interrupt or a write error
+    before the end keeps all three earlier files."""
+    csv_path, png_path = trace_paths(out)
+    with written_together(PROG) as outputs:
+        outputs.write_text(out, params_yaml(filter_name, params, comment=comment))
+        outputs.write_text(csv_path, trace_csv(trace))
+        plot_trace(outputs.partial(png_path, suffix=".png"), trace, title)
+
+
+def holdout_warnings(filter_name: str, params: FilterParams, config: ScenarioConfig, seeds: Sequence[int],
+                     duration_s: float) -> list[str]:
+    """What a run of the tuned filter would report on ``seeds`` (its statuses and, closed loop, its vehicle's),
+    for each seed that is not ``ok`` / ``complete``."""
+    from quadsim.experiment.metrics import FilterStatus
+
+    found = []
+    for seed in seeds:
+        trial = run_trial(config, seed=seed, duration_s=duration_s, filters={filter_name: params})
+        status, detail, _ = trial.statuses[filter_name]
+        if status is not FilterStatus.OK:
+            found.append(f"seed {seed}: {status.value} ({detail})")
+        if not trial.open_loop and trial.truth_of(filter_name).status.value != "complete":
+            truth = trial.truth_of(filter_name)
+            found.append(f"seed {seed}: its vehicle {truth.status.value} ({truth.status_detail})")
+    return found
 
 
 def _main(args) -> int:
@@ -469,6 +560,7 @@ def _main(args) -> int:
     if not open_loop and args.filter not in CLOSED_LOOP_KINDS:
         fail(PROG, f"--filter {args.filter}: closed-loop tuning flies the candidates as one batched population, "
                    f"which exists for {' and '.join(CLOSED_LOOP_KINDS)} only")
+    entry = resolve(args.filter)
     with reported_errors(PROG):
         if not open_loop:  # a sensor the population cannot read is refused now, before any work
             check_closed_loop_sensors(config)
@@ -481,22 +573,41 @@ def _main(args) -> int:
         preset_name = PRESETS.get((args.filter, args.cost))
         if preset_name:
             starts["paper preset"] = load_filter_params(CONFIG_DIR / "filters" / preset_name).apply(defaults)
-        if resolve(args.filter).particles:
+        if entry.particles:
             n = args.particles or starts.get("paper preset", defaults).n_particles
             starts = {k: v.replace(n_particles=n) for k, v in starts.items()}
-    unwritable = [b.name for b in resolve(args.filter).tunable if params_file_key(b) is None]
+    if tuning.population < len(starts):  # the GA seeds every start into its first generation: none is dropped
+        where = "--population" if args.population is not None else f"population in {args.tuning}"
+        fail(PROG, f"{where} {tuning.population} is smaller than the {len(starts)} starting points seeded into the "
+                   f"first generation ({', '.join(starts)}): give at least {len(starts)}")
+    unwritable = [b.name for b in entry.tunable if params_file_key(b) is None]
     if unwritable:  # found now, not after hours of tuning
         fail(PROG, f"--filter {args.filter}: its search space has blocks a params file cannot hold: "
                    f"{', '.join(unwritable)}")
     out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
-    check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (out.with_suffix(".trace.csv"), ".csv"),
-                         "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
+    csv_path, png_path = trace_paths(out)
+    check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (csv_path, ".csv"),
+                         "--out (plot)": (png_path, ".png")},
+                  inputs={"--config": args.config, "--tuning": args.tuning})
     if config.timing.n_control_steps(args.duration) < 1:
         fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
     with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
         check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
                      duration_option="--duration", copies=tuning.population,
                      params_source="--particles" if args.particles else None)
+    # a start outside the search bounds is scored clipped to them: say so, and label it as what it is
+    space = SearchSpace(entry, tuning, next(iter(starts.values())))
+    for name in list(starts):
+        outside = space.outside(starts[name])
+        if outside:
+            label = f"{name} (clipped to the bounds)"
+            print(f"{PROG}: warning: the search bounds{f' of {args.tuning}' if args.tuning else ''} exclude the "
+                  f"{name}'s {', '.join(outside)}; it is scored clipped to them, as {label!r}", file=sys.stderr)
+            starts = {(label if k == name else k): (space.clipped(v) if k == name else v) for k, v in starts.items()}
+    extra = [s for s in config.sensors.names if s != config.sensors.position_fix]
+    if open_loop and extra:
+        print(f"{PROG}: warning: tuning scores the position fix ({config.sensors.position_fix}) only; the "
+              f"scenario's {', '.join(extra)} {'is' if len(extra) == 1 else 'are'} not used", file=sys.stderr)
 
     seeds = list(range(args.seed, args.seed + args.seeds))
     holdout = list(range(args.seed + args.seeds, args.seed + args.seeds + tuning.holdout_seeds))
@@ -521,30 +632,58 @@ def _main(args) -> int:
 
         result = tune(args.filter, args.cost, data, tuning, seed=args.seed, starts=starts, progress=report)
 
+    if not np.isfinite(result.best_cost):  # every candidate broke down: there is no result to write
+        print(f"{PROG}: error: every candidate of {len(result.trace)} generations raised or diverged (cost inf on "
+              f"seeds {seeds[0]}..{seeds[-1]}); nothing written", file=sys.stderr)
+        return EXIT_FAILED_RUN
     comment = (f"{args.filter.upper()} tuned by quadsim.tune: cost {args.cost.upper()} = {result.best_cost:.6g} on "
                f"{config.name}, seeds {seeds[0]}..{seeds[-1]}, {args.duration:g} s each\n"
                f"({len(result.trace)} generations of {tuning.population}; stopped: {result.stopped})")
-    write_text_atomically(out, params_yaml(args.filter, result.best, comment=comment))
-    write_text_atomically(out.with_suffix(".trace.csv"), trace_csv(result.trace))
-    plot_trace(out.with_suffix(".trace.png"), result.trace,
-               f"{args.filter.upper()} {args.cost.upper()} on {config.name}")
+    title = f"{args.filter.upper()} {args.cost.upper()} on {config.name}"
+    if result.interrupted is not None:
+        interrupted(result.interrupted, out, args.filter, result, comment, title, tuning)
+
+    try:
+        held = TuningData.make(config, holdout, args.duration) if holdout else None
+        candidates = {**starts, "tuned": result.best}
+        held_costs = population_costs(args.filter, list(candidates.values()), held, args.cost) if held else None
+        warnings = holdout_warnings(args.filter, result.best, config, holdout or seeds, args.duration)
+    except (KeyboardInterrupt, Terminated) as signal_:  # the search is done: keep it, marked
+        interrupted(signal_, out, args.filter, result, comment, title, tuning, during="the hold-out evaluation")
+    write_outputs(out, args.filter, result.best, comment, result.trace, title)
 
     print(f"stopped after {len(result.trace)} generations: {result.stopped}")
-    print(f"{'candidate':14s} {'tuning cost':>12s}" + (f" {'held-out cost':>14s}" if holdout else ""))
-    held = TuningData.make(config, holdout, args.duration) if holdout else None
-    candidates = {**starts, "tuned": result.best}
+    width = max(14, *map(len, candidates))
     tuning_costs = {**result.seeds_cost, "tuned": result.best_cost}
-    held_costs = population_costs(args.filter, list(candidates.values()), held, args.cost) if held else None
+    print(f"{'candidate':{width}s} {'tuning cost':>12s}" + (f" {'held-out cost':>14s}" if holdout else ""))
     for i, name in enumerate(candidates):
-        row = f"{name:14s} {tuning_costs[name]:12.6g}"
+        row = f"{name:{width}s} {tuning_costs[name]:12.6g}"
         if held_costs is not None:
             row += f" {held_costs[i]:14.6g}"
         print(row)
     if holdout:
         print(f"(held-out: seeds {holdout[0]}..{holdout[-1]}, not used for tuning)")
     print(f"params: {out}  (use: python -m quadsim.run --filter {args.filter} --params {out})")
-    print(f"trace: {out.with_suffix('.trace.csv')}, {out.with_suffix('.trace.png')}")
+    print(f"trace: {csv_path}, {png_path}")
+    if warnings:
+        print(f"{PROG}: warning: the tuned {args.filter} is not to be trusted on the "
+              f"{'held-out' if holdout else 'tuning'} seeds: {'; '.join(warnings)}", file=sys.stderr)
     return 0
+
+
+def interrupted(signal_: BaseException, out: Path, filter_name: str, result: TuningResult, comment: str, title: str,
+                tuning: TuningConfig, *, during: str | None = None) -> "NoReturn":  # noqa: F821
+    """A Ctrl-C or SIGTERM after at least one generation: the best so far and the trace so far, written together
+    and marked as interrupted, then exit 130 / 143."""
+    what = "interrupted" if isinstance(signal_, KeyboardInterrupt) else "terminated"
+    when = during or f"the search, after generation {len(result.trace)} of at most {tuning.generations}"
+    marker = (f"{what.upper()} during {when}: the best so far, not a finished tuning"
+              + ("" if during is None else " (not scored on the held-out seeds)"))
+    write_outputs(out, filter_name, result.best, f"{marker}\n{comment}", result.trace, f"{title} ({what})")
+    csv_path, png_path = trace_paths(out)
+    print(f"\n{PROG}: {what} during {when}; kept the best so far, marked {what}: {out}, {csv_path}, {png_path}",
+          file=sys.stderr)
+    raise SystemExit(EXIT_INTERRUPTED if isinstance(signal_, KeyboardInterrupt) else EXIT_TERMINATED)
 
 
 if __name__ == "__main__":

@@ -78,7 +78,12 @@ class Recording:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._partial = self.path.with_name(f".{self.path.name}.partial")
         self.stream = rr.RecordingStream(application_id, recording_id=recording_id)
-        self.stream.save(self._partial)
+        # rerun's own file sink writes from a thread of its own: a full disk there is a log line and a flush that
+        # never returns. Read from a binary stream and written here, the file's OSError reaches the command, which
+        # names the file and keeps the earlier one. The stream is read once, at the end: rerun's reader refuses a
+        # file assembled from reads taken while logging went on.
+        self._sink = self.stream.binary_stream()
+        self._file = open(self._partial, "wb")
         self.filters: list[str] = []  # in the order written
         self.chi2_band_written = False
 
@@ -122,14 +127,18 @@ class Recording:
         write_filter_styles(self, self.filters)
         if blueprint is not None:
             self.stream.send_blueprint(blueprint)
-        self.stream.flush()
         self.stream.disconnect()
+        try:
+            self._file.write(self._sink.read(flush=True) or b"")
+        finally:
+            self._file.close()
         os.replace(self._partial, self.path)
         return self.path
 
     def abandon(self) -> None:
         """Drop a recording that failed half-way; an earlier file at ``path`` stays as it was."""
         self.stream.disconnect()
+        self._file.close()
         self._partial.unlink(missing_ok=True)
 
 
