@@ -147,13 +147,14 @@ def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]],
                        "(e.g. runs/)")
         for source, read in inputs.items():
             if _same_file(path, read):
-                same = f"both name {read}" if path == read else f"{path} and {source} {read} are one file"
-                fail(prog, f"{option} and {source} {same}: the output would replace the input; write it elsewhere"
-                     if path == read else f"{option} {same}: the output would replace the input; write it elsewhere")
+                names = f"and {source} both name {read}" if path == read else f"{path} and {source} {read} are one file"
+                fail(prog, f"{option} {names}: the output would replace the input; write it elsewhere")
         if resolved in seen:
             fail(prog, f"{option} and {seen[resolved]} both name {path}; give each output its own file")
         seen[resolved] = option
-        check_writable(prog, path / ".probe-dir" if not suffix else path)
+    for option, (path, suffix) in outputs.items():  # only once every output is known to destroy nothing
+        if path is not None:
+            check_writable(prog, path / ".probe-dir" if not suffix else path)
 
 
 class OutputGroup:

@@ -1,6 +1,7 @@
 """Outputs are safe: suffixes checked, no two outputs on one file, nothing written into the shipped configs/,
 sizes refused before any work, and Ctrl-C / SIGTERM leave one line, exit 130 / 143 and no partial file."""
 
+import errno
 import os
 import signal
 import subprocess
@@ -148,15 +149,123 @@ def test_a_signal_gives_one_line_its_exit_status_and_keeps_earlier_outputs(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "r.rrd"]  # no hidden .partial left
 
 
-def test_tune_interrupted_is_one_line_130_and_writes_nothing(tmp_path):
+def test_tune_interrupted_keeps_the_best_so_far_marked_in_one_line_130(tmp_path):
     out = tmp_path / "tuned.yaml"
-    proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "20",
-                             "--out", str(out), "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.tune", "--filter", "ekf", "--duration", "1",
+                             "--tuning", str(DATA / "tuning" / "endless_search.yaml"), "--out", str(out),
+                             "--no-progress"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, preexec_fn=interruptible)
-    busy_for(proc.pid, 5.0)  # past the imports and the tuning trajectory's truth, into the GA
+    busy_for(proc.pid, 6.0)  # past the imports and the tuning trajectory's truth, into the GA's generations
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
     lines = [line for line in stderr.strip().splitlines() if line.strip()]
-    assert "Traceback" not in stderr and lines[-1].endswith("interrupted; nothing half-written was kept")
-    assert list(tmp_path.iterdir()) == []
+    assert "Traceback" not in stderr and "interrupted during the search" in lines[-1] and str(out) in lines[-1]
+    assert out.read_text().startswith("# INTERRUPTED during the search, after generation")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tuned.trace.csv", "tuned.trace.png", "tuned.yaml"]
+
+
+def test_sigterm_while_importing_is_one_line_and_143(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "quadsim.run", "--help"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    busy_for(proc.pid, 0.6)  # into the imports (the command's own module loads its stack for seconds of CPU)
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, (proc.returncode, stderr)
+    assert stdout == "" and stderr.strip() == "python -m quadsim.run: terminated"
+
+
+# --- an output never replaces an input ------------------------------------------------------------------------
+
+IO = DATA / "io"
+
+
+@pytest.mark.parametrize("module, given, output", [
+    ("quadsim.run", ["--out", "{dir}/r.rrd", "--config", "{dir}/hover_scenario.json"],
+     ["--metrics", "{dir}/hover_scenario.json"]),
+    ("quadsim.run", ["--out", "{dir}/r.rrd", "--filter", "ekf", "--params", "{dir}/ekf_params.json"],
+     ["--metrics", "{dir}/ekf_params.json"]),
+    ("quadsim.tune", ["--filter", "ekf", "--config", "{dir}/hover.yaml"], ["--out", "{dir}/hover.yaml"]),
+    ("quadsim.tune", ["--filter", "ekf", "--tuning", "{dir}/one_generation.yaml"],
+     ["--out", "{dir}/one_generation.yaml"]),
+])
+def test_an_output_that_is_an_input_is_refused(tmp_path, module, given, output):
+    for source, name in ((IO / "hover_scenario.json", "hover_scenario.json"), (IO / "ekf_params.json",
+                         "ekf_params.json"), (IO / "hover_scenario.json", "hover.yaml"),
+                         (DATA / "tuning" / "one_generation.yaml", "one_generation.yaml")):
+        (tmp_path / name).write_bytes(source.read_bytes())
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    args = [a.format(dir=tmp_path) for a in [*given, *output]]
+    one_line_error(run_cli(*args, "--duration", "0.3", module=module), given[-2], output[0], args[-1])
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before  # nothing written, nothing changed
+
+
+@pytest.mark.parametrize("link", [os.link, os.symlink])
+def test_a_link_to_an_input_is_the_input(tmp_path, link):
+    from quadsim.cli import check_outputs
+
+    scenario = tmp_path / "s.json"
+    scenario.write_bytes((IO / "hover_scenario.json").read_bytes())
+    link(scenario, tmp_path / "m.json")
+    with pytest.raises(SystemExit) as exit_info:
+        check_outputs("prog", {"--metrics": (tmp_path / "m.json", ".json")}, inputs={"--config": scenario})
+    assert exit_info.value.code == 2
+    check_outputs("prog", {"--metrics": (tmp_path / "other.json", ".json")}, inputs={"--config": scenario})
+
+
+# --- outputs of one command are replaced together ----------------------------------------------------------------
+
+def full_disk(*args, **kwargs):
+    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+
+def test_run_a_full_disk_between_its_outputs_keeps_both_earlier_ones(tmp_path, monkeypatch):
+    import quadsim.cli
+
+    out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
+    out.write_bytes(b"earlier recording")
+    metrics.write_bytes(b"{}\n")
+    real = quadsim.cli.OutputGroup.write_text
+
+    def half_then_full(self, path, text):  # the metrics' partial begun, then the disk is full
+        real(self, path, text[:10])
+        full_disk()
+
+    monkeypatch.setattr(quadsim.cli.OutputGroup, "write_text", half_then_full)
+    result = run_cli("--filter", "ekf", "--duration", "0.3", "--out", out, "--metrics", metrics)
+    assert result.returncode == 4 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert str(metrics) in line and os.strerror(errno.ENOSPC) in line
+    assert out.read_bytes() == b"earlier recording" and metrics.read_bytes() == b"{}\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.json", "r.rrd"]  # no partial left
+
+
+def test_run_a_full_disk_in_the_recording_is_one_line_naming_it(tmp_path, monkeypatch):
+    from quadsim.experiment import record
+
+    out = tmp_path / "r.rrd"
+    out.write_bytes(b"earlier recording")
+    monkeypatch.setattr(record.Recording, "close", lambda self, blueprint=None: full_disk())
+    result = run_cli("--filter", "ekf", "--duration", "0.3", "--out", out)
+    assert result.returncode == 4 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert str(out) in line and os.strerror(errno.ENOSPC) in line
+    assert out.read_bytes() == b"earlier recording" and [p.name for p in tmp_path.iterdir()] == ["r.rrd"]
+
+
+def test_tune_a_full_disk_at_its_last_output_keeps_all_three_earlier_ones(tmp_path, monkeypatch):
+    import quadsim.tune
+
+    out = tmp_path / "x.yaml"
+    earlier = {p: f"earlier {p.name}".encode() for p in (out, out.with_suffix(".trace.csv"),
+                                                        out.with_suffix(".trace.png"))}
+    for path, content in earlier.items():
+        path.write_bytes(content)
+    monkeypatch.setattr(quadsim.tune, "plot_trace", full_disk)  # the YAML and the CSV partials are written first
+    result = run_cli("--filter", "ekf", "--duration", "0.3", "--tuning", DATA / "tuning" / "one_generation.yaml",
+                     "--out", out, module="quadsim.tune")
+    assert result.returncode == 4, result.stderr
+    lines = [line for line in result.stderr.strip().splitlines() if "error:" in line]
+    assert "Traceback" not in result.stderr and len(lines) == 1
+    assert str(out.with_suffix(".trace.png")) in lines[0] and os.strerror(errno.ENOSPC) in lines[0]
+    assert {p: p.read_bytes() for p in earlier} == earlier and len(list(tmp_path.iterdir())) == 3

@@ -274,3 +274,139 @@ def test_closed_loop_misuse_exits_2_in_one_line(tmp_path, capsys, args, sensors_
     assert code == 2
     assert len(stderr.strip().splitlines()) == 1 and fragment in stderr, stderr
     assert not (tmp_path / "x.yaml").exists()
+
+
+# --- a result that is not a result: told, not written --------------------------------------------------------
+
+TUNING_DATA = CONFIG_DIR.parent / "tests" / "data" / "tuning"
+PLUGINS = "tests.data.plugins.tune_plugins"
+
+
+def test_every_candidate_raising_writes_nothing_and_exits_3(tmp_path):
+    out = tmp_path / "x.yaml"
+    result = run_cli("--filter", f"{PLUGINS}:RaisingFilter", "--duration", "0.3", "--tuning",
+                     TUNING_DATA / "one_generation.yaml", "--out", out)
+    assert result.returncode == 3, result.stderr
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert "Traceback" not in result.stderr and len(errors) == 1 and "nothing written" in errors[0]
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--population", "1"], ["--population 1", "at least 2", "paper preset"]),
+    (["--tuning", TUNING_DATA / "population_one.yaml"], ["population", str(TUNING_DATA / "population_one.yaml"),
+                                                        "at least 2"]),
+])
+def test_a_population_smaller_than_its_starting_points_is_refused(tmp_path, args, fragments):
+    result = run_cli("--filter", "ekf", "--duration", "0.3", *args, "--out", tmp_path / "x.yaml")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1, result.stderr
+    assert all(f in result.stderr for f in fragments), result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_bounds_that_exclude_the_default_say_so_and_label_it_clipped(tmp_path):
+    from quadsim.tune import SearchSpace
+
+    tuning_file = TUNING_DATA / "bounds_exclude_default_r.yaml"
+    result = run_cli("--filter", "ekf", "--duration", "0.5", "--generations", "1", "--population", "4",
+                     "--tuning", tuning_file, "--out", tmp_path / "x.yaml")
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "log10_r1" in warnings[0] and str(tuning_file) in warnings[0], warnings
+    label = "default (clipped to the bounds)"
+    (row,) = [line for line in result.stdout.splitlines() if line.startswith(label)]
+    assert not any(line.split()[0] == "default" and not line.startswith(label) for line in result.stdout.splitlines())
+    # the cost on that row is the clipped default's, not the default's
+    defaults = default_filter_params(CONFIG)
+    space = SearchSpace(resolve("ekf"), TuningConfig(log10_r=(-1.0, 0.0)), defaults)
+    data = TuningData.make(CONFIG, [0], 0.5)
+    clipped, true = population_costs("ekf", [space.clipped(defaults), defaults], data, "j1")
+    assert float(row[len(label):].split()[0]) == pytest.approx(clipped, rel=1e-5) and clipped != pytest.approx(true)
+
+
+def test_a_tuned_filter_that_ends_lost_is_written_with_a_warning(tmp_path):
+    out = tmp_path / "x.yaml"
+    result = run_cli("--filter", f"{PLUGINS}:NotPositiveDefiniteKF", "--duration", "0.5", "--tuning",
+                     TUNING_DATA / "one_generation.yaml", "--out", out)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if "warning:" in line]
+    assert len(warnings) == 1 and "lost" in warnings[0] and "seed 0" in warnings[0], result.stderr
+    assert out.exists()
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--filter", "ekf", "--particles", "100"], "--particles"),
+    (["--filter", "oracle"], "nothing to tune"),
+    (["--filter", "ekf_strapdown"], "imu"),
+])
+def test_options_that_do_not_apply_are_refused(tmp_path, args, fragment):
+    result = run_cli(*args, "--duration", "0.3", "--out", tmp_path / "x.yaml")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and fragment in result.stderr, result.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_help_offers_only_filters_it_tunes_and_names_every_default():
+    import contextlib
+    import io
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text), pytest.raises(SystemExit):
+        tune_main(["--help"])
+    helptext = " ".join(text.getvalue().split())
+    filters = helptext.split("filter to tune (required):")[1].split("--cost")[0]
+    assert "ekf" in filters and "oracle" not in filters and "strapdown" not in filters
+    sections = helptext.split("options:")[1]
+    for option in ("--config", "--tuning", "--generations", "--population", "--duration", "--seeds", "--seed",
+                   "--particles", "--out", "--sensors", "--no-progress"):
+        after = sections.split(f" {option} ", 1)[1]
+        assert "default" in after.split(" --", 1)[0], option
+
+
+def interrupt_on_call(monkeypatch, n: int, exception):
+    """population_costs raises ``exception`` on its n-th call (the first scores the starts, then one per
+    generation)."""
+    import quadsim.tune
+
+    real, calls = quadsim.tune.population_costs, [0]
+
+    def costs(*args, **kwargs):
+        calls[0] += 1
+        if calls[0] == n:
+            raise exception()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(quadsim.tune, "population_costs", costs)
+
+
+@pytest.mark.parametrize("exception, code", [("KeyboardInterrupt", 130), ("Terminated", 143)])
+def test_an_interrupted_search_keeps_the_best_so_far_and_its_trace_marked(tmp_path, monkeypatch, exception, code):
+    from quadsim.cli import Terminated
+
+    interrupt_on_call(monkeypatch, 4, {"KeyboardInterrupt": KeyboardInterrupt, "Terminated": Terminated}[exception])
+    out = tmp_path / "x.yaml"
+    result = run_cli("--filter", "ekf", "--duration", "0.3", "--tuning", TUNING_DATA / "endless_search.yaml",
+                     "--out", out)
+    assert result.returncode == code, result.stderr
+    lines = [line for line in result.stderr.strip().splitlines() if line.strip()]
+    assert "Traceback" not in result.stderr and "generation 2" in lines[-1] and str(out) in lines[-1]
+    assert str(out.with_suffix(".trace.csv")) in lines[-1]
+    text = out.read_text()
+    assert text.startswith("# INTERRUPTED" if code == 130 else "# TERMINATED") and "generation 2" in text.splitlines()[0]
+    assert load_filter_params(out).filter == "ekf"
+    assert out.with_suffix(".trace.csv").read_text().count("\n") == 3  # the header and 2 generations
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.trace.csv", "x.trace.png", "x.yaml"]
+
+
+def test_an_interrupt_before_any_generation_keeps_the_earlier_outputs(tmp_path, monkeypatch):
+    interrupt_on_call(monkeypatch, 2, KeyboardInterrupt)  # in the first generation
+    out = tmp_path / "x.yaml"
+    earlier = {p: f"earlier {p.name}".encode() for p in (out, out.with_suffix(".trace.csv"),
+                                                        out.with_suffix(".trace.png"))}
+    for path, content in earlier.items():
+        path.write_bytes(content)
+    result = run_cli("--filter", "ekf", "--duration", "0.3", "--tuning", TUNING_DATA / "endless_search.yaml",
+                     "--out", out)
+    assert result.returncode == 130 and result.stderr.strip().endswith("nothing half-written was kept")
+    assert {p: p.read_bytes() for p in earlier} == earlier and len(list(tmp_path.iterdir())) == 3
