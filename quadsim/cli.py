@@ -147,7 +147,8 @@ def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]],
                        "(e.g. runs/)")
         for source, read in inputs.items():
             if _same_file(path, read):
-                names = f"and {source} both name {read}" if path == read else f"{path} and {source} {read} are one file"
+                names = (f"and {source} both name {read}" if path == read
+                         else f"{path} and {source} {read} are one file")
                 fail(prog, f"{option} {names}: the output would replace the input; write it elsewhere")
         if resolved in seen:
             fail(prog, f"{option} and {seen[resolved]} both name {path}; give each output its own file")

@@ -194,3 +194,42 @@ def test_open_loop_ekf_and_ukf_agree_with_the_stored_reference():
         got = {key: value for key, value in _flatten(metrics["filters"][name]).items() if key in want}
         assert got.keys() == want.keys(), name
         assert got == pytest.approx(want, rel=REFERENCE_RTOL, abs=0), name
+
+
+def test_a_comma_separated_filter_list_runs_those_filters_in_order(tmp_path):
+    metrics = tmp_path / "m.json"
+    result = run_cli("--filter", "ukf,ekf", "--duration", "0.5", "--out", tmp_path / "r.rrd", "--metrics", metrics)
+    assert result.returncode == 0, result.stderr
+    assert list(json.loads(metrics.read_text())["filters"]) == ["ukf", "ekf"]
+    single = tmp_path / "one.json"
+    assert run_cli("--filter", "ukf", "--duration", "0.5", "--out", tmp_path / "one.rrd",
+                   "--metrics", single).returncode == 0
+    listed, alone = (json.loads(p.read_text())["filters"]["ukf"] for p in (metrics, single))
+    assert listed["rmse"] == alone["rmse"] and listed["nees_mean"] == alone["nees_mean"]  # the same UKF
+
+
+@pytest.mark.parametrize("value, fragment", [("ekf,ekf", "twice"), ("ekf,all", "stands alone"), ("ekf,,ukf", "empty"),
+                                             ("ekf,nope", "nope")])
+def test_a_bad_filter_list_is_one_line(value, fragment):
+    from quadsim.cli import filter_list_option
+
+    result = run_cli("--filter", value, "--duration", "0.5")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "--filter" in result.stderr and fragment in result.stderr
+    assert filter_list_option("pf, rpf") == ("pf", "rpf") and filter_list_option("all") == "all"
+
+
+def test_help_gives_every_option_a_text_and_its_default():
+    import contextlib
+    import io
+
+    from quadsim.run import main
+
+    text = io.StringIO()
+    with contextlib.redirect_stdout(text), pytest.raises(SystemExit):
+        main(["--help"])
+    options = " ".join(text.getvalue().split()).split("options:")[1]
+    for option in ("--filter", "--config", "--params", "--duration", "--seed", "--out", "--metrics", "--controller",
+                   "--reference", "--sensors", "--no-progress"):
+        described = options.split(f" {option} ", 1)[1].split(" --", 1)[0]
+        assert "default" in described.lower(), (option, described)

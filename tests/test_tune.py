@@ -393,7 +393,8 @@ def test_an_interrupted_search_keeps_the_best_so_far_and_its_trace_marked(tmp_pa
     assert "Traceback" not in result.stderr and "generation 2" in lines[-1] and str(out) in lines[-1]
     assert str(out.with_suffix(".trace.csv")) in lines[-1]
     text = out.read_text()
-    assert text.startswith("# INTERRUPTED" if code == 130 else "# TERMINATED") and "generation 2" in text.splitlines()[0]
+    assert text.startswith("# INTERRUPTED" if code == 130 else "# TERMINATED")
+    assert "generation 2" in text.splitlines()[0]
     assert load_filter_params(out).filter == "ekf"
     assert out.with_suffix(".trace.csv").read_text().count("\n") == 3  # the header and 2 generations
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.trace.csv", "x.trace.png", "x.yaml"]
