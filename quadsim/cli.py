@@ -32,6 +32,7 @@ if sys.excepthook is sys.__excepthook__:
 # the hook is installed before the slower imports: an interrupt while they load is one line too
 from tqdm import tqdm  # noqa: E402
 
+from quadsim import interrupts  # noqa: E402
 from quadsim.config import ConfigError  # noqa: E402
 
 EXIT_USAGE = 2
@@ -119,14 +120,23 @@ class Terminated(BaseException):
 
 
 def _raise_terminated(signum, frame):
+    interrupts.note(signum)
     raise Terminated()
 
 
 @contextmanager
 def handled_signals(prog: str):
     """Ctrl-C and SIGTERM as one line and exit status 130 / 143 (no traceback); partial files are removed by
-    the writers' own cleanup on the way out, earlier outputs are left as they were."""
+    the writers' own cleanup on the way out, earlier outputs are left as they were.
+
+    Both signals are noted (``quadsim.interrupts``), so that a ``KeyboardInterrupt`` a plug-in raises itself, with
+    no Ctrl-C behind it, is that plug-in's failure (a filter status) rather than the user's. A SIGINT that the
+    process was started ignoring (a background job) stays ignored."""
+    interrupts.reset()
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    previous_int = signal.getsignal(signal.SIGINT)
+    if previous_int is signal.default_int_handler:
+        signal.signal(signal.SIGINT, interrupts.on_sigint)
     try:
         yield
     except KeyboardInterrupt:
@@ -137,6 +147,9 @@ def handled_signals(prog: str):
         raise SystemExit(EXIT_TERMINATED) from None
     finally:
         signal.signal(signal.SIGTERM, previous)
+        if previous_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous_int)
+        interrupts.reset()
 
 
 @contextmanager

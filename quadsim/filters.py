@@ -23,6 +23,7 @@ from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.rbpf import RaoBlackwellisedParticleFilter, RaoBlackwellisedPopulation
 from estimators.strapdown import StrapdownEKF, StrapdownUKF
 from estimators.wind import WindEKF, WindParams, WindUKF
+from quadsim import interrupts
 from quadsim.registry import FILTERS
 
 
@@ -146,11 +147,68 @@ class FilterEntry:
                     try:
                         f.predict(u)
                         f.update(Measurement((k + 1) * model.dt_s, z, position))
-                    except Exception:  # a breakdown ends that candidate (NaN from there), as in a trial
+                        est[k] = f.x
+                    except BaseException as err:  # a breakdown ends that candidate (NaN from there), as in a trial
+                        if interrupts.by_user(err):
+                            raise
                         break
-                    est[k] = f.x
             rows.append(est)
         return np.stack(rows)
+
+
+#: What every filter must have, whatever it is built from (``estimators.base.Filter``; docs/reference.md section 4):
+#: methods, and attributes read after every step. ``state_names`` is optional (default: the vehicle's six).
+REQUIRED_METHODS = ("predict", "update")
+REQUIRED_ATTRIBUTES = ("x", "P", "y", "S")
+
+
+def layout_problem(x: Any, P: Any, n: int) -> str | None:
+    """What is wrong with a filter's ``x`` and ``P`` for a layout of ``n`` states (``state_names``), or None: ``x``
+    must have shape (n,) and ``P`` (n, n), both finite numbers. Cheap enough for every step of a trial."""
+    if np.shape(x) != (n,):
+        shape = np.shape(x)
+        what = f"{shape[0]} entries" if len(shape) == 1 else f"shape {shape}"
+        return f"x has {what}, state_names names {n}"
+    if np.shape(P) != (n, n):
+        return f"P has shape {np.shape(P)}, not ({n}, {n}) for the {n} states of state_names"
+    return None
+
+
+def check_built(name: str, f: Any) -> tuple[str, ...]:
+    """Check a newly built filter ``f`` of ``name``: not None, the members every filter has, a ``state_names`` of
+    distinct strings, ``x`` (n,) and ``P`` (n, n) of finite numbers for its n states. Returns its state names
+    (``estimators.model.STATE_NAMES`` when it names none); ValueError saying what is wrong otherwise."""
+    from estimators.model import STATE_NAMES
+
+    if f is None:
+        raise ValueError("its constructor returned None, not a filter (give a class, or a function returning a "
+                         "filter object)")
+    missing = [m for m in REQUIRED_METHODS if not callable(getattr(f, m, None))]
+    missing += [a for a in REQUIRED_ATTRIBUTES if not hasattr(f, a)]
+    if missing:
+        raise ValueError(f"the {type(f).__name__} it built has no {', '.join(missing)} (a filter needs "
+                         f"{', '.join(REQUIRED_METHODS + REQUIRED_ATTRIBUTES)}; see README 'Your own filter')")
+    given = getattr(f, "state_names", STATE_NAMES)
+    try:
+        names = () if isinstance(given, str) else tuple(given)
+    except TypeError:
+        names = ()
+    if not names or not all(isinstance(s, str) for s in names):
+        raise ValueError(f"state_names must be a non-empty sequence of state names, got {given!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"state_names {names} names a state twice")
+    problem = layout_problem(f.x, f.P, len(names))
+    if problem is not None:
+        raise ValueError(problem)
+    for attribute in ("x", "P"):
+        value = getattr(f, attribute)
+        try:
+            finite = bool(np.all(np.isfinite(np.asarray(value, dtype=float))))
+        except (TypeError, ValueError):
+            raise ValueError(f"{attribute} is not an array of numbers ({type(value).__name__})") from None
+        if not finite:
+            raise ValueError(f"its initial {attribute} is not finite")
+    return names
 
 
 def _copy(rng: np.random.Generator) -> np.random.Generator:

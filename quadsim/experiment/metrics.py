@@ -110,8 +110,11 @@ def filter_status(error: np.ndarray, covariance: np.ndarray, *, position_std_m: 
     not_pd = ~finite | ((ess is None) & ~(eig[:, 0] > 0.0))
     if not_pd.any():
         i = np.argmax(not_pd)
-        what = "not finite" if not finite[i] else "not positive definite"
-        return FilterStatus.LOST, f"its covariance is {what} from t = {at(i):.2f} s", at(i)
+        if finite[i]:
+            what = "its covariance is not positive definite"
+        else:
+            what = "its covariance is not finite" if not np.isfinite(covariance[i]).all() else "its estimate is not finite"
+        return FilterStatus.LOST, f"{what} from t = {at(i):.2f} s", at(i)
     far = np.hypot(error[:, 0], error[:, 1]) > LOST_ERROR_SIGMAS * position_std_m
     run = _longest_run_start(far, max(1, math.ceil(LOST_AFTER_S / dt_s - 1e-9)))
     if run is not None:

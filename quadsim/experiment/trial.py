@@ -30,10 +30,10 @@ import numpy as np
 from estimators import FilterParams, Measurement, default_params
 from estimators.base import DEFAULT_P0_DIAG
 from estimators.model import STATE_NAMES, QuadrotorModel, QuadrotorParams
-from quadsim import control  # noqa: F401  (registers the controllers)
+from quadsim import control, interrupts  # noqa: F401  (control: registers the controllers)
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.open_loop import Schedule
-from quadsim.filters import FilterEntry, resolve
+from quadsim.filters import FilterEntry, check_built, layout_problem, resolve
 from quadsim.experiment.metrics import (FilterScore, FilterStatus, filter_status, normalised_squared, rmse,
                                        score)
 from quadsim.registry import CONTROLLERS, SENSORS
@@ -53,12 +53,15 @@ class ExitStatus(enum.Enum):
     """How the truth run ended. ``complete`` ran the whole duration; the others stop the run where they happen:
     ``crashed`` the vehicle reached the ground (h = 0), a result; ``unstable`` MuJoCo reported an unstable
     simulation (its warning counters, e.g. a bad acceleration, after which it resets the state), and
-    ``nonfinite`` a state that is not finite: both failures of the run, never results."""
+    ``nonfinite`` a state that is not finite: both failures of the run, never results. ``aborted`` (closed loop
+    only) the controller had no usable estimate to fly on, its filter having broken down or given a non-finite
+    estimate: the flight stops there, the filter is ``lost``; a result of that filter, not of the vehicle."""
 
     COMPLETE = "complete"
     CRASHED = "crashed"
     UNSTABLE = "unstable"
     NONFINITE = "nonfinite"
+    ABORTED = "aborted"
 
     @property
     def failed(self) -> bool:
@@ -270,8 +273,14 @@ class EstimatorRun:
         sensors = sensors_of(config) if sensors is None else sensors  # (tests hand in sensors of their own)
         try:
             self.filter = f = entry.build(params, model_of(entry, config), stream(seed, name))
-        except Exception as err:  # a user's filter class that does not take (params, model[, rng])
-            raise ConfigError("--filter", name, f"cannot be built: {type(err).__name__}: {err}") from None
+        except BaseException as err:  # a user's filter class that does not take (params, model[, rng]), or fails
+            if interrupts.by_user(err):
+                raise
+            raise ConfigError(None, None, f"--filter {name} cannot be built: {_raised(err)}") from None
+        try:  # what the loop reads of every filter, checked once here rather than failing somewhere in a step
+            self.state_names = check_built(name, f)
+        except ValueError as err:
+            raise ConfigError(None, None, f"--filter {name}: {err}") from None
         # How this filter sees each sensor: its own model of the sensor where it has one (``measurement_model_for``:
         # the wind filters' accelerometer), else the sensor's, the position fix with the filter's own (tunable) R,
         # any other sensor with its true noise.
@@ -284,7 +293,6 @@ class EstimatorRun:
             self.models[s.name] = mine or s.measurement_model(params.R if s.name == "position" else None)
             if mine is None and getattr(s, "model_rows", None) is not None:
                 self.rows[s.name] = np.asarray(s.model_rows)
-        self.state_names = tuple(getattr(f, "state_names", STATE_NAMES))
         #: a filter that is given the true state of each step (the oracle) before its predict and update
         self.wants_truth = bool(getattr(f, "wants_truth", False))
         #: the sensor whose readings drive this filter's prediction instead of the command (strapdown), or None
@@ -310,7 +318,10 @@ class EstimatorRun:
                                                             np.full((n_steps, 2, 2), np.nan))
         self.step_time_s = np.full(n_steps, np.nan)
         self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
-        self.error: str | None = None
+        self.error: str | None = None  # what it raised, and when
+        #: why the trial stopped this filter (what it raised, or a non-finite estimate in closed loop) and when
+        self.failure: tuple[str, float] | None = None
+        self._last = -1  # the last step recorded
         self.dt_s = config.timing.control_step_s
         #: sensors whose readings taken inside a control step are carried to its end (``_current``): the IMU
         self.carriers = {s.name: s for s in sensors if hasattr(s, "at_step_end") and s.name != self.input_sensor}
@@ -335,51 +346,79 @@ class EstimatorRun:
 
     @property
     def estimate(self) -> np.ndarray | None:
-        """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step, NaN where the filter has no such
-        state (None once the filter broke down)."""
-        if self.error:
+        """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step (as recorded), NaN where the filter has
+        no such state (None before the first step and once the filter broke down)."""
+        if self.failure is not None or self._last < 0:
             return None
         x = np.full(len(STATE_NAMES), np.nan)
-        x[self.estimated] = np.asarray(self.filter.x)[self.vehicle_index]
+        x[self.estimated] = self.x[self._last, self.vehicle_index]
         return x
+
+    def unusable(self, estimate: np.ndarray | None, t_s: float) -> str | None:
+        """Why a controller cannot fly on ``estimate`` (this filter's of the step ending at ``t_s``), or None: the
+        filter broke down, or a state it estimates is not finite (then the filter is stopped here, ``lost``)."""
+        if estimate is None:
+            return f"{self.name} raised {self.error}" if self.error is not None else f"{self.name} gave none"
+        if np.isfinite(estimate[self.estimated]).all():
+            return None
+        self._stop(f"non-finite estimate at t = {t_s:.2f} s", t_s)
+        return f"{self.name} gave a non-finite estimate at t = {t_s:.2f} s"
+
+    def _stop(self, why: str, t_s: float) -> None:
+        self.failure = (why, t_s)
 
     @property
     def disturbance_accel(self) -> np.ndarray | None:
         """The filter's estimated drag acceleration [north, up] (m/s^2) of the last step, for a controller's
         feed-forward: None when the filter gives none (no ``disturbance_accel``), broke down, or it is not finite."""
-        if self.error or not hasattr(self.filter, "disturbance_accel"):
+        if self.failure is not None or not hasattr(self.filter, "disturbance_accel"):
             return None
-        d = np.asarray(self.filter.disturbance_accel, dtype=float)
+        try:
+            d = np.asarray(self.filter.disturbance_accel, dtype=float)
+        except BaseException as err:  # a plug-in's own property: its failure, as in a step
+            if interrupts.by_user(err):
+                raise
+            return None
         return d if d.shape == (2,) and np.all(np.isfinite(d)) else None
 
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
         """Predict with ``command`` (or the input sensor's readings), update with a ``Measurement`` of each
         ``(sensor, z, sample_time_s)`` of ``readings`` that arrived in control step ``k`` (ending at ``t_s``),
         record step ``k``; a filter that ``wants_truth`` is first given ``truth``, the true state at ``t_s``."""
-        if self.error:
+        if self.failure is not None:
             return
         f = self.filter
-        if self.wants_truth:
-            f.truth = truth
         t0 = time.perf_counter()
         try:
             # A diverging filter overflows: its status says so (filter_status); numpy's warnings would be noise.
             with np.errstate(all="ignore"):
+                if self.wants_truth:
+                    f.truth = truth
                 u, fused, late = self._inputs(k, t_s, command, readings)
                 self._advance(f, u, fused, k)
                 if self._history is not None:
                     self._history.append((k, copy.deepcopy(f), u, fused))
                     if late:
                         f = self.filter = self._fuse_late(late)
-        except Exception as err:
-            # A numerical breakdown (a covariance no longer positive definite) or a fault in a user's filter ends
-            # this filter, not the trial: it is "lost" with the error in its status detail, NaN after.
-            self.error = f"{type(err).__name__} at t = {t_s:.2f} s: {err}".splitlines()[0][:300]
+                t1 = time.perf_counter()
+                x, P = f.x, f.P
+                problem = layout_problem(x, P, len(self.state_names))
+                if problem is not None:
+                    raise ValueError(problem)
+                self.x[k], self.P[k] = x, P
+                if self.ess is not None:
+                    self.ess[k] = f.ess
+        except BaseException as err:
+            # A numerical breakdown (a covariance no longer positive definite) or a fault in a user's filter, even
+            # a SystemExit or a KeyboardInterrupt of its own, ends this filter, not the trial: it is "lost" with the
+            # error in its status detail, NaN after. Only the user's Ctrl-C or SIGTERM stops the command.
+            if interrupts.by_user(err):
+                raise
+            self.error = _raised(err, t_s)
+            self._stop(f"it raised {self.error}", t_s)
             return
-        self.step_time_s[k] = time.perf_counter() - t0
-        self.x[k], self.P[k] = f.x, f.P
-        if self.ess is not None:
-            self.ess[k] = f.ess
+        self.step_time_s[k] = t1 - t0
+        self._last = k
 
     def _inputs(self, k: int, t_s: float, command: np.ndarray, readings: list) -> tuple[np.ndarray, list, list]:
         """What step ``k`` (ending at ``t_s``) fuses: the prediction's input, the ``(sensor, Measurement)`` of the
@@ -502,10 +541,22 @@ class EstimatorRun:
                             step_time_s=self.step_time_s,
                             n_degenerate_updates=int(getattr(f, "n_degenerate_updates", 0)),
                             n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
-                            ess=self.ess, error=self.error, state_names=self.state_names, estimated=e,
+                            ess=self.ess, error=self.error, failure=self.failure, state_names=self.state_names,
+                            estimated=e,
                             x_all=self.x,
                             std_all=np.sqrt(np.abs(np.diagonal(self.P, axis1=1, axis2=2))),
                             nis_by_sensor={s: (_nis(y, S), y.shape[1]) for s, (y, S) in self.innovations.items()})
+
+
+def _raised(err: BaseException, t_s: float | None = None) -> str:
+    """One line naming what a filter raised (and when): ``RuntimeError at t = 0.50 s: its message`` for an
+    ``Exception``, ``SystemExit(0) at t = 0.01 s`` for the others (whose arguments are what they carry)."""
+    when = "" if t_s is None else f" at t = {t_s:.2f} s"
+    if isinstance(err, Exception):
+        text = f"{type(err).__name__}{when}: {err}" if str(err) else f"{type(err).__name__}{when}"
+    else:
+        text = f"{err!r}{when}"
+    return text.splitlines()[0][:300] if text else type(err).__name__
 
 
 def _has_field(model, name: str) -> bool:
@@ -583,6 +634,12 @@ class _Flight:
             self.n = k + 1
         return self.status
 
+    def abort(self, k: int, detail: str) -> ExitStatus:
+        """End the flight after control step ``k``: its controller has no usable estimate (``ExitStatus.ABORTED``)."""
+        self.status, self.event_time_s, self.detail = ExitStatus.ABORTED, (k + 1) * self.dt, detail
+        self.n = k + 1
+        return self.status
+
     def arrivals(self, k: int) -> list:
         """The readings ``(name, z, sample_time_s)`` delivered after control step ``k``, oldest first (one
         instant's in the order of the sensors)."""
@@ -654,7 +711,11 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
         if estimator is not None:  # estimator: predict with the applied command, update with what arrived
             estimator.step(k, (k + 1) * dt, u, now, truth=flight.states[k + 1])
             estimate = estimator.estimate
-            if hasattr(controller, "disturbance_accel"):  # a controller that can feed the air's push forward
+            # the estimate the next step is flown on (none after the last step; a truth that ended keeps its status)
+            why = estimator.unusable(estimate, (k + 1) * dt) if status is ExitStatus.COMPLETE and k + 1 < n else None
+            if why is not None:  # nothing to fly on: the flight ends here, and says why
+                status = flight.abort(k, f"the controller had no usable estimate: {why}")
+            elif hasattr(controller, "disturbance_accel"):  # a controller that can feed the air's push forward
                 controller.disturbance_accel = estimator.disturbance_accel
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(stage, k + 1, n)
@@ -752,6 +813,13 @@ def replay(run: EstimatorRun, truth: TruthRecord, sensors: dict[str, SensorRecor
         run.step(k, (k + 1) * dt, truth.command[k], arrivals[k], truth=truth.state[k + 1])
         if progress is not None and ((k + 1) % 500 == 0 or k + 1 == n):
             progress(run.name, k + 1, n)
+
+
+def check_filter(name: str, params: FilterParams, config: ScenarioConfig) -> None:
+    """Build filter ``name`` with ``params`` in ``config`` as a trial builds it, and check what the loop reads of it
+    (``EstimatorRun``, ``quadsim.filters.check_built``): a ConfigError naming it, for a command to refuse it before
+    any work rather than in every trial."""
+    EstimatorRun(name, resolve(name), params, config, 0, 1)
 
 
 def run_filter(name: str, params: FilterParams, config: ScenarioConfig, truth: TruthRecord,
@@ -868,6 +936,8 @@ class FilterRecord:
     n_underflow_updates: int = 0  # PF updates with every particle beyond ~37 sigma of the measurement (lost track)
     ess: np.ndarray | None = None  # (n,) a particle filter's effective sample size after each update
     error: str | None = None  # what the filter raised, if it broke down (its later estimates are NaN)
+    #: (why, t_s) the trial stopped the filter: "it raised ...", or closed loop "non-finite estimate at t = ... s"
+    failure: tuple[str, float] | None = None
     state_names: tuple[str, ...] = STATE_NAMES
     estimated: np.ndarray = field(default_factory=lambda: np.arange(len(STATE_NAMES)))  # vehicle states it has
     x_all: np.ndarray | None = None  # (n, n_x)
@@ -997,8 +1067,8 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
             statuses[name] = filter_status((record.x - own_truth.state[1:])[:, e], record.P[:, e[:, None], e],
                                            position_std_m=fix_std_m(config),
                                            dt_s=config.timing.control_step_s, ess=record.ess)
-        if record.error is not None:
-            statuses[name] = FilterStatus.LOST, f"it raised {record.error}", statuses[name][2]
+        if record.failure is not None:
+            statuses[name] = FilterStatus.LOST, *record.failure
     measurement = fix_per_step(sensors[fix], truth.n_steps, config.timing.control_step_s)
     return TrialResult(config=config, seed=seed, truth=truth, measurement=measurement, filters=records,
                        scores=scores, statuses=statuses, sensors=sensors, truths=truths,
