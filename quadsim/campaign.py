@@ -72,7 +72,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outp
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
                             load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
-from quadsim.experiment.trial import check_memory, default_params_for, gust_record, run_trial
+from quadsim.experiment.trial import check_filter, check_memory, default_params_for, gust_record, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.wind import turbulence_params
 
@@ -206,7 +206,7 @@ def plan_trials(configs: list[tuple[str, ScenarioConfig]], filters: list[str],
 def flatten_metrics(metrics: dict, name: str) -> dict:
     """The metrics of one filter (as ``metrics_dict`` gives them) as flat columns, with the trial's statuses.
 
-    ``status`` is the truth status (complete, unstable, crashed, nonfinite), ``crash_time_s`` the time of a crash
+    ``status`` is the truth status (complete, unstable, crashed, nonfinite, aborted), ``crash_time_s`` the time of a crash
     (None otherwise), ``filter_status`` ok, lost or collapsed and ``status_detail`` why; metrics written before
     these existed read as a complete trial with filter status ok."""
     f = metrics["filters"][name]
@@ -696,6 +696,7 @@ def _main(args) -> int:
             for name in args.filters:
                 defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
+                check_filter(name, preset.apply(defaults) if preset else defaults, config)  # a plug-in's faults
                 check_memory(config, n_steps, {name: preset.apply(defaults) if preset else defaults},
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",
                              params_source=None if preset is None else label)

@@ -6,8 +6,8 @@ The statistics are those of ``quadsim.experiment.statistics``: paired ratios per
 t-interval on the log ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
 ``m_A / m_B`` lies below 1, is contradicted when it lies above 1, and is not resolved otherwise.
 
-Which trials count. Every trial has a truth status (complete, unstable, crashed, nonfinite; error when the trial
-raised) and a filter status (ok, lost, collapsed). Accuracy (RMSE, NEES) is compared only over trials that completed
+Which trials count. Every trial has a truth status (complete, unstable, crashed, nonfinite, aborted; error when
+the trial raised) and a filter status (ok, lost, collapsed). Accuracy (RMSE, NEES) is compared only over trials that completed
 with filter status ok, and a pair at a seed counts only when both filters qualify; step times are compared over
 every trial that ran (all but errors), since a filter's cost per step is measured whatever became of its estimate.
 The report counts every status per scenario and filter and lists the trials left out, with their reasons.
@@ -47,7 +47,7 @@ def filter_colour(name: str) -> str:
 
     return "#%02x%02x%02x" % filter_style(name).color
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
-TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "error")
+TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "aborted", "error")
 FILTER_STATUSES = ("ok", "lost", "collapsed")
 #: Status names of older stores, read as today's.
 _LEGACY_STATUS = {"non-finite state": "nonfinite"}
@@ -479,12 +479,13 @@ ENVELOPE_TITLE = "The flight envelope"
 
 
 def closed_loop_rows(frame):
-    """The trials flown closed loop (each filter its own vehicle), whose physics ran to an end: truth complete or
-    crashed (unstable, nonfinite and error trials say nothing about whether the vehicle can fly)."""
+    """The trials flown closed loop (each filter its own vehicle), whose physics ran to an end: truth complete,
+    crashed, or aborted (its filter gave the controller no usable estimate: the vehicle did not survive on it);
+    unstable, nonfinite and error trials say nothing about whether the vehicle can fly."""
     if "closed_loop" not in frame or "tracking_rmse_position" not in frame:
         return frame.iloc[:0]
     closed = frame["closed_loop"].astype("boolean").fillna(False).astype(bool)
-    return frame[closed & frame["status"].isin(["complete", "crashed"])]
+    return frame[closed & frame["status"].isin(["complete", "crashed", "aborted"])]
 
 
 def survived_rows(frame):
@@ -504,8 +505,8 @@ def _envelope_filters(frame) -> list[str]:
 def envelope_table(frame):
     """One row per (wind level, filter) of the closed-loop trials, levels by increasing W20.
 
-    Survival: the fraction of flown trials (truth complete or crashed) that did not crash, with its Wilson 95%
-    interval. Time aloft: until the touchdown, else the whole trial; mean with a 95% percentile-bootstrap interval
+    Survival: the fraction of flown trials (truth complete, crashed or aborted) that flew the whole duration, with
+    its Wilson 95% interval. Time aloft: until the touchdown or the abort, else the whole trial; mean with a 95% percentile-bootstrap interval
     over all flown trials, and the median and earliest crash time. Tracking: the RMSE of the vehicle's position
     against its reference, mean with a 95% percentile-bootstrap interval over the trials that survived only (a
     crashed flight's RMSE covers a shorter, different flight). ``vs_oracle``: that RMSE paired per seed against the
@@ -568,9 +569,10 @@ def envelope_lines(frame, plot_name: str | None = None) -> list[str]:
     lines = [f"## {ENVELOPE_TITLE}", "",
              "Closed loop: every filter flies its own vehicle on its own estimate (the oracle on the true state), "
              "in the same gusts and with the same sensor-noise draws at a seed. Per wind level (by W20) and "
-             "filter, over the trials whose physics ran to an end (truth complete or crashed): **survival**, the "
-             "fraction that did not crash before the end of the trial, with its Wilson score 95% interval; "
-             "**time aloft**, until the touchdown or the end, mean with a 95% percentile-bootstrap interval "
+             "filter, over the trials whose physics ran to an end (truth complete, crashed, or aborted: the "
+             "filter gave its controller no usable estimate): **survival**, the fraction that flew to the end of "
+             "the trial, with its Wilson score 95% interval; **time aloft**, until the touchdown, the abort or the "
+             "end, mean with a 95% percentile-bootstrap interval "
              "(4000 resamples) over all those trials, and the median (earliest) crash time; **tracking**, the "
              "RMSE of the vehicle's position against its reference, mean with a 95% percentile-bootstrap "
              "interval **over the trials that survived only**; **/ oracle**, that RMSE paired per seed against "

@@ -477,6 +477,9 @@ def _main(args) -> int:
                      if v is not None}
         tuning = dataclasses.replace(tuning, **overrides)
         defaults = default_params_for(args.filter, config)
+        from quadsim.experiment.trial import check_filter
+
+        check_filter(args.filter, defaults, config)  # a plug-in that cannot be built or lacks a member: refused now
         starts = {"default": defaults}
         preset_name = PRESETS.get((args.filter, args.cost))
         if preset_name:

@@ -241,3 +241,53 @@ def test_the_example_filter_is_tuned_by_quadsim_tune(tmp_path):
     from quadsim.config import load_filter_params
 
     assert load_filter_params(out).filter == CV
+
+
+# --- plug-ins that misbehave (tests/data/plugins/misbehaving.py), loaded by module:attribute as a user's ----------
+
+BAD = "tests.data.plugins.misbehaving"
+
+
+@pytest.mark.parametrize("attribute, says", [
+    ("ShortState", "x has 4 entries, state_names names 6"),
+    ("ReturnsNone", "its constructor returned None, not a filter (give a class, or a function returning a filter "
+                    "object)"),
+    ("MissingUpdate", "the MissingUpdate it built has no update (a filter needs predict, update, x, P, y, S; see "
+                      "README 'Your own filter')"),
+    ("NaNStart", "its initial P is not finite"),
+])
+def test_a_plug_in_that_is_not_a_filter_is_refused_in_one_line_before_any_flight(tmp_path, attribute, says):
+    from tests.conftest import run_command
+
+    out = tmp_path / "r.rrd"
+    result = run_command("quadsim.run", "--filter", f"{BAD}:{attribute}", "--duration", "0.5", "--out", out,
+                         "--no-progress")
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().splitlines() == [f"python -m quadsim.run: error: --filter {BAD}:{attribute}: {says}"]
+    assert result.stdout == "" and not out.exists()  # refused before the truth was flown
+
+
+def test_a_plug_in_that_is_not_a_filter_is_refused_by_tune_before_any_work(tmp_path):
+    from tests.conftest import run_command
+
+    out = tmp_path / "t.yaml"
+    result = run_command("quadsim.tune", "--filter", f"{BAD}:ShortState", "--generations", "1", "--population", "2",
+                         "--duration", "0.5", "--out", out, "--no-progress")
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"python -m quadsim.tune: error: --filter {BAD}:ShortState: x has 4 entries, state_names names 6"]
+    assert not out.exists()
+
+
+def test_a_plug_in_that_is_not_a_filter_is_refused_by_campaign_before_any_trial(tmp_path):
+    # refused while loading, before a cluster is started: no trial is stored as an error
+    from tests.conftest import run_command
+
+    out = tmp_path / "c"
+    result = run_command("quadsim.campaign", "--filters", f"ekf,{BAD}:ReturnsNone", "--seeds", "1", "--duration",
+                         "0.5", "--workers", "1", "--out", out, "--no-progress")
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        f"python -m quadsim.campaign: error: --filter {BAD}:ReturnsNone: its constructor returned None, not a filter "
+        "(give a class, or a function returning a filter object)"]
+    assert not (out / "trials").exists()

@@ -193,3 +193,94 @@ def test_a_filter_that_raises_is_lost_with_its_error_and_the_others_carry_on():
     assert np.isnan(result.filters["tests.test_statuses:Explodes"].x[49:, :2]).all()
     assert result.statuses["ekf"][0] is FilterStatus.OK
     json.dumps(run_command.metrics_dict(result, 1.0), allow_nan=False)  # strict JSON all the same
+
+
+# --- plug-ins that misbehave during a trial (tests/data/plugins/misbehaving.py) ---------------------------------
+
+BAD = "tests.data.plugins.misbehaving"
+SEVERE = CONFIG_DIR / "hold_mil_severe.yaml"
+
+
+@pytest.mark.parametrize("attribute, detail", [
+    ("ExitsInPredict", "it raised SystemExit(0) at t = 0.05 s"),
+    ("InterruptsInUpdate", "it raised KeyboardInterrupt() at t = 0.03 s"),
+    ("ShrinksMidRun", "it raised ValueError at t = 0.20 s: x has 3 entries, state_names names 4"),
+])
+def test_whatever_a_plug_in_raises_is_its_status_and_the_run_writes_its_outputs(tmp_path, attribute, detail):
+    name = f"{BAD}:{attribute}"
+    out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
+    result = run_cli("--filter", name, "--duration", "0.5", "--out", out, "--metrics", metrics)
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+    data = strict_json(metrics.read_text())
+    assert data["status"] == "complete" and data["simulated_s"] == pytest.approx(0.5)  # open loop: the truth flies on
+    assert data["filters"][name]["status"] == "lost" and data["filters"][name]["status_detail"] == detail
+    assert out.exists()
+    assert result.stderr.splitlines() == [f"python -m quadsim.run: warning: {name} lost: {detail}"]
+    row = next(line for line in result.stdout.splitlines() if line.startswith(name))
+    assert row.split()[-1] == "lost"
+
+
+def test_a_plug_in_that_raises_system_exit_is_lost_and_the_other_filters_carry_on():
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    params = trial.default_filter_params(config)
+    name = f"{BAD}:ExitsInPredict"
+    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: params, "ekf": params})
+    assert result.statuses[name][:2] == (FilterStatus.LOST, "it raised SystemExit(0) at t = 0.05 s")
+    assert result.statuses[name][2] == pytest.approx(0.05)
+    assert np.isnan(result.filters[name].x[4:, :2]).all() and np.isfinite(result.filters[name].x[:4, :2]).all()
+    assert result.statuses["ekf"][0] is FilterStatus.OK and np.isfinite(result.filters["ekf"].x).all()
+
+
+def test_a_ctrl_c_while_a_plug_in_runs_still_stops_the_command(tmp_path):
+    # the same KeyboardInterrupt as above, but behind it a SIGINT the command received: the user's, exit 130
+    out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
+    result = run_cli("--filter", f"{BAD}:CtrlCInPredict", "--duration", "0.5", "--out", out, "--metrics", metrics)
+    assert result.returncode == 130
+    assert result.stderr.strip().splitlines() == ["python -m quadsim.run: interrupted; nothing half-written was kept"]
+    assert not out.exists() and not metrics.exists()
+
+
+def test_a_non_finite_estimate_in_closed_loop_aborts_that_flight_and_the_others_fly_on(tmp_path):
+    name = f"{BAD}:NaNEstimate"
+    out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
+    result = run_in_process("quadsim.run", "--config", SEVERE, "--filter", name, "--duration", "1", "--out", out,
+                            "--metrics", metrics, "--no-progress")
+    assert result.returncode == 0, result.stderr
+    data = strict_json(metrics.read_text())
+    f = data["filters"][name]
+    assert (f["status"], f["status_detail"]) == ("lost", "non-finite estimate at t = 0.10 s")
+    assert f["flight"]["status"] == "aborted" and f["flight"]["simulated_s"] == pytest.approx(0.1)
+    assert f["flight"]["status_detail"] == (f"the controller had no usable estimate: {name} gave a non-finite "
+                                            "estimate at t = 0.10 s")
+    assert data["status"] == "aborted" and f["flight"]["saturation_fraction"] == 0.0  # it never flew on the NaN
+    assert out.exists()
+    assert sorted(result.stderr.splitlines()) == sorted([
+        f"python -m quadsim.run: warning: {name}'s vehicle aborted: {f['flight']['status_detail']}",
+        f"python -m quadsim.run: warning: {name} lost: non-finite estimate at t = 0.10 s"])
+    # beside it, the EKF's vehicle flies the whole second on its own estimate
+    config = load_scenario(SEVERE)
+    params = trial.default_filter_params(config)
+    both = trial.run_trial(config, seed=0, duration_s=1.0, filters={name: params, "ekf": params})
+    assert both.truths[name].status is ExitStatus.ABORTED and both.truths["ekf"].status is ExitStatus.COMPLETE
+    assert both.statuses["ekf"][0] is FilterStatus.OK and both.truths["ekf"].time_s[-1] == pytest.approx(1.0)
+
+
+def test_a_filter_that_raises_in_closed_loop_aborts_its_flight():
+    # without an estimate the controller would fly on blind (hover) and the flight read as complete
+    config = load_scenario(SEVERE)
+    name = f"{BAD}:ExitsInPredict"
+    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: trial.default_filter_params(config)})
+    truth = result.truths[name]
+    assert truth.status is ExitStatus.ABORTED and truth.event_time_s == pytest.approx(0.05)
+    assert truth.status_detail == f"the controller had no usable estimate: {name} raised SystemExit(0) at t = 0.05 s"
+    assert truth.n_steps == 5 and len(result.filters[name].x) == 5
+    assert not ExitStatus.ABORTED.failed
+
+
+def test_a_non_finite_estimate_open_loop_is_lost_and_the_truth_flies_on():
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    name = f"{BAD}:NaNEstimate"
+    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: trial.default_filter_params(config)})
+    assert result.truth.status is ExitStatus.COMPLETE and result.truth.n_steps == 50
+    assert result.statuses[name][:2] == (FilterStatus.LOST, "its estimate is not finite from t = 0.10 s")
