@@ -18,8 +18,8 @@ with: the resolved scenario, the resolved filter parameters, the filter, the see
 command again therefore skips the finished trials and runs only the rest; a killed campaign loses at most the
 trials in flight and never duplicates one; Ctrl-C (exit status 130) and SIGTERM (143) stop it the same way,
 keeping every finished trial. A filter that breaks down inside a trial is "lost" (its filter status) and the
-trial is a result; a trial that raises before it can run (a filter that cannot be built) is stored with status
-"error".
+trial is a result; a filter that cannot be built at all is refused while loading (exit status 2), and a trial
+that raises before it can run (a filter whose build fails at one seed) is stored with status "error".
 A worker that dies is reported, one line per trial it had, and the scheduler runs those trials again on another
 worker; a trial that keeps killing workers is left out and runs again next time. Each row records the trial's
 truth and filter statuses and a digest of the code that computed it. ``OUT/trials.parquet`` (one row per trial of
@@ -290,7 +290,7 @@ def plugin_digest(filter_name: str) -> str | None:
 def run_spec(spec: TrialSpec) -> dict:
     """Run one trial (in a worker) and return its row: configuration, metrics, data digest, wall time.
 
-    An exception out of the trial (a filter that cannot be built, say; a filter breaking down is "lost" inside
+    An exception out of the trial (a filter whose build fails at this seed, say; a filter breaking down is "lost" inside
     the trial, not an exception) is the trial's outcome: the row has status "error", the message in ``error`` and
     no metrics, and it is stored like any other, because the same inputs would fail the same way again. The row's
     ``code_digest`` covers the package and, for a ``module:attribute`` filter, that module's file. Failures

@@ -86,18 +86,22 @@ def timing_rows(frame):
 
 
 def status_counts(frame):
-    """Per (scenario, filter): number of trials, of each truth and filter status, and of those used for accuracy."""
+    """Per (scenario, filter): number of trials, of each truth and filter status, and of those used for accuracy.
+    ``aborted`` is a column only for a campaign with closed-loop trials (open loop no flight can be aborted)."""
     import pandas as pd
 
     frame = normalised(frame)
     used = accuracy_rows(frame)
+    closed = "closed_loop" in frame and frame["closed_loop"].astype("boolean").fillna(False).astype(bool).any()
+    truth_statuses = tuple(s for s in TRUTH_STATUSES
+                           if s != "aborted" or closed or (frame["status"] == "aborted").any())
     rows = []
     for (scenario, name), block in frame.groupby(["scenario", "filter"], sort=False):
         truth = block["status"].value_counts()
         filt = block["filter_status"].value_counts()
         extra = sorted(set(truth.index) - set(TRUTH_STATUSES)) + sorted(set(filt.index) - set(FILTER_STATUSES))
         row = {"scenario": scenario, "filter": name, "trials": len(block)}
-        row |= {s: int(truth.get(s, 0)) for s in TRUTH_STATUSES}
+        row |= {s: int(truth.get(s, 0)) for s in truth_statuses}
         row |= {f"filter {s}": int(filt.get(s, 0)) for s in FILTER_STATUSES}
         row |= {s: int(truth.get(s, 0) + filt.get(s, 0)) for s in extra}
         row["used for accuracy"] = int(((used.scenario == scenario) & (used["filter"] == name)).sum())

@@ -284,3 +284,18 @@ def test_a_non_finite_estimate_open_loop_is_lost_and_the_truth_flies_on():
     result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: trial.default_filter_params(config)})
     assert result.truth.status is ExitStatus.COMPLETE and result.truth.n_steps == 50
     assert result.statuses[name][:2] == (FilterStatus.LOST, "its estimate is not finite from t = 0.10 s")
+
+
+def test_an_aborted_flight_is_counted_by_the_report_as_flown_and_not_survived():
+    from quadsim.report import envelope_table, status_counts
+    from tests.test_report import closed_loop_trials
+
+    frame = closed_loop_trials()
+    before = envelope_table(frame).set_index(["scenario", "filter"]).loc[("hold_mil_light", "ekf")]
+    row = (frame.scenario == "hold_mil_light") & (frame["filter"] == "ekf") & (frame.seed == 0)
+    assert frame.loc[row, "status"].item() == "complete"
+    frame.loc[row, ["status", "filter_status", "flight_time_s"]] = ["aborted", "lost", 0.1]
+    after = envelope_table(frame).set_index(["scenario", "filter"]).loc[("hold_mil_light", "ekf")]
+    assert (after.flown, after.survived, after.crashes) == (before.flown, before.survived - 1, before.crashes)
+    counts = status_counts(frame).set_index(["scenario", "filter"]).loc[("hold_mil_light", "ekf")]
+    assert (counts["aborted"], counts["complete"], counts["filter lost"]) == (1, 9, 1)
