@@ -64,6 +64,10 @@ class Filter(Protocol):
     R), of any size m; or, as before measurement models existed, a bare ``z`` ``(m,)``, meaning
     ``Measurement(t, z, default_measurement)``, with ``default_measurement = position_measurement(params.R)``.
     Measurement models act on the vehicle sub-state ``x[..., vehicle_index]``.
+
+    ``x`` is ``(n,)`` and ``P`` ``(n, n)`` for the n ``state_names``, at every step: the trial checks a filter of
+    its own when it builds it (``quadsim.filters.check_built``: these members, those shapes, finite) and the shapes
+    after every step.
     """
 
     name: str

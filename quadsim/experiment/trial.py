@@ -704,6 +704,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
     estimate = None
     if hasattr(controller, "reset"):  # a controller with state of its own starts every flight afresh
         controller.reset()
+    # closed loop, whether the controller has an estimate to fly on (an open-loop controller reads none)
+    unusable = None if getattr(controller, "open_loop", False) else getattr(estimator, "unusable", None)
     for k in range(n):
         u = controller.command(k * dt, estimate)  # controller: the command of this step
         status = flight.step(k, u)  # world and sensors
@@ -712,7 +714,8 @@ def fly(config: ScenarioConfig, controller, *, seed: int = 0, duration_s: float 
             estimator.step(k, (k + 1) * dt, u, now, truth=flight.states[k + 1])
             estimate = estimator.estimate
             # the estimate the next step is flown on (none after the last step; a truth that ended keeps its status)
-            why = estimator.unusable(estimate, (k + 1) * dt) if status is ExitStatus.COMPLETE and k + 1 < n else None
+            why = (unusable(estimate, (k + 1) * dt) if unusable is not None and status is ExitStatus.COMPLETE
+                   and k + 1 < n else None)
             if why is not None:  # nothing to fly on: the flight ends here, and says why
                 status = flight.abort(k, f"the controller had no usable estimate: {why}")
             elif hasattr(controller, "disturbance_accel"):  # a controller that can feed the air's push forward
