@@ -32,7 +32,7 @@ if sys.excepthook is sys.__excepthook__:
 # the hook is installed before the slower imports: an interrupt while they load is one line too
 from tqdm import tqdm  # noqa: E402
 
-from quadsim.config import ConfigError  # noqa: E402
+from quadsim.config import BOUNDS, ConfigError  # noqa: E402
 
 EXIT_USAGE = 2
 EXIT_FAILED_RUN = 3
@@ -47,6 +47,36 @@ class ArgumentParser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+#: The largest seed any command takes: numpy's SeedSequence takes any non-negative integer, but a seed is stored
+#: in the campaign's table as a signed 64-bit integer (Parquet's), so one seed means one thing everywhere.
+MAX_SEED = 2**63 - 1
+
+
+def seed_option(value: str) -> int:
+    """argparse type of ``--seed``: an integer 0 .. MAX_SEED, else one line naming the bound."""
+    try:
+        seed = int(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {value!r}") from None
+    if not 0 <= seed <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be an integer from 0 to 2^63-1 = {MAX_SEED}, got {value}")
+    return seed
+
+
+def duration_option(value: str) -> float:
+    """argparse type of ``--duration``: seconds within the bound of ``timing.duration_s`` (:data:`BOUNDS`), the
+    same cap a scenario file has; whole control steps are checked once the scenario is known
+    (``TimingConfig.check_duration``)."""
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number of seconds, got {value!r}") from None
+    bound = BOUNDS["timing.duration_s"]
+    if not bound.holds(seconds):
+        raise argparse.ArgumentTypeError(f"{value} {bound.describe()}, as timing.duration_s")
+    return seconds
 
 
 def fail(prog: str, message: str) -> "NoReturn":  # noqa: F821

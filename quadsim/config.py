@@ -235,6 +235,7 @@ class TimingConfig:
         except ValueError:
             raise ConfigError("control_step_s", self.control_step_s,
                               f"must be an integer multiple of physics_step_s = {self.physics_step_s}") from None
+        self.check_duration(self.duration_s, "duration_s")
 
     @property
     def substeps(self) -> int:
@@ -243,6 +244,18 @@ class TimingConfig:
 
     def n_control_steps(self, duration_s: float | None = None) -> int:
         return int(round((self.duration_s if duration_s is None else duration_s) / self.control_step_s))
+
+    def check_duration(self, duration_s: float, key: str = "--duration", source: str | None = None) -> int:
+        """The control steps in ``duration_s``; a ConfigError naming ``key`` unless it is a whole number of them
+        (at least one). One rule whatever the size: a duration is refused rather than rounded, so that no run
+        silently simulates a time other than the one asked for."""
+        ratio = duration_s / self.control_step_s
+        n = int(round(ratio))
+        if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+            near = max(n, 1) * self.control_step_s
+            raise ConfigError(key, duration_s, f"must be a whole number of control steps of {self.control_step_s:g} s "
+                              f"(timing.control_step_s; e.g. {near:.10g} s)", source)
+        return n
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import numpy as np
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
 from quadsim.world.truth import mix
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, seed_option, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
                             with_sensor_preset)
@@ -51,9 +51,9 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--params", type=Path, default=None,
                    help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml); default: R = the true "
                         "measurement covariance, Q sized to the scenario's wind")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--duration", type=duration_option, default=None, metavar="SECONDS",
                    help="simulated time (default: the config's timing.duration_s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default: 0)")
+    p.add_argument("--seed", type=seed_option, default=0, help="seed of every random stream (default: 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
                    help="also write the metrics as strict JSON (fields: docs/reference.md)")
@@ -69,10 +69,6 @@ def parse_args(argv: list[str] | None):
                         "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
-    if args.seed < 0:
-        p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.params is not None and args.filter == "none":
         p.error("--params needs a filter (--filter NAME or all)")
     return args
@@ -183,9 +179,9 @@ def _main(args) -> int:
         print(f"{PROG}: note: {args.params} was tuned for {preset.filter}; using it for {', '.join(names)}",
               file=sys.stderr)
     duration_s = args.duration if args.duration is not None else config.timing.duration_s
-    n_steps = config.timing.n_control_steps(duration_s)
-    if n_steps < 1:
-        fail(PROG, f"--duration {duration_s:g} s is shorter than one control step ({config.timing.control_step_s:g} s)")
+    with reported_errors(PROG):
+        n_steps = config.timing.check_duration(duration_s, "--duration" if args.duration else "timing.duration_s",
+                                               None if args.duration else str(args.config))
     check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")})
     with reported_errors(PROG):
         check_memory(config, n_steps, params, duration_option="--duration" if args.duration else "timing.duration_s",

@@ -42,8 +42,9 @@ import yaml
 
 from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, handled_signals, progress_bar,
-                         reported_errors, write_text_atomically, written_atomically)
+from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, check_outputs, duration_option, fail,
+                         handled_signals, progress_bar, reported_errors, seed_option, write_text_atomically,
+                         written_atomically)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
                             require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
@@ -418,9 +419,9 @@ def parse_args(argv):
     p.add_argument("--tuning", type=Path, default=None, help="YAML with GA settings and bounds (TuningConfig keys)")
     p.add_argument("--generations", type=int, default=None, help="at most this many generations (paper: 600)")
     p.add_argument("--population", type=int, default=None, help="population size (paper: 50)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per trajectory (default 30)")
+    p.add_argument("--duration", type=duration_option, default=30.0, help="seconds per trajectory (default 30)")
     p.add_argument("--seeds", type=int, default=1, metavar="K", help="trajectories to tune on (default 1)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=seed_option, default=0, metavar="S",
                    help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default 0)")
     p.add_argument("--particles", type=int, default=None, help="PF particle count, fixed during tuning "
                    "(default: the preset's or 5000)")
@@ -439,10 +440,9 @@ def parse_args(argv):
         value = getattr(args, name)
         if value is not None and value < 1:
             p.error(f"--{name} must be at least 1, got {value}")
-    if not (args.duration > 0 and np.isfinite(args.duration)):
-        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
-    if args.seed < 0:
-        p.error(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.seed + args.seeds - 1 > MAX_SEED:
+        p.error(f"--seed {args.seed} --seeds {args.seeds} reach seed {args.seed + args.seeds - 1}, beyond 2^63-1 = "
+                f"{MAX_SEED}")
     if args.out is not None and args.out.suffix not in (".yaml", ".yml"):
         p.error(f"--out must end in .yaml, got {args.out}")
     return args
@@ -491,8 +491,8 @@ def _main(args) -> int:
     out = args.out or Path("runs") / f"tuned_{args.filter}_{args.cost}.yaml"
     check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (out.with_suffix(".trace.csv"), ".csv"),
                          "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
-    if config.timing.n_control_steps(args.duration) < 1:
-        fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
+    with reported_errors(PROG):
+        config.timing.check_duration(args.duration, "--duration")
     with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
         check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
                      duration_option="--duration", copies=tuning.population,

@@ -91,6 +91,9 @@ class TruthRecord:
 BYTES_PER_PHYSICS_STEP = 160
 BYTES_PER_FILTER_STEP = 1000
 BYTES_PER_PARTICLE = 800
+#: The share of the available memory one trial's estimate may take (``check_memory``): the rest is left to the
+#: interpreter, the libraries and whatever else runs beside it.
+MEMORY_SHARE = 0.8
 
 
 def sensor_bytes_per_step(config: ScenarioConfig) -> float:
@@ -126,15 +129,17 @@ def check_memory(config: ScenarioConfig, n_steps: int, filters: dict[str, Filter
     particles = copies * max((p.n_particles * BYTES_PER_PARTICLE for name, p in filters.items()
                               if resolve(name).particles), default=0)
     need = steps + particles
-    if need > 0.8 * available:
+    share = MEMORY_SHARE
+    if need > share * available:
         gb = lambda b: f"{b / 2**30:.3g} GB"  # noqa: E731
+        budget = (f"more than the {gb(share * available)} budget ({share:.0%} of the {gb(available)} this machine "
+                  "has available)")
         if steps >= particles:
             duration = n_steps * config.timing.control_step_s
-            raise ConfigError(duration_option, duration, f"needs about {gb(need)} of memory, more than this "
-                              f"machine can give ({gb(available)} available); run shorter", None)
+            raise ConfigError(duration_option, duration, f"needs about {gb(need)} of memory, {budget}; run shorter",
+                              None)
         raise ConfigError("n_particles", max(p.n_particles for p in filters.values()),
-                          f"needs about {gb(need)} of memory, more than this machine can give "
-                          f"({gb(available)} available)", params_source)
+                          f"needs about {gb(need)} of memory, {budget}", params_source)
     return need
 
 
