@@ -2,10 +2,10 @@
 
 Examples::
 
-    python -m quadsim.campaign --filters ekf,ukf,pf --seeds 20
-    python -m quadsim.campaign --filters ekf,ukf,pf --seeds 20 --duration 30 --out runs/campaign \\
+    python -m quadsim.campaign --filter ekf,ukf,pf --seeds 20
+    python -m quadsim.campaign --filter ekf,ukf,pf --seeds 20 --duration 30 --out runs/campaign \\
         --config configs/mil_light.yaml configs/mil_moderate.yaml configs/mil_severe.yaml configs/hurricane_cat5.yaml
-    python -m quadsim.campaign --filters ukf,pf --seeds 100 --params ukf=configs/filters/paper_ukf_j1.yaml \\
+    python -m quadsim.campaign --filter ukf,pf --seeds 100 --params ukf=configs/filters/paper_ukf_j1.yaml \\
         --scheduler tcp://scheduler:8786
 
 A trial is one (scenario, seed, filter): ``run_trial`` with that one filter. Its truth and measurements depend only
@@ -66,9 +66,8 @@ from pathlib import Path
 import numpy as np
 
 from estimators import FilterParams
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, Terminated, check_outputs, fail, handled_signals,
-                         progress_bar,
-                         reported_errors, written_atomically)
+from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, check_outputs, duration_option,
+                         fail, handled_signals, progress_bar, reported_errors, seed_option, written_atomically)
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
                             load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
@@ -78,6 +77,7 @@ from quadsim.wind import turbulence_params
 
 PROG = "python -m quadsim.campaign"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
+DEFAULT_OUT = Path("runs/campaign")
 CONNECT_TIMEOUT_S = 5.0
 #: One BLAS/OpenMP thread per worker process: two workers on two cores, and numpy's threads would only fight.
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
@@ -160,7 +160,7 @@ class TrialSpec:
 #: of fsyncs spread over the campaign and a minute and a half per rebuild; ten times more would take more inodes
 #: than an ordinary disk has (a default ext4 file system has one per 16 KB: 6.5 million on 100 GB), and is far
 #: beyond one cluster anyway (a 60 s trial takes seconds of CPU). Larger studies are several campaigns over
-#: disjoint seeds (--first-seed) in separate --out folders.
+#: disjoint seeds (--seed) in separate --out folders.
 MAX_TRIALS = 1_000_000
 
 
@@ -172,14 +172,18 @@ class CampaignPlan:
     def __init__(self, configs: list[tuple[str, ScenarioConfig]], filters: list[str],
                  params: dict[str, tuple[str, object]], seeds: range, duration_s: float | None):
         self.configs, self.filters, self.seeds, self.duration_s = list(configs), list(filters), seeds, duration_s
-        self._resolved = {}
+        self._resolved, self._config_hashes = {}, {}
         for path, config in self.configs:
-            c_hash = scenario_hash(config)
+            c_hash = self._config_hashes[path] = scenario_hash(config)
             for name in self.filters:
                 defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 resolved = preset.apply(defaults) if preset is not None else defaults
                 self._resolved[path, name] = label, resolved, c_hash, params_hash(resolved)
+
+    def config_hash(self, path: str) -> str:
+        """The ``scenario_hash`` of the scenario read from ``path``."""
+        return self._config_hashes[path]
 
     def __len__(self) -> int:
         return len(self.seeds) * len(self.configs) * len(self.filters)
@@ -336,6 +340,35 @@ class TrialStore:
     def path(self, trial_id: str) -> Path:
         return self.trials_dir / f"{trial_id}.json"
 
+    @contextmanager
+    def locked(self, prog: str):
+        """Hold ``DIR/.lock`` (an exclusive ``flock``) while a campaign writes the store; a second campaign into
+        the same ``DIR`` is refused in one line. Two at once would run the same missing trials twice and each
+        rebuild the table and the report from its own plan, the last silently replacing the other's. The lock
+        goes with the process that holds it, however that process ends."""
+        import fcntl
+
+        self.directory.mkdir(parents=True, exist_ok=True)
+        lock_path = self.directory / ".lock"
+        with open(lock_path, "a+") as f:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                f.seek(0)
+                holder = f.read().strip() or "another process"
+                fail(prog, f"--out {self.directory} is in use by another campaign ({holder}); wait for it to "
+                           "finish or give another --out")
+            f.seek(0)
+            f.truncate()
+            f.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+            f.flush()
+            try:
+                yield
+            finally:
+                f.seek(0)
+                f.truncate()
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
     def finished(self) -> set[str]:
         """Ids of the trials stored so far (a crash mid-write leaves only a hidden ``.partial``, ignored)."""
         if not self.trials_dir.is_dir():
@@ -353,7 +386,15 @@ class TrialStore:
         return path
 
     def load(self, trial_id: str) -> dict:
-        return json.loads(self.path(trial_id).read_text())
+        """The stored row of ``trial_id``; ValueError naming the file when it is not one."""
+        path = self.path(trial_id)
+        try:
+            row = json.loads(path.read_text())
+        except ValueError as err:
+            raise ValueError(f"{path.name} is not a stored trial ({_one_line(err)})") from None
+        if not isinstance(row, dict):
+            raise ValueError(f"{path.name} is not a stored trial (not a JSON object)")
+        return row
 
     def table(self, specs):
         """One row per finished trial among ``specs`` (any iterable of TrialSpec), in campaign order (a DataFrame)."""
@@ -592,62 +633,98 @@ def run_campaign(specs, store: TrialStore, client, *, progress: bool = False,
 # --- the command -----------------------------------------------------------------------------------------------
 
 
-def parse_args(argv: list[str] | None):
-    p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
-                       "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
-                       "Run the same command again to resume.")
-    p.add_argument("--filters", default=",".join(estimator_names()),
-                   help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute "
-                        f"(default: {','.join(estimator_names())})")
-    p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario")
-    p.add_argument("--first-seed", type=int, default=0, metavar="S", help="seeds S ... S+N-1 (default: 0)")
-    p.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",
-                   help=f"scenario YAMLs (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)})")
-    p.add_argument("--params", nargs="+", default=[], metavar="[FILTER=]PATH",
-                   help="filter parameter YAMLs, one per filter: FILTER=PATH, or PATH for the filter its `filter:` "
-                        "key names; filters without one use the scenario's defaults")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
-                   help="simulated time per trial (default: each config's timing.duration_s)")
-    p.add_argument("--workers", type=int, default=2, metavar="N",
-                   help="local worker processes, one thread each (default: 2; ignored with --scheduler)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="Dask scheduler address (e.g. tcp://host:8786) instead of local processes")
-    p.add_argument("--out", type=Path, default=Path("runs/campaign"), metavar="DIR",
-                   help="output directory (default: runs/campaign)")
-    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
-                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: each "
-                        "scenario's sensors: section, else paper, the position fix every control step)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    args = p.parse_args(argv)
-    names = [n.strip() for n in args.filters.split(",") if n.strip()]
+def filter_list(value: str) -> list[str]:
+    """argparse type of ``--filter``: comma-separated filter names (registered or module:attribute), each once."""
+    import argparse
+
+    names = [n.strip() for n in value.split(",") if n.strip()]
     if not names:
-        p.error(f"--filters names no filter: {args.filters!r} (choose from {', '.join(FILTERS.names())} or give "
-                "module:attribute)")
+        raise argparse.ArgumentTypeError(f"names no filter: {value!r} (choose from {', '.join(FILTERS.names())} or "
+                                         "give module:attribute)")
     for name in names:
         try:
             resolve(name)
         except (ValueError, TypeError) as err:
-            p.error(f"--filters: {err}")
+            raise argparse.ArgumentTypeError(str(err)) from None
     if len(set(names)) != len(names):
-        p.error(f"--filters lists a filter twice: {args.filters}")
-    args.filters = names
+        raise argparse.ArgumentTypeError(f"lists a filter twice: {value}")
+    return names
+
+
+def usable_cores() -> int:
+    """The cores this process may run on (its CPU affinity where the system tells it)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def parse_args(argv: list[str] | None):
+    p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
+                       "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
+                       "Run the same command again to resume.")
+    p.add_argument("--filter", type=filter_list, default=None, metavar="NAME[,NAME...]",
+                   help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute "
+                        "(default: every registered estimator, the oracle aside, that every --config scenario can "
+                        "run with its sensors)")
+    p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario (required)")
+    p.add_argument("--seed", type=seed_option, default=0, metavar="S",
+                   help="first seed: the trials run seeds S .. S+N-1 (default: 0)")
+    p.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",
+                   help=f"scenario YAMLs (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)})")
+    p.add_argument("--params", nargs="+", default=[], metavar="[FILTER=]PATH",
+                   help="filter parameter YAMLs, one per filter: FILTER=PATH, or PATH for the filter its `filter:` "
+                        "key names (default: none; filters without one use the scenario's defaults)")
+    p.add_argument("--duration", type=duration_option, default=None, metavar="SECONDS",
+                   help="simulated time per trial, a whole number of control steps (default: each config's "
+                        "timing.duration_s)")
+    p.add_argument("--workers", type=int, default=2, metavar="N",
+                   help="local worker processes, one thread each, at most one per core (default: 2; ignored with "
+                        "--scheduler)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address (e.g. tcp://host:8786) instead of local processes (default: none, "
+                        "local processes)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+                   help=f"output directory (default: {DEFAULT_OUT}); one campaign at a time may write it")
+    p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
+                   help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: each "
+                        "scenario's sensors: section, else paper, the position fix every control step)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (default: a bar on stderr)")
+    args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be at least 1, got {args.seeds}")
-    if args.first_seed < 0:
-        p.error(f"--first-seed must be non-negative, got {args.first_seed}")
-    if args.duration is not None and not (args.duration > 0 and np.isfinite(args.duration)):
-        p.error(f"--duration must be positive, got {args.duration}")
+    if args.seed + args.seeds - 1 > MAX_SEED:
+        p.error(f"--seed {args.seed} --seeds {args.seeds} reach seed {args.seed + args.seeds - 1}, beyond 2^63-1 = "
+                f"{MAX_SEED}")
     if args.workers < 1:
         p.error(f"--workers must be at least 1, got {args.workers}")
     if len(set(map(str, args.config))) != len(args.config):
         p.error("--config lists a file twice")
     # Refused now, from the sizes alone: the plan is lazy, but the store is one file per trial (see MAX_TRIALS).
-    n_trials = args.seeds * len(args.config) * len(names)
+    n_filters = len(args.filter) if args.filter is not None else len(estimator_names())
+    n_trials = args.seeds * len(args.config) * n_filters
     if n_trials > MAX_TRIALS:
         p.error(f"--seeds {args.seeds} makes {n_trials} trials ({len(args.config)} scenarios x {args.seeds} seeds x "
-                f"{len(names)} filters), more than the {MAX_TRIALS} one campaign may hold (one file per trial); "
-                "split it into campaigns over disjoint seeds (--first-seed) with separate --out folders")
+                f"{n_filters} filters), more than the {MAX_TRIALS} one campaign may hold (one file per trial); "
+                "split it into campaigns over disjoint seeds (--seed) with separate --out folders")
     return args
+
+
+def campaign_filters(requested: list[str] | None, configs: list[tuple[str, ScenarioConfig]]) -> list[str]:
+    """The filters of the campaign: ``requested`` (``--filter``), each checked against every scenario's sensors
+    (a ConfigError naming the filter, the option and the file), or by default every estimator all of ``configs``
+    can run (``estimator_names``), in registration order."""
+    if requested is None:
+        runnable = [set(estimator_names(config)) for _, config in configs]
+        return [name for name in estimator_names() if all(name in r for r in runnable)]
+    for name in requested:
+        needs = resolve(name).needs_sensor
+        for path, config in configs:
+            if needs is not None and needs not in config.sensors.names:
+                raise ConfigError("--filter", name, f"needs a{'n' * (needs[0] in 'aeiou')} {needs}, which scenario "
+                                  f"{config.name} does not carry (its sensors: {', '.join(config.sensors.names)}); "
+                                  f"give it one: --sensors px4_like, or a sensors.{needs} section", path)
+    return list(requested)
 
 
 def load_params(entries: list[str], filters: list[str]) -> dict[str, tuple[str, object]]:
@@ -662,7 +739,7 @@ def load_params(entries: list[str], filters: list[str]) -> dict[str, tuple[str, 
         if name is None:
             raise ConfigError("--params", entry, "names no filter (no `filter:` key): give it as FILTER=PATH")
         if name not in filters:
-            raise ConfigError("--params", entry, f"is for {name}, which --filters does not run")
+            raise ConfigError("--params", entry, f"is for {name}, which --filter does not run")
         if name in out:
             raise ConfigError("--params", entry, f"a second file for {name} (first: {out[name][0]})")
         if preset.filter is not None and preset.filter != name:
@@ -683,16 +760,18 @@ def _main(args) -> int:
         names = [c.name for _, c in configs]
         if len(set(names)) != len(names):
             raise ConfigError("--config", [str(p) for p in args.config], "two scenarios share a name")
+        args.filters = campaign_filters(args.filter, configs)
+        if not args.filters:
+            raise ConfigError("--config", [str(p) for p in args.config], "no registered estimator can run in every "
+                              "one of these scenarios: give --filter")
         params = load_params(args.params, args.filters)
-        seeds = range(args.first_seed, args.first_seed + args.seeds)
+        seeds = range(args.seed, args.seed + args.seeds)
         specs = plan_trials(configs, args.filters, params, seeds, args.duration)
-        # Each trial must hold at least one step and fit in a worker's memory: refused now, not stored as errors.
+        # Each trial must hold whole control steps and fit in a worker's memory: refused now, not stored as errors.
         for path, config in configs:
             duration = config.timing.duration_s if args.duration is None else args.duration
-            n_steps = config.timing.n_control_steps(duration)
-            if n_steps < 1:
-                fail(PROG, f"--duration {duration:g} s is shorter than one control step of {path} "
-                           f"({config.timing.control_step_s:g} s)")
+            n_steps = config.timing.check_duration(duration, "--duration" if args.duration else "timing.duration_s",
+                                                   path if args.duration is None else None)
             for name in args.filters:
                 defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
@@ -700,8 +779,14 @@ def _main(args) -> int:
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",
                              params_source=None if preset is None else label)
     check_outputs(PROG, {"--out": (args.out, "")})
+    cores = usable_cores()
+    if args.scheduler is None and args.workers > cores:
+        # Single-threaded trials: workers beyond the cores only take turns on them, and each holds its own memory.
+        print(f"{PROG}: warning: --workers {args.workers} is more than the {cores} core{'s' * (cores > 1)} this "
+              f"process may use; running {cores} worker{'s' * (cores > 1)}", file=sys.stderr)
+        args.workers = cores
     store = TrialStore(args.out)
-    with handled_signals(PROG):
+    with handled_signals(PROG), store.locked(PROG):
         try:
             return _run(args, specs, store, n_scenarios=len(configs))
         except (KeyboardInterrupt, Terminated):
@@ -735,14 +820,20 @@ def _run(args, specs: CampaignPlan, store: TrialStore, *, n_scenarios: int) -> i
         fail(PROG, f"campaign stopped ({_one_line(err)}); the finished trials are kept in {store.trials_dir}; "
                    "run the same command to resume")
 
-    from quadsim.report import status_text, write_report
+    from quadsim.report import (code_versions, earlier_scenario_versions, earlier_version_lines, status_text,
+                                write_report)
 
     try:
         frame = store.table(specs)
         table_path = store.write_table(specs, frame)
-        report = write_report(frame, args.out, filters=args.filters) if len(frame) else None
+        current = {config.name: specs.config_hash(path) for path, config in specs.configs}
+        earlier = earlier_version_lines(earlier_scenario_versions(store.trials_dir, current,
+                                                                  set(frame.trial_id) if len(frame) else set()))
+        report = write_report(frame, args.out, filters=args.filters, notes=earlier) if len(frame) else None
     except OSError as err:
         fail(PROG, f"{err.filename or args.out}: {err.strerror or err}")
+    except ValueError as err:  # a stored trial that cannot be read or tabled (edited, or from a foreign program)
+        fail(PROG, f"{store.trials_dir}: {_one_line(err)}; move the file it names out of the store to go on")
     print(f"{outcome.n_total} trials: {outcome.n_done_before} done before, {outcome.n_run} run now, "
           f"{len(outcome.failures)} failed")
     if len(frame):
@@ -754,9 +845,11 @@ def _run(args, specs: CampaignPlan, store: TrialStore, *, n_scenarios: int) -> i
         print(f"{PROG}: note: {len(outcome.lost_workers)} worker{'s' * (len(outcome.lost_workers) > 1)} lost during "
               f"this run; {len(outcome.retried)} trial{'s' * (len(outcome.retried) != 1)} were run again elsewhere",
               file=sys.stderr)
-    if "code_digest" in frame and frame.code_digest.nunique() > 1:
-        print(f"{PROG}: note: the trials in {store.trials_dir} were computed by {frame.code_digest.nunique()} "
+    if code_versions(frame) > 1:
+        print(f"{PROG}: note: the trials in {store.trials_dir} were computed by {code_versions(frame)} "
               "versions of the code (column code_digest); use a new --out to recompute them all", file=sys.stderr)
+    for line in earlier:
+        print(f"{PROG}: note: {line} (in {store.trials_dir})", file=sys.stderr)
     errors = frame[frame.status == "error"] if len(frame) else frame
     if len(errors):
         print(f"{PROG}: note: {len(errors)} trials raised an error inside the trial and are stored with status "

@@ -269,14 +269,15 @@ FILTERS.register("ukf_wind", FilterEntry(
     description="UKF with gust states (Gauss-Markov or Dryden) and the gusts' drag in its model"))
 
 
-def _scenario_imu(config):
-    """The scenario's IMU sensor, or a one-line ConfigError naming the option that would give one."""
+def _scenario_imu(config, name: str):
+    """The scenario's IMU sensor, or a one-line ConfigError naming the filter ``name`` and the option that would
+    give one."""
     from quadsim.config import ConfigError
     from quadsim.experiment.trial import sensors_of
 
     imu = next((s for s in sensors_of(config) if s.name == "imu"), None)
     if imu is None:
-        raise ConfigError("--filter", "strapdown", "predicts with an IMU, which this scenario does not carry (its "
+        raise ConfigError("--filter", name, "predicts with an IMU, which this scenario does not carry (its "
                           f"sensors: {', '.join(s.name for s in sensors_of(config))}); give it one: --sensors "
                           "px4_like, or an imu entry in its sensors: section", config.source)
     return imu
@@ -294,7 +295,7 @@ def strapdown_model(config):
 STRAPDOWN_BIAS_STD_FLOOR = (1e-3, 1e-4, 1e-2)
 
 
-def strapdown_params(config) -> FilterParams:
+def strapdown_params(config, name: str = "ekf_strapdown") -> FilterParams:
     """The strapdown filters' default params: Q from the scenario IMU's datasheet densities (white noise and bias
     random walks, ``estimators.strapdown.strapdown_q_diagonal``), P0 of the biases from its turn-on bias std (at
     least ``STRAPDOWN_BIAS_STD_FLOOR``), R, x0 and the vehicle's P0 as every filter's
@@ -304,7 +305,7 @@ def strapdown_params(config) -> FilterParams:
 
     from quadsim.experiment.trial import sensors_of
 
-    imu = _scenario_imu(config)
+    imu = _scenario_imu(config, name)
     baro = next((s for s in sensors_of(config) if s.name == "barometer"), None)
     base = default_filter_params(config)
     noise = ImuNoise(imu.accel_noise_mps2_per_rthz, imu.gyro_noise_rps_per_rthz, imu.accel_bias_walk_mps3_per_rthz,
@@ -320,11 +321,12 @@ def strapdown_params(config) -> FilterParams:
 
 FILTERS.register("ekf_strapdown", FilterEntry(
     "ekf_strapdown", lambda p, m, rng: StrapdownEKF(p, m), colour=(190, 120, 50), model_for=strapdown_model,
-    params_for=strapdown_params, needs_sensor="imu",
+    params_for=lambda config: strapdown_params(config, "ekf_strapdown"), needs_sensor="imu",
     description="EKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
 FILTERS.register("ukf_strapdown", FilterEntry(
     "ukf_strapdown", lambda p, m, rng: StrapdownUKF(p, m), tunable=NOISE + SIGMA_POINTS, colour=(200, 190, 255),
-    model_for=strapdown_model, params_for=strapdown_params, needs_sensor="imu",
+    model_for=strapdown_model, params_for=lambda config: strapdown_params(config, "ukf_strapdown"),
+    needs_sensor="imu",
     description="UKF predicting with the IMU (strapdown, accelerometer and gyro bias states)"))
 
 

@@ -1,6 +1,7 @@
 """The campaign report: ``report.md`` and its PNG plots from a table of trials (``quadsim.campaign``).
 
-    python -m quadsim.report runs/campaign          # rebuild DIR/report.md from DIR/trials.parquet
+    python -m quadsim.report --out runs/campaign    # rebuild DIR/report.md from DIR/trials.parquet
+    python -m quadsim.report runs/campaign          # the same
 
 The statistics are those of ``quadsim.experiment.statistics``: paired ratios per seed (geometric mean, 95%
 t-interval on the log ratio), pooled over scenarios with equal weight per scenario; a claim "A < B" holds when the whole interval of
@@ -111,9 +112,7 @@ def status_counts(frame):
 
 def status_text(frame) -> str:
     """The status counts as a plain-text table (for a terminal)."""
-    table = status_counts(frame)
-    table["filter"] = table["filter"].str.upper()
-    return table.to_string(index=False)
+    return status_counts(frame).to_string(index=False)
 
 
 def status_lines(frame) -> list[str]:
@@ -122,7 +121,7 @@ def status_lines(frame) -> list[str]:
     header = list(table.columns)
     lines = ["| " + " | ".join(header) + " |", "|---|---|" + "---:|" * (len(header) - 2)]
     for row in table.itertuples(index=False):
-        cells = [str(row[0]), str(row[1]).upper(), *(str(int(v)) for v in row[2:])]
+        cells = [str(row[0]), str(row[1]), *(str(int(v)) for v in row[2:])]
         lines.append("| " + " | ".join(cells) + " |")
     return lines
 
@@ -175,7 +174,7 @@ def left_out_lines(frame, *, max_seeds: int = 30) -> list[str]:
         shown = ", ".join(f"{s} at {t:.3g} s" if timed else str(s) for s, t in zip(seeds[:max_seeds], group.crash))
         shown += f", ... ({len(seeds) - max_seeds} more)" if len(seeds) > max_seeds else ""
         total = int(((frame.scenario == scenario) & (frame["filter"] == name)).sum())
-        lines.append(f"- {name.upper()} at {scenario}: {len(group)} of {total} trials, {reason} "
+        lines.append(f"- {name} at {scenario}: {len(group)} of {total} trials, {reason} "
                      f"(seed{'s' * (len(seeds) > 1)} {shown})")
     return lines + [""]
 
@@ -235,10 +234,10 @@ def untested_reason(frame, rows, name: str, requested: list[str], *, accuracy: b
         return f"{name} was not in this campaign"
     total = int((frame["filter"] == name).sum())
     if total == 0:
-        return f"no {name.upper()} trial of this campaign has finished; run the campaign again to run them"
+        return f"no {name} trial of this campaign has finished; run the campaign again to run them"
     if not (rows["filter"] == name).any():
         which = "completed with filter status ok" if accuracy else "ran without an error"
-        return f"none of the {total} {name.upper()} trials {which}; see {LEFT_OUT_TITLE} above"
+        return f"none of the {total} {name} trials {which}; see {LEFT_OUT_TITLE} above"
     return None
 
 
@@ -270,16 +269,16 @@ def claim_lines(frame, scenarios: list[str], requested: list[str] | None = None)
             note = f" (any difference is within ±{NEGLIGIBLE:.0%})" if within else ""
         else:
             a, b, r = closest
-            note = (f" ({'closest: ' if len(pooled) > 1 else ''}{a.upper()}/{b.upper()} = {_ratio(r.value)}"
+            note = (f" ({'closest: ' if len(pooled) > 1 else ''}{a}/{b} = {_ratio(r.value)}"
                     f"{', negligible in practice' if within else ''})")
         lines.append(f"- **{label}: {verdict.upper()}**{note} pooled over the scenarios; per scenario it holds in "
                      f"{len(holds_in)} of {len(scenarios)}" + (f" ({', '.join(holds_in)})" if holds_in else "")
                      + (f", is contradicted in {', '.join(against)}" if against else "") + ".")
         for a, b, r in pooled:
-            lines.append(f"  - {METRIC_WORDS[metric]} {a.upper()} / {b.upper()} = {ratio_text(r)}"
-                         + (f", i.e. {a.upper()} {_percent(r)}" if r.n else "") + " (pooled; claim: below 1)")
+            lines.append(f"  - {METRIC_WORDS[metric]} {a} / {b} = {ratio_text(r)}"
+                         + (f", i.e. {a} {_percent(r)}" if r.n else "") + " (pooled; claim: below 1)")
         for s in scenarios:
-            parts = [f"{a.upper()}/{b.upper()} {ratio_text(paired_ratio(rows, metric, a, b, scenario=s))}"
+            parts = [f"{a}/{b} {ratio_text(paired_ratio(rows, metric, a, b, scenario=s))}"
                      for a, b in pairs]
             lines.append(f"  - {s}: {per_scenario[s]}; " + "; ".join(parts))
         lines.append("")
@@ -354,7 +353,7 @@ def plot_rmse(frame, scenarios: list[str], path: Path) -> Path:
             if len(off):
                 ax.annotate(f"{len(off)} above\n(max {off.max():.3g})", (pos[i], top), xytext=(0, -4),
                             textcoords="offset points", ha="center", va="top", fontsize=7, color=colour)
-        ax.plot([], [], "s", color=colour, label=name.upper())
+        ax.plot([], [], "s", color=colour, label=name)
     for i, s in enumerate(scenarios):
         ax.hlines(raw[s], i - 0.45, i + 0.45, colors="grey", linestyles="--", linewidth=1)
     ax.plot([], [], "--", color="grey", label="raw measurements")
@@ -387,7 +386,7 @@ def plot_tradeoff(frame, scenarios: list[str], path: Path) -> Path:
             x = float(step.median())
             xerr = [[x - step.quantile(0.25)], [step.quantile(0.75) - x]]
             yerr = None if not np.isfinite(lo) else [[mean - lo], [hi - mean]]
-            ax.errorbar(x, mean, xerr=xerr, yerr=yerr, fmt="o", capsize=4, color=colour, label=name.upper())
+            ax.errorbar(x, mean, xerr=xerr, yerr=yerr, fmt="o", capsize=4, color=colour, label=name)
             ax.plot(x, np.median(rmse), "o", mfc="none", color=colour, markersize=9)
             spread += [lo if np.isfinite(lo) else mean, hi if np.isfinite(hi) else mean, np.median(rmse)]
         if spread and max(spread) / max(min(spread), 1e-12) > 5:
@@ -428,7 +427,7 @@ def plot_nees(frame, scenarios: list[str], path: Path) -> Path:
             errors[0].append(max(p - lo, 0.0) if n else 0.0)  # Wilson holds p; max() absorbs rounding
             errors[1].append(max(hi - p, 0.0) if n else 0.0)
             clouds.append(block.nees_mean.to_numpy(dtype=float))
-        left.bar(pos, fractions, width * 0.9, yerr=errors, capsize=3, color=colour, alpha=0.8, label=name.upper())
+        left.bar(pos, fractions, width * 0.9, yerr=errors, capsize=3, color=colour, alpha=0.8, label=name)
         for p, values in zip(pos, clouds):
             values = values[np.isfinite(values) & (values > 0)]
             right.scatter(p + rng.uniform(-0.3, 0.3, len(values)) * width, values, s=8, color=colour, alpha=0.6)
@@ -584,7 +583,7 @@ def envelope_lines(frame, plot_name: str | None = None) -> list[str]:
     for row in table.itertuples(index=False):
         crash = f"{row.crash_median_s:.3g} ({row.crash_first_s:.3g})" if row.crashes else "-"
         vs = "-" if row.vs_oracle is None else ratio_text(row.vs_oracle)
-        lines.append(f"| {row.scenario} | {row.w20_mps:.4g} | {row.filter.upper()} | {row.survived} / {row.flown} | "
+        lines.append(f"| {row.scenario} | {row.w20_mps:.4g} | {row.filter} | {row.survived} / {row.flown} | "
                      f"{row.survival:.0%} [{row.survival_lo:.0%}, {row.survival_hi:.0%}] | "
                      f"{_interval(row.time_aloft_s, row.time_aloft_lo, row.time_aloft_hi, '.3g')} | {crash} | "
                      f"{_interval(row.tracking_mean, row.tracking_lo, row.tracking_hi, '.3g')} | {vs} |")
@@ -604,12 +603,12 @@ def _stop_lines(table, levels: list[str]) -> list[str]:
     for name, stop in envelope_stops(table).items():
         if stop is None:
             last = table[table["filter"] == name].iloc[-1]
-            lines.append(f"- {name.upper()}: it does not stop within the levels flown (at {last.scenario}, W20 "
+            lines.append(f"- {name}: it does not stop within the levels flown (at {last.scenario}, W20 "
                          f"{last.w20_mps:.4g} m/s, {last.survived} of {last.flown} survived).")
             continue
         certain = stop["survival_hi"] < SURVIVAL_FLOOR
         before = levels[: levels.index(stop["scenario"])]
-        lines.append(f"- {name.upper()}: at {stop['scenario']} (W20 {stop['w20_mps']:.4g} m/s): {stop['survived']} of "
+        lines.append(f"- {name}: at {stop['scenario']} (W20 {stop['w20_mps']:.4g} m/s): {stop['survived']} of "
                      f"{stop['flown']} survived ({stop['survival']:.0%}, 95% CI {stop['survival_lo']:.0%} to "
                      f"{stop['survival_hi']:.0%}" + ("; the whole interval is below 50%" if certain else
                                                      "; the interval still contains 50%: more seeds would tell")
@@ -634,14 +633,14 @@ def _longest_lines(flown, table) -> list[str]:
     leader = ranked[0]
     rows = flown[flown.scenario.isin(crash_levels)]
     lines = [f"**Longest aloft**: at the levels where an estimator's vehicle crashed ({', '.join(crash_levels)}), the "
-             "mean time aloft over those levels is " + ", ".join(f"{n.upper()} {mean_aloft[n]:.3g} s" for n in ranked)
+             "mean time aloft over those levels is " + ", ".join(f"{n} {mean_aloft[n]:.3g} s" for n in ranked)
              + (f" (oracle {float(at.loc[at['filter'] == ORACLE, 'time_aloft_s'].mean()):.3g} s)"
                 if ORACLE in set(at["filter"]) else "") + "."]
     for other in ranked[1:]:
         r = paired_ratio(rows, "flight_time_s", leader, other)
         v = statistics.verdict(r, claim_below_one=False)
-        lines.append(f"- time aloft {leader.upper()} / {other.upper()}, paired per seed and pooled over those levels: "
-                     f"{ratio_text(r)}: {leader.upper()} keeping its vehicle aloft longer "
+        lines.append(f"- time aloft {leader} / {other}, paired per seed and pooled over those levels: "
+                     f"{ratio_text(r)}: {leader} keeping its vehicle aloft longer "
                      + {statistics.HOLDS: "holds (the whole interval is above 1)",
                         statistics.CONTRADICTED: "is contradicted (the whole interval is below 1)",
                         statistics.NOT_RESOLVED: "is not resolved (the interval contains 1)"}[v] + ".")
@@ -661,7 +660,7 @@ def plot_envelope(table, path: Path) -> Path:
         block = table[table["filter"] == name].set_index("scenario").reindex(levels)
         pos = x + (j - (len(names) - 1) / 2) * width
         colour = filter_colour(name)
-        style = dict(color=colour, marker="o", capsize=3, linewidth=1.2, markersize=4, label=name.upper())
+        style = dict(color=colour, marker="o", capsize=3, linewidth=1.2, markersize=4, label=name)
 
         def bars(mean, lo, hi):
             mean, lo, hi = (np.asarray(v, dtype=float) for v in (mean, lo, hi))
@@ -731,20 +730,61 @@ def summary_lines(frame, scenarios: list[str]) -> list[str]:
                 continue
             mean, lo, hi = bootstrap_mean(block.rmse_position.dropna())
             inside = ((block.nees_mean >= block.nees_lo_95) & (block.nees_mean <= block.nees_hi_95)).mean()
-            lines.append(f"| {s} | {name.upper()} | {len(block)} | {mean:.4g} [{lo:.4g}, {hi:.4g}] | "
+            lines.append(f"| {s} | {name} | {len(block)} | {mean:.4g} [{lo:.4g}, {hi:.4g}] | "
                          f"{block.rmse_position.median():.4g} | {block.nees_mean.median():.3g} | {inside:.0%} | "
                          f"{block.step_time_us_median.median():.0f} | {block.wall_time_s.mean():.2f} |")
     return lines
 
 
+def code_versions(frame) -> int:
+    """How many versions of the code computed the trials of one filter, at most over the filters. A plug-in's
+    rows carry the package's digest and its own module's (``package+plugin``); the package's filters the package's
+    only, so a campaign mixing them is one version as long as neither changed."""
+    if "code_digest" not in frame or not len(frame):
+        return 1 if len(frame) else 0
+    return int(frame.groupby("filter").code_digest.nunique().max())
+
+
 def code_check(frame) -> list[str]:
     """A warning when the trials were computed by more than one version of the code."""
-    if "code_digest" not in frame or frame.code_digest.nunique() <= 1:
+    if code_versions(frame) <= 1:
         return []
     counts = frame.code_digest.value_counts()
-    return ["", f"**Warning**: these trials were computed by {len(counts)} versions of the code ("
+    return ["", f"**Warning**: these trials were computed by {code_versions(frame)} versions of the code ("
             + ", ".join(f"{digest}: {n} trials" for digest, n in counts.items())
             + "); rerun the campaign into a new directory to compare like with like."]
+
+
+def earlier_scenario_versions(trials_dir: Path, current: dict[str, str], known: set[str] = frozenset()) -> dict:
+    """{scenario: how many trials in ``trials_dir`` were computed with another version of it}: trials of a
+    scenario named in ``current`` (name -> its ``config_hash`` now) whose ``config_hash`` differs, i.e. computed
+    before its file was edited. ``known`` are trial ids already accounted for (not read). Only files whose name
+    starts with a current scenario's name are read."""
+    import json
+    import re
+
+    counts: dict[str, int] = {}
+    if not current or not Path(trials_dir).is_dir():
+        return counts
+    prefixes = tuple(re.sub(r"[^A-Za-z0-9_.-]", "_", name) + "_" for name in current)
+    for path in Path(trials_dir).glob("*.json"):
+        if path.stem in known or not path.name.startswith(prefixes):
+            continue
+        try:
+            row = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue  # not a trial this check can read; the table's own reading reports such files
+        name = row.get("scenario") if isinstance(row, dict) else None
+        if name in current and row.get("config_hash") != current[name]:
+            counts[name] = counts.get(name, 0) + 1
+    return counts
+
+
+def earlier_version_lines(counts: dict[str, int]) -> list[str]:
+    """One sentence per scenario of ``earlier_scenario_versions``."""
+    return [f"{n} trial{'s' * (n != 1)} {'were' if n != 1 else 'was'} computed with an earlier version of scenario "
+            f"{name} (another config_hash); they are kept in the store but not in this table"
+            for name, n in sorted(counts.items())]
 
 
 def truth_check(frame) -> str:
@@ -761,12 +801,13 @@ def truth_check(frame) -> str:
 
 
 def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
-                 filters: list[str] | None = None) -> Path:
+                 filters: list[str] | None = None, notes: list[str] = ()) -> Path:
     """Write ``out_dir/report.md`` with ``rmse_position.png``, ``tradeoff.png`` and ``nees.png``.
 
     ``frame`` holds every finished trial of the campaign, whatever its status; ``filters`` are the filters the
     campaign was asked to run (default: those in ``frame``), so that a claim about a filter that was not run says
-    so rather than pointing at failures."""
+    so rather than pointing at failures; ``notes`` are sentences said under the title (trials of earlier versions
+    of a scenario, say)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "report.md"
@@ -782,9 +823,10 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
     dropped = len(frame) - len(used)
     lines = [f"# {title}", "",
              f"{len(frame)} trials: {len(scenarios)} scenarios x {len(seeds)} seeds ({seeds[0]}..{seeds[-1]}) x "
-             f"{len(requested)} filters ({', '.join(f.upper() for f in requested)}), {durations} s simulated "
+             f"{len(requested)} filters ({', '.join(f for f in requested)}), {durations} s simulated "
              f"each; {len(used)} count for accuracy"
              + (f", {dropped} are left out (see {LEFT_OUT_TITLE})." if dropped else "."), "",
+             *(line for note in notes for line in (f"**Note**: {note}.", "")),
              "## Trial statuses", "",
              "Truth status of each trial (error: the trial raised), the filter's status, and how many trials "
              "count for accuracy (truth complete, filter ok).", "",
@@ -806,7 +848,7 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
              "nees": plot_nees(used, plotted, out_dir / "nees.png")}
     params = frame[frame.status != "error"].groupby("filter").params_path.first()
     particles = frame["n_particles"].dropna().unique()  # only filters with particles have a count
-    lines += ["Filter parameters: " + ", ".join(f"{f.upper()} {params[f]}" for f in _filters(frame) if f in params)
+    lines += ["Filter parameters: " + ", ".join(f"{f} {params[f]}" for f in _filters(frame) if f in params)
               + (f"; PF with {', '.join(str(int(n)) for n in particles)} particles." if len(particles) else "."),
               "", "Scenarios: " + "; ".join(
                   f"{s} (W20 {g.w20_mps.iloc[0]:.4g} m/s, sigma_u {g.sigma_u_mps.iloc[0]:.3g}, "
@@ -839,23 +881,50 @@ def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
     return path
 
 
+#: The columns a campaign table (``OUT/trials.parquet``) has whatever its filters and scenarios; a table without
+#: them is not one.
+REQUIRED_COLUMNS = ("trial_id", "scenario", "filter", "seed", "status", "duration_s", "w20_mps")
+#: The default of ``--out``: the campaign's own default ``--out``.
+DEFAULT_DIR = Path("runs/campaign")
+
+
 def main(argv: list[str] | None = None) -> int:
     import pandas as pd
 
     from quadsim.cli import ArgumentParser, fail, handled_signals
 
-    p = ArgumentParser(prog="python -m quadsim.report", description="Rebuild DIR/report.md from DIR/trials.parquet.")
-    p.add_argument("dir", type=Path, help="a campaign's output directory")
+    p = ArgumentParser(prog="python -m quadsim.report",
+                       description="Rebuild DIR/report.md and its plots from DIR/trials.parquet, the table a "
+                                   "campaign writes (python -m quadsim.campaign --out DIR).")
+    p.add_argument("dir", type=Path, nargs="?", default=None, metavar="DIR",
+                   help="a campaign's output directory, as --out (default: --out's)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help=f"a campaign's output directory, the campaign's --out (default: {DEFAULT_DIR}, the "
+                        "campaign's default)")
     args = p.parse_args(argv)
-    table = args.dir / "trials.parquet"
+    if args.dir is not None and args.out is not None and args.dir != args.out:
+        p.error(f"the folder {args.dir} and --out {args.out} name two campaigns; give one")
+    folder = args.out or args.dir or DEFAULT_DIR
+    if folder.exists() and not folder.is_dir():
+        fail(p.prog, f"--out {folder}: not a directory; give a campaign's output directory (its --out), which "
+                     "holds trials.parquet")
+    table = folder / "trials.parquet"
     if not table.is_file():
-        fail(p.prog, f"{table}: no such file (run python -m quadsim.campaign first)")
+        fail(p.prog, f"{table}: no such file (run python -m quadsim.campaign --out {folder} first)")
     with handled_signals(p.prog):  # the report and its plots are written atomically: an interrupt keeps the old
         try:
             frame = pd.read_parquet(table)
         except Exception as err:  # not a campaign table (truncated, another format)
             fail(p.prog, f"{table}: cannot be read as a campaign table ({type(err).__name__}: {err})".splitlines()[0])
-        print(f"report: {write_report(frame, args.dir)}")
+        missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
+        if missing:
+            fail(p.prog, f"{table}: not a campaign table (no column {', '.join(missing)}); give the --out folder of "
+                         "python -m quadsim.campaign")
+        earlier = {}
+        if "config_hash" in frame and len(frame):
+            current = frame.groupby("scenario").config_hash.first().to_dict()
+            earlier = earlier_scenario_versions(folder / "trials", current, set(frame.trial_id))
+        print(f"report: {write_report(frame, folder, notes=earlier_version_lines(earlier))}")
     return 0
 
 

@@ -75,7 +75,7 @@ def test_cluster_trials_equal_serial_trials(tmp_path, small_pf):
 
 def test_killed_campaign_resumes_without_losing_or_repeating_a_trial(tmp_path):
     out = tmp_path / "campaign"
-    args = ["--filters", "ekf,ukf", "--seeds", "4", "--duration", "6", "--config", CAT5, "--out", out]
+    args = ["--filter", "ekf,ukf", "--seeds", "4", "--duration", "6", "--config", CAT5, "--out", out]
     trials = out / "trials"
     proc = subprocess.Popen([sys.executable, "-m", "quadsim.campaign", *map(str, args), "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
@@ -120,7 +120,7 @@ def test_scheduler_address_sends_the_trials_to_that_cluster(tmp_path):
 
     with LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=None) as cluster, \
             Client(cluster) as client:
-        result = campaign_cli("--filters", "ekf", "--seeds", "2", "--duration", "1", "--config", CAT5,
+        result = campaign_cli("--filter", "ekf", "--seeds", "2", "--duration", "1", "--config", CAT5,
                               "--scheduler", cluster.scheduler_address, "--out", tmp_path / "c")
         worker_pids = set(client.run(os.getpid).values())
     assert result.returncode == 0, result.stderr
@@ -132,7 +132,7 @@ def test_scheduler_address_sends_the_trials_to_that_cluster(tmp_path):
 
 def test_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
     t0 = time.monotonic()
-    result = campaign_cli("--filters", "ekf", "--seeds", "1", "--duration", "1", "--scheduler", "tcp://127.0.0.1:1",
+    result = campaign_cli("--filter", "ekf", "--seeds", "1", "--duration", "1", "--scheduler", "tcp://127.0.0.1:1",
                           "--out", tmp_path / "c", timeout=60)
     assert time.monotonic() - t0 < 30
     assert result.returncode == 2
@@ -143,11 +143,11 @@ def test_unreachable_scheduler_is_one_line_and_exit_2(tmp_path):
 
 
 @pytest.mark.parametrize("args, words", [
-    (["--filters", "ekf,kalman", "--seeds", "2"], ["kalman"]),
-    (["--filters", "ekf", "--seeds", "0"], ["--seeds", "0"]),
-    (["--filters", "ekf", "--seeds", "2", "--params", f"ukf={CONFIG_DIR / 'filters/paper_ukf_j1.yaml'}"],
-     ["ukf", "--filters"]),
-    (["--filters", "ekf", "--seeds", "2", "--config", "configs/no_such.yaml"], ["no_such.yaml"]),
+    (["--filter", "ekf,kalman", "--seeds", "2"], ["kalman"]),
+    (["--filter", "ekf", "--seeds", "0"], ["--seeds", "0"]),
+    (["--filter", "ekf", "--seeds", "2", "--params", f"ukf={CONFIG_DIR / 'filters/paper_ukf_j1.yaml'}"],
+     ["ukf", "--filter"]),
+    (["--filter", "ekf", "--seeds", "2", "--config", "configs/no_such.yaml"], ["no_such.yaml"]),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, words, tmp_path):
     result = campaign_cli(*args, "--out", tmp_path / "c")
@@ -182,7 +182,7 @@ def test_a_plan_is_lazy_and_its_trial_ids_are_those_of_hand_built_trials():
 
 def test_a_huge_campaign_is_refused_at_once_naming_the_option(tmp_path):
     t0 = time.monotonic()
-    result = campaign_cli("--filters", "ekf,ukf,pf", "--seeds", "100000000", "--out", tmp_path / "c", timeout=60)
+    result = campaign_cli("--filter", "ekf,ukf,pf", "--seeds", "100000000", "--out", tmp_path / "c", timeout=60)
     assert time.monotonic() - t0 < 15  # interpreter start-up only: no planning, no cluster
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
@@ -197,7 +197,7 @@ def test_a_huge_campaign_is_refused_at_once_naming_the_option(tmp_path):
 ])
 def test_out_must_be_a_directory_outside_the_shipped_configs(tmp_path, make_out, words):
     out = make_out(tmp_path)
-    result = campaign_cli("--filters", "ekf", "--seeds", "1", "--duration", "1", "--out", out)
+    result = campaign_cli("--filter", "ekf", "--seeds", "1", "--duration", "1", "--out", out)
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and all(w in lines[0] for w in words), result.stderr
@@ -257,7 +257,7 @@ def test_closed_loop_rows_pair_by_the_whole_gust_record_whenever_a_vehicle_lands
 def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):
     out = tmp_path / "envelope"
     config = CONFIG_DIR / "hold_cat5.yaml"
-    result = campaign_cli("--filters", "oracle,ekf", "--seeds", "2", "--duration", "2", "--config", config,
+    result = campaign_cli("--filter", "oracle,ekf", "--seeds", "2", "--duration", "2", "--config", config,
                           "--workers", "1", "--out", out)
     assert result.returncode == 0, result.stderr
     table = pd.read_parquet(out / "trials.parquet")
@@ -270,7 +270,7 @@ def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):
         assert row.flight_time_s == serial.truths[row.filter].time_s[-1] == 2.0
     text = (out / "report.md").read_text()
     assert "## The flight envelope" in text and (out / "envelope.png").is_file()
-    assert "| hold_cat5 | 70 | ORACLE | 2 / 2 | 100% [34%, 100%] |" in text  # Wilson, 2 of 2
+    assert "| hold_cat5 | 70 | oracle | 2 / 2 | 100% [34%, 100%] |" in text  # Wilson, 2 of 2
 
 
 def test_code_digest_covers_subpackages_and_skips_the_excluded_modules(tmp_path):
@@ -312,7 +312,7 @@ def _live_processes_in_group(pgid: int) -> list[int]:
 
 
 def _start_campaign(out):
-    args = ["--filters", "ekf", "--seeds", "40", "--duration", "1", "--config", CAT5, "--out", out, "--no-progress"]
+    args = ["--filter", "ekf", "--seeds", "40", "--duration", "1", "--config", CAT5, "--out", out, "--no-progress"]
     return subprocess.Popen([sys.executable, "-m", "quadsim.campaign", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True, preexec_fn=interruptible)
 

@@ -2,6 +2,7 @@
 sizes refused before any work, and Ctrl-C / SIGTERM leave one line, exit 130 / 143 and no partial file."""
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -37,7 +38,10 @@ def one_line_error(result, *fragments):
     (["--out", "{tmp}/x.rrd", "--metrics", "{configs}/filters/paper_pf.json"], ["--metrics", "configs"]),
     (["--duration", "inf"], ["--duration", "inf"]),
     (["--duration", "nan"], ["--duration", "nan"]),
-    (["--duration", "1e12", "--out", "{tmp}/x.rrd"], ["--duration", "memory"]),
+    (["--duration", "1e12", "--out", "{tmp}/x.rrd"], ["--duration", "1e12", "at most 86400 s", "timing.duration_s"]),
+    (["--duration", "0.015", "--out", "{tmp}/x.rrd"], ["--duration", "0.015", "whole number of control steps of 0.01 s"]),
+    (["--duration", "0.004", "--out", "{tmp}/x.rrd"], ["--duration", "0.004", "whole number of control steps of 0.01 s"]),
+    (["--seed", str(2**63), "--out", "{tmp}/x.rrd"], ["--seed", str(2**63), "2^63-1"]),
 ])
 def test_outputs_and_sizes_are_checked_before_any_work(tmp_path, args, fragments):
     (tmp_path / "dir.rrd").mkdir()
@@ -76,9 +80,11 @@ def test_tune_refuses_outputs_and_durations_before_any_work(tmp_path, args, frag
     assert (PACKAGE_CONFIGS / "filters" / "paper_ekf_j1.yaml").read_bytes() == before  # the shipped preset is intact
 
 
-@pytest.mark.parametrize("duration, fragment", [("0.001", "shorter than one control step"), ("1e9", "memory")])
+@pytest.mark.parametrize("duration, fragment", [("0.001", "whole number of control steps of 0.01 s"),
+                                                ("2.005", "whole number of control steps of 0.01 s"),
+                                                ("1e9", "at most 86400 s")])
 def test_campaign_refuses_durations_before_any_trial(tmp_path, duration, fragment):
-    one_line_error(run_cli("--filters", "ekf", "--seeds", "2", "--duration", duration, "--out", str(tmp_path / "c"),
+    one_line_error(run_cli("--filter", "ekf", "--seeds", "2", "--duration", duration, "--out", str(tmp_path / "c"),
                            module="quadsim.campaign"), "--duration", fragment)
     assert not (tmp_path / "c" / "trials").exists() or not any((tmp_path / "c" / "trials").iterdir())
 
@@ -94,6 +100,9 @@ def test_the_memory_estimate_names_what_makes_a_run_too_big():
     with pytest.raises(ConfigError) as err:  # long: the steps dominate
         check_memory(config, 10**8, {"ekf": params}, available_bytes=2**30, duration_option="--duration")
     assert err.value.key == "--duration" and "memory" in str(err.value)
+    # the refusal names the budget it compares with, and where the budget comes from
+    assert re.search(r"needs about [\d.]+ GB of memory, more than the 0\.8 GB budget \(80% of the 1 GB this "
+                     r"machine has available\)", str(err.value)), str(err.value)
     with pytest.raises(ConfigError) as err:  # short but a huge cloud: the particles dominate
         check_memory(config, 100, {"pf": params.replace(n_particles=10**7)}, available_bytes=2**30,
                      params_source="p.yaml")

@@ -99,7 +99,7 @@ def test_the_example_filter_runs_through_quadsim_run(tmp_path):
 
 def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     out = tmp_path / "campaign"
-    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filters", f"ekf,{CV}", "--seeds", "2",
+    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filter", f"ekf,{CV}", "--seeds", "2",
                              "--duration", "2", "--workers", "1", "--out", str(out), "--no-progress"],
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr

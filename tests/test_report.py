@@ -56,7 +56,7 @@ def test_claims_about_a_filter_that_was_not_requested_say_so(tmp_path):
 
 def test_a_requested_filter_without_finished_trials_is_not_blamed_on_failures(tmp_path):
     text = write_report(trials(), tmp_path, filters=["ekf", "ukf", "pf"]).read_text()
-    assert "no PF trial of this campaign has finished" in claim(text, "d")
+    assert "no pf trial of this campaign has finished" in claim(text, "d")
     assert "Trials left out" not in text
 
 
@@ -69,11 +69,11 @@ def test_a_claim_whose_trials_were_left_out_points_to_a_list_that_exists(tmp_pat
     frame.loc[pf, "filter_status"] = None
     text = write_report(frame, tmp_path, filters=["ekf", "ukf", "pf"]).read_text()
     for letter in "bcd":
-        assert "none of the 12 PF trials" in claim(text, letter) and "see Trials left out above" in claim(text, letter)
+        assert "none of the 12 pf trials" in claim(text, letter) and "see Trials left out above" in claim(text, letter)
     assert "\n## Trials left out\n" in text
     section = text.split("\n## Trials left out\n")[1].split("\n## ")[0]
-    assert "- PF at calm: 6 of 6 trials, error: LinAlgError: Singular matrix (seeds 0, 1, 2, 3, 4, 5)" in section
-    assert "- PF at storm: 6 of 6 trials, error: LinAlgError: Singular matrix" in section
+    assert "- pf at calm: 6 of 6 trials, error: LinAlgError: Singular matrix (seeds 0, 1, 2, 3, 4, 5)" in section
+    assert "- pf at storm: 6 of 6 trials, error: LinAlgError: Singular matrix" in section
     assert "HOLDS" in claim(text, "a")
 
 
@@ -111,13 +111,13 @@ def test_statuses_are_counted_per_scenario_and_filter():
         assert row["crashed"] == row["error"] == row["filter lost"] == 0
     assert list(counts.index) == [("calm", "ekf"), ("calm", "ukf"), ("storm", "ekf"), ("storm", "ukf")]
     text = status_text(broken_trials())
-    assert re.search(r"storm\s+UKF\s+8\s+4\s+1\s+1\s+1\s+1\s+5\s+1\s+1\s+2", text), text
+    assert re.search(r"storm\s+ukf\s+8\s+4\s+1\s+1\s+1\s+1\s+5\s+1\s+1\s+2", text), text
 
 
 def test_the_report_lists_every_left_out_trial_with_its_reason_and_uses_only_ok_trials(tmp_path):
     frame = broken_trials()
     text = write_report(frame, tmp_path, filters=["ekf", "ukf"]).read_text()
-    assert "| storm | UKF | 8 | 4 | 1 | 1 | 1 | 1 | 5 | 1 | 1 | 2 |" in text
+    assert "| storm | ukf | 8 | 4 | 1 | 1 | 1 | 1 | 5 | 1 | 1 | 2 |" in text
     section = text.split("\n## Trials left out\n")[1].split("\n## ")[0]
     assert "6 of 32 trials are left out" in section
     expected = ["crashed at 3.25 s (seed 0)",
@@ -125,14 +125,14 @@ def test_the_report_lists_every_left_out_trial_with_its_reason_and_uses_only_ok_
                 "filter collapsed (covariance not positive definite) (seed 2)",
                 "unstable (seed 3)", "nonfinite (seed 4)", "error: ValueError: boom (seed 5)"]
     for reason in expected:
-        assert f"- UKF at storm: 1 of 8 trials, {reason}" in section
+        assert f"- ukf at storm: 1 of 8 trials, {reason}" in section
     assert section.count("\n- ") == 6
     # Claim (a) holds: pooled over 8 calm pairs and the 2 storm pairs at which both filters count.
     line = claim(text, "a")
     assert "HOLDS" in line
-    pooled = re.search(r"position RMSE UKF / EKF = (\S+) \[\S+, (\S+)\] \(n = 10\)", text)
+    pooled = re.search(r"position RMSE ukf / ekf = (\S+) \[\S+, (\S+)\] \(n = 10\)", text)
     assert pooled and 0.75 < float(pooled[1]) < 0.85 and float(pooled[2]) < 1, text
-    assert re.search(r"  - storm: [a-z ]+; UKF/EKF \S+ \[\S+, \S+\] \(n = 2\)", text)
+    assert re.search(r"  - storm: [a-z ]+; ukf/ekf \S+ \[\S+, \S+\] \(n = 2\)", text)
     # Step times count every trial that ran (all but the error): 15 pairs for EKF/UKF.
     assert paired_ratio(timing_rows(normalised(frame)), "step_time_us_median", "ekf", "ukf").n == 15
 
@@ -149,7 +149,7 @@ def test_tables_written_before_the_status_columns_still_report(tmp_path):
     counts = status_counts(frame).set_index(["scenario", "filter"])
     assert counts.loc[("calm", "ekf"), "nonfinite"] == 1 and counts.loc[("calm", "ekf"), "filter ok"] == 6
     text = write_report(frame, tmp_path).read_text()
-    assert "- EKF at calm: 1 of 6 trials, nonfinite (seed 0)" in text
+    assert "- ekf at calm: 1 of 6 trials, nonfinite (seed 0)" in text
 
 
 def test_no_trial_that_counts_still_gives_the_statuses(tmp_path):
@@ -157,8 +157,8 @@ def test_no_trial_that_counts_still_gives_the_statuses(tmp_path):
     frame["filter_status"] = "lost"
     text = write_report(frame, tmp_path, filters=["ekf", "ukf"]).read_text()
     assert "No trial completed with filter status ok" in text
-    assert "| calm | EKF | 6 | 6 | 0 | 0 | 0 | 0 | 0 | 6 | 0 | 0 |" in text
-    assert "none of the 12 EKF trials completed with filter status ok; see Trials left out above" in claim(text, "a")
+    assert "| calm | ekf | 6 | 6 | 0 | 0 | 0 | 0 | 0 | 6 | 0 | 0 |" in text
+    assert "none of the 12 ekf trials completed with filter status ok; see Trials left out above" in claim(text, "a")
     assert claim(text, "b").endswith("not tested: pf was not in this campaign.")
 
 
@@ -259,21 +259,21 @@ def test_the_report_gives_the_envelope_where_it_stops_and_who_stays_aloft_longes
     section = text.split("\n## The flight envelope\n")[1].split("\n## ")[0]
     rows = [line for line in section.splitlines() if line.startswith("| hold_")]
     assert [r.split(" | ")[0][2:] for r in rows[::3]] == ["hold_mil_light", "hold_cat1", "hold_cat5"]
-    assert "| hold_cat5 | 70 | UKF | 2 / 10 | 20% [6%, 51%] | 20 [" in section
+    assert "| hold_cat5 | 70 | ukf | 2 / 10 | 20% [6%, 51%] | 20 [" in section
     assert "Wilson" in section and "over the trials that survived only" in section
-    assert "- ORACLE: it does not stop within the levels flown" in section
-    assert "- EKF: at hold_cat5 (W20 70 m/s): 3 of 10 survived" in section
-    assert "- UKF: at hold_cat1 (W20 33 m/s): 4 of 10 survived" in section and "it flew hold_mil_light and below" in section
+    assert "- oracle: it does not stop within the levels flown" in section
+    assert "- ekf: at hold_cat5 (W20 70 m/s): 3 of 10 survived" in section
+    assert "- ukf: at hold_cat1 (W20 33 m/s): 4 of 10 survived" in section and "it flew hold_mil_light and below" in section
     # EKF crashes later and less often than the UKF, at every level where either crashes
     longest = next(line for line in section.splitlines() if line.startswith("**Longest aloft**"))
-    assert "(hold_cat1, hold_cat5)" in longest and longest.index("EKF") < longest.index("UKF")
-    assert re.search(r"time aloft EKF / UKF, paired per seed .*: EKF keeping its vehicle aloft longer holds", section)
+    assert "(hold_cat1, hold_cat5)" in longest and longest.index("ekf") < longest.index("ukf")
+    assert re.search(r"time aloft ekf / ukf, paired per seed .*: ekf keeping its vehicle aloft longer holds", section)
     assert (tmp_path / "envelope.png").stat().st_size > 10_000 and "![flight envelope](envelope.png)" in section
     # the oracle flies, but has no estimate to score
     table = text.split("\n## Per scenario and filter\n")[1].split("\n## ")[0]
-    assert "| EKF |" in table and "ORACLE" not in table
+    assert "| ekf |" in table and "| oracle |" not in table
     # crashes at one level are one line, each seed with its time
-    assert "- UKF at hold_cat1: 6 of 10 trials, crashed (seeds 0 at 10 s, 1 at 10 s, 2 at 10 s" in text
+    assert "- ukf at hold_cat1: 6 of 10 trials, crashed (seeds 0 at 10 s, 1 at 10 s, 2 at 10 s" in text
 
 
 def test_an_open_loop_campaign_has_no_envelope(tmp_path):
