@@ -16,6 +16,7 @@ import dataclasses
 import math
 import re
 import reprlib
+import stat
 import types
 import typing
 from dataclasses import dataclass, field
@@ -134,6 +135,8 @@ BOUNDS: dict[str, Bound] = {
                                     "sea level's 1.225, past Titan's 5.4"),
     "wind.cda_x_m2": Bound(0.0, 5.0, "m^2", "drag coefficient times area; a 2 m frame flat-on is about 4.8"),
     "wind.cda_z_m2": Bound(0.0, 5.0, "m^2", "drag coefficient times area; a 2 m frame flat-on is about 4.8"),
+    "wind.w20_mps": Bound(0.0, 120.0, "m/s", "as the mean wind: beyond the 113 m/s record surface gust, "
+                          "MIL-F-8785C's low-altitude model and the quadratic drag describe no real air"),
     "wind.mean_wind_mps": Bound(-120.0, 120.0, "m/s", "beyond the 113 m/s record surface gust"),
     "wind.cop_offset_m": Bound(-2.0, 2.0, "m", "within the largest frame"),
     "sensors.position_std_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
@@ -308,8 +311,8 @@ class WindConfig:
     ``sigma_u_mps, sigma_w_mps, length_u_m, length_w_m`` are given. ``airspeed_mps`` (V, the speed at which the
     frozen field passes) defaults to W20.
 
-    Checked ranges (:data:`BOUNDS`): air density 0.01 to 10 kg/m^3; each drag area 0 to 5 m^2; mean wind -120 to
-    120 m/s; centre-of-pressure offset -2 to 2 m.
+    Checked ranges (:data:`BOUNDS`): W20 0 to 120 m/s; air density 0.01 to 10 kg/m^3; each drag area 0 to 5 m^2;
+    mean wind -120 to 120 m/s; centre-of-pressure offset -2 to 2 m.
     """
 
     model: str = "none"
@@ -585,6 +588,26 @@ class ReferenceConfig:
                 value = getattr(self, name)
                 require(value is None or value >= 0, name, value, "must be a non-negative number")
 
+    def lowest_altitude_m(self, initial: "InitialState") -> float:
+        """The lowest altitude the reference asks for, its ``h_m`` defaulting to ``initial.h``: hold its
+        ``h_m``, a step the lower of before and after, a figure-8 its centre less ``b_m``."""
+        ref = self.build(initial)
+        if self.kind == "step":
+            return min(ref.h_m, ref.h_m + ref.dh_m)
+        if self.kind == "figure8":
+            return ref.h_m - abs(ref.b_m)
+        return ref.h_m
+
+    def check_above_ground(self, initial: "InitialState", key: str = "control.reference") -> None:
+        """A ConfigError naming ``key`` when the reference reaches the ground (h <= 0): the controller would fly
+        the vehicle into it, and the flight would end as a crash caused by the scenario, not by a filter."""
+        low = self.lowest_altitude_m(initial)
+        given = "its h_m" if self.h_m is not None else "initial_state.h (its h_m by default)"
+        if not low > 0:
+            raise ConfigError(key, self.kind, f"reaches altitude {low:g} m, at or below the ground (h = 0): the "
+                              f"vehicle would be flown into it; raise {given}"
+                              + {"step": " or dh_m", "figure8": " or lower b_m"}.get(self.kind, ""))
+
     def build(self, initial: "InitialState"):
         """The reference object, its position parameters defaulting to ``initial``'s position."""
         from quadsim.control.references import REFERENCES
@@ -637,7 +660,8 @@ class ControlConfig:
     def build(self, config: "ScenarioConfig", controller: str | None = None, reference: str | None = None):
         """The controller for ``config``: ``controller`` overrides this section's (this section's gains apply to
         its own controller only; another takes its default gains), ``reference`` the reference's kind (a
-        different kind takes its own defaults)."""
+        different kind takes its own defaults); a reference that reaches the ground is a ConfigError naming
+        ``--reference`` (it came from the option) or ``control.reference``."""
         from quadsim.registry import CONTROLLERS
 
         name = controller or self.controller
@@ -646,6 +670,7 @@ class ControlConfig:
             return entry(config)
         gains = self.gains_of(name) if name == self.controller else entry.Gains()
         ref = self.reference if reference in (None, self.reference.kind) else ReferenceConfig(reference)
+        ref.check_above_ground(config.initial_state, "--reference" if reference is not None else "control.reference")
         return entry(config, gains=gains, reference=ref.build(config.initial_state))
 
 
@@ -663,6 +688,10 @@ class ScenarioConfig:
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):
+        from quadsim.registry import CONTROLLERS
+
+        if getattr(CONTROLLERS[self.control.controller], "Gains", None) is not None:  # it tracks the reference
+            self.control.reference.check_above_ground(self.initial_state)
         # sensors sample on the physics grid: at most once per physics step
         physics_hz = 1.0 / self.timing.physics_step_s
         for name in SENSOR_SECTIONS:
@@ -836,7 +865,22 @@ class ConfigLoader(yaml.SafeLoader):
 ConfigLoader.add_implicit_resolver(_FLOAT_TAG, _FLOAT, list("-+0123456789."))
 
 
+def _file_kind(mode: int) -> str | None:
+    """What a file that is not a regular file is ("a directory", "a FIFO", ...), None for a regular file."""
+    kinds = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"), (stat.S_ISCHR, "a character "
+             "device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+    return next((name for test, name in kinds if test(mode)), None if stat.S_ISREG(mode) else "not a regular file")
+
+
 def _read_text(path: Path) -> str:
+    # Only a regular file is read: opening a FIFO waits for a writer and a device may never end, so either would
+    # hang the command instead of refusing it.
+    try:
+        kind = _file_kind(path.stat().st_mode)
+    except OSError as err:
+        raise ConfigError(None, _NO_VALUE, f"cannot be read ({err.strerror or err})", str(path)) from None
+    if kind is not None:
+        raise ConfigError(None, _NO_VALUE, f"is {kind}, not a regular file: give a YAML file", str(path))
     try:
         with path.open("rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)

@@ -175,8 +175,10 @@ def test_a_utf8_byte_order_mark_is_fine(tmp_path):
 
 
 def test_unreadable_and_oversized_files(tmp_path):
+    with pytest.raises(ConfigError, match="is a directory, not a regular file"):
+        load_scenario(tmp_path)
     with pytest.raises(ConfigError, match="cannot be read"):
-        load_scenario(tmp_path)  # a directory
+        load_scenario(tmp_path / "missing.yaml")
     big = tmp_path / "big.yaml"
     big.write_bytes(b"# " + b"x" * cfg.MAX_FILE_BYTES + b"\n")
     with pytest.raises(ConfigError, match="larger than 1 MiB"):
