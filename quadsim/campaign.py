@@ -74,6 +74,7 @@ from quadsim.experiment.metrics import finite_or_none
 from quadsim.experiment.trial import check_memory, default_params_for, gust_record, run_trial
 from quadsim.filters import FILTERS, estimator_names, resolve
 from quadsim.wind import turbulence_params
+from quadsim.world.sensors import warn_silent_sensors
 
 PROG = "python -m quadsim.campaign"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -772,6 +773,7 @@ def _main(args) -> int:
             duration = config.timing.duration_s if args.duration is None else args.duration
             n_steps = config.timing.check_duration(duration, "--duration" if args.duration else "timing.duration_s",
                                                    path if args.duration is None else None)
+            warn_silent_sensors(PROG, config, duration)
             for name in args.filters:
                 defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))

@@ -147,7 +147,8 @@ _FIX_BOUNDS = {
     "std_p_n_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
     "std_h_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
     "latency_s": Bound(0.0, 10.0, "s", "0 to ten times a slow receiver's 1 s"),
-    "dropout_probability": Bound(0.0, 0.99, "", "a sensor that delivers nothing is not one"),
+    "dropout_probability": Bound(0.0, 1.0, "", "1 loses every reading: accepted, with a warning, and what needs "
+                                 "the readings is null in the metrics"),
 }
 #: The ranges of the sensors' own sections (``sensors.<sensor>.<key>``), checked as :data:`BOUNDS` are.
 SENSOR_BOUNDS: dict[str, Bound] = {f"sensors.{section}.{key}": bound for section in ("position", "gnss")
@@ -363,7 +364,7 @@ class PositionConfig:
     Readings describe the vehicle at their sample time and reach the filters ``latency_s`` later; each is lost
     with ``dropout_probability`` (independently), and every one sampled in an interval of ``outages_s``
     (``[[start_s, end_s], ...]``) is lost. Checked ranges (:data:`SENSOR_BOUNDS`): rate above 0 and at most the
-    physics rate; standard deviations 0.0001 to 100 m; latency 0 to 10 s; dropout probability 0 to 0.99.
+    physics rate; standard deviations 0.0001 to 100 m; latency 0 to 10 s; dropout probability 0 to 1.
     """
 
     SECTION = "position"

@@ -21,6 +21,7 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
+from quadsim.world.sensors import warn_silent_sensors
 from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, seed_option, handled_signals, progress_bar,
                          reported_errors, write_text_atomically)
@@ -182,6 +183,7 @@ def _main(args) -> int:
     with reported_errors(PROG):
         n_steps = config.timing.check_duration(duration_s, "--duration" if args.duration else "timing.duration_s",
                                                None if args.duration else str(args.config))
+    warn_silent_sensors(PROG, config, duration_s)
     check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")})
     with reported_errors(PROG):
         check_memory(config, n_steps, params, duration_option="--duration" if args.duration else "timing.duration_s",

@@ -51,6 +51,7 @@ from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
+from quadsim.world.sensors import warn_silent_sensors
 from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, default_params_for,
                                      flight_score, fly_population, model_of, run_trial)
 
@@ -493,6 +494,7 @@ def _main(args) -> int:
                          "--out (plot)": (out.with_suffix(".trace.png"), ".png")})
     with reported_errors(PROG):
         config.timing.check_duration(args.duration, "--duration")
+    warn_silent_sensors(PROG, config, args.duration)
     with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
         check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
                      duration_option="--duration", copies=tuning.population,

@@ -430,7 +430,7 @@ def test_sensor_presets_build_their_sensors():
     ("sensors:\n  preset: px5\n", "sensors.preset", "px5", 2),
     ("sensors:\n  imu:\n    rate_hz: 2000.0\n", "sensors.imu.rate_hz", 2000.0, 3),  # above the physics rate
     ("sensors:\n  gnss:\n    latency_s: -0.1\n", "sensors.gnss.latency_s", -0.1, 3),
-    ("sensors:\n  gnss:\n    dropout_probability: 1.0\n", "sensors.gnss.dropout_probability", 1.0, 3),
+    ("sensors:\n  gnss:\n    dropout_probability: 1.01\n", "sensors.gnss.dropout_probability", 1.01, 3),
     ("sensors:\n  gnss:\n    outages_s: [[5.0, 2.0]]\n", "sensors.gnss.outages_s[0]", [5.0, 2.0], 3),
     ("sensors:\n  barometer:\n    std_m: 0.0\n", "sensors.barometer.std_m", 0.0, 3),
     ("sensors:\n  imu:\n    accel_noise_mps2_per_rthz: 70.0e-6g\n", "sensors.imu.accel_noise_mps2_per_rthz",

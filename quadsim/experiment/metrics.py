@@ -19,8 +19,12 @@ J2_WEIGHTS = {"b1": 1.0, "b2": 60.0, "a1": 10.0, "a2": 5.0}
 
 
 def rmse(estimate: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Root-mean-square error per component over time: ``(..., n_steps, n)`` -> ``(..., n)``."""
-    return np.sqrt(np.mean((np.asarray(estimate) - np.asarray(truth)) ** 2, axis=-2))
+    """Root-mean-square error per component over time: ``(..., n_steps, n)`` -> ``(..., n)``; NaN (null in the
+    metrics) over no steps at all, a sensor that delivered nothing, say."""
+    error = np.asarray(estimate) - np.asarray(truth)
+    if error.shape[-2] == 0:
+        return np.full(error.shape[:-2] + error.shape[-1:], np.nan)
+    return np.sqrt(np.mean(error ** 2, axis=-2))
 
 
 def normalised_squared(error: np.ndarray, covariance: np.ndarray) -> np.ndarray:

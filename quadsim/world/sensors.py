@@ -169,6 +169,24 @@ class Sensor:
             lost |= (time_s >= start) & (time_s < end)
         return lost
 
+    def undelivered(self, duration_s: float, physics_step_s: float) -> str | None:
+        """Why no reading of this sensor can reach the filters within a flight of ``duration_s``, or None when
+        one can: every reading dropped, none sampled, the outages covering them all, or the latency longer than
+        what is left of the flight after each (a reading is due at ``t + latency_s`` and the flight ends at
+        ``duration_s``)."""
+        if self.dropout_probability >= 1.0:
+            return "dropout_probability = 1: every reading is lost"
+        n_physics = int(round(duration_s / physics_step_s))
+        t = self.sample_steps(n_physics, physics_step_s) * physics_step_s
+        if not len(t):
+            return f"at {self.rate_hz:g} Hz it samples nothing within the {duration_s:g} s flight"
+        kept = ~self.dropped(t, np.random.default_rng(0)) if self.outages_s else np.ones(len(t), dtype=bool)
+        if not kept.any():
+            return f"its outages_s cover every reading of the {duration_s:g} s flight"
+        if not (t[kept] + self.latency_s <= duration_s * (1 + 1e-9)).any():
+            return f"latency_s = {self.latency_s:g}: no reading arrives within the {duration_s:g} s flight"
+        return None
+
     def read(self, sample: Sample, noise: np.ndarray) -> np.ndarray:
         """One reading ``(m,)``: the true value at ``sample`` plus ``noise``, clipped to the range."""
         z = self.clean(sample) + noise
@@ -432,3 +450,22 @@ class ImuSensor(Sensor):
         """The gyro: ``z[2] = q`` with noise variance ``R`` (1, 1) (default the white part's). The accelerometer
         has none (class docstring)."""
         return LinearMeasurement("gyro", [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], self.R[2:, 2:] if R is None else R)
+
+
+def silent_sensors(config, duration_s: float) -> dict[str, str]:
+    """{sensor: why} for each sensor of scenario ``config`` that delivers no reading in ``duration_s``
+    (``Sensor.undelivered``). Such a scenario runs: what needs the readings (that sensor's NIS, the measurement
+    RMSE when it is the position fix) is null in the metrics."""
+    from quadsim.experiment.trial import sensors_of
+
+    reasons = {s.name: s.undelivered(duration_s, config.timing.physics_step_s) for s in sensors_of(config)}
+    return {name: why for name, why in reasons.items() if why is not None}
+
+
+def warn_silent_sensors(prog: str, config, duration_s: float) -> None:
+    """One warning line on stderr per sensor of ``silent_sensors``."""
+    import sys
+
+    for name, why in silent_sensors(config, duration_s).items():
+        print(f"{prog}: warning: sensor {name} of {config.name} delivers no reading ({why}); its metrics are null",
+              file=sys.stderr)
