@@ -660,7 +660,8 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def parse_args(argv: list[str] | None):
+def build_parser() -> ArgumentParser:
+    """The command's options (``--help`` names each default)."""
     p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
                        "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
                        "Run the same command again to resume.")
@@ -691,6 +692,11 @@ def parse_args(argv: list[str] | None):
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: each "
                         "scenario's sensors: section, else paper, the position fix every control step)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar (default: a bar on stderr)")
+    return p
+
+
+def parse_args(argv: list[str] | None):
+    p = build_parser()
     args = p.parse_args(argv)
     if args.seeds < 1:
         p.error(f"--seeds must be at least 1, got {args.seeds}")

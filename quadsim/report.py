@@ -888,10 +888,9 @@ REQUIRED_COLUMNS = ("trial_id", "scenario", "filter", "seed", "status", "duratio
 DEFAULT_DIR = Path("runs/campaign")
 
 
-def main(argv: list[str] | None = None) -> int:
-    import pandas as pd
-
-    from quadsim.cli import ArgumentParser, fail, handled_signals
+def build_parser():
+    """The command's options (``--help`` names each default)."""
+    from quadsim.cli import ArgumentParser
 
     p = ArgumentParser(prog="python -m quadsim.report",
                        description="Rebuild DIR/report.md and its plots from DIR/trials.parquet, the table a "
@@ -901,6 +900,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help=f"a campaign's output directory, the campaign's --out (default: {DEFAULT_DIR}, the "
                         "campaign's default)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    import pandas as pd
+
+    from quadsim.cli import fail, handled_signals
+
+    p = build_parser()
     args = p.parse_args(argv)
     if args.dir is not None and args.out is not None and args.dir != args.out:
         p.error(f"the folder {args.dir} and --out {args.out} name two campaigns; give one")

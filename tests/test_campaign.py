@@ -402,3 +402,148 @@ def test_a_lost_worker_is_reported_and_its_trial_run_again(tmp_path, capsys):
     assert lines == [f"python -m quadsim.campaign: worker {outcome.lost_workers[0]} was lost; trial {t}, running or "
                      "queued there, runs again" for t in outcome.retried]
     assert len(masks) == 2 and all(mask & (1 << (signal.SIGINT - 1)) for mask in masks.values())
+
+
+# --- defaults, shared options, one campaign per --out ----------------------------------------------------------
+
+from quadsim.campaign import campaign_filters, plugin_digest  # noqa: E402
+from quadsim.cli import MAX_SEED  # noqa: E402
+from quadsim.config import with_sensor_preset  # noqa: E402
+from quadsim.filters import estimator_names  # noqa: E402
+from quadsim.report import code_versions, earlier_scenario_versions, write_report  # noqa: E402
+from tests.conftest import run_command  # noqa: E402
+
+
+def one_line(result, *words):
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert re.match(r"python -m quadsim\.campaign: error: ", lines[0]), lines[0]
+    assert all(w in lines[0] for w in words), lines[0]
+    return lines[0]
+
+
+def test_the_default_filters_are_those_every_scenario_can_run():
+    paper = load_scenario(CAT5)
+    px4 = with_sensor_preset(paper, "px4_like")
+    default = campaign_filters(None, [(str(CAT5), paper)])
+    assert default == list(estimator_names(paper)) and "ekf" in default
+    assert not any("strapdown" in name for name in default)  # the strapdown filters predict with an IMU
+    with_imu = campaign_filters(None, [("px4", px4)])
+    assert {"ekf_strapdown", "ukf_strapdown"} <= set(with_imu) and "oracle" not in with_imu
+    assert campaign_filters(None, [(str(CAT5), paper), ("px4", px4)]) == default  # what both can run
+
+
+def test_the_default_campaign_plans_on_its_default_scenario(tmp_path):
+    # Everything up to the cluster runs (scenario, default filters, their parameters, the memory check); the
+    # file given as --out then stops it, so no trial runs.
+    (tmp_path / "afile").write_text("x")
+    one_line(run_command("quadsim.campaign", "--seeds", "1", "--out", tmp_path / "afile"), "--out", "is a file")
+
+
+def test_a_filter_the_scenario_cannot_run_is_named_with_the_option(tmp_path):
+    line = one_line(run_command("quadsim.campaign", "--filter", "ekf,ukf_strapdown", "--seeds", "1",
+                                "--out", tmp_path / "c"),
+                    "--filter", "'ukf_strapdown'", "needs an imu", "hurricane_cat5.yaml", "--sensors px4_like")
+    assert "'strapdown'" not in line
+    assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize("module, extra", [("quadsim.run", []), ("quadsim.tune", ["--filter", "ekf"]),
+                                           ("quadsim.campaign", ["--seeds", "1"])])
+@pytest.mark.parametrize("seed", [str(2**63), "-1", str(10**30)])
+def test_every_command_bounds_its_seed_the_same(tmp_path, module, extra, seed):
+    result = run_command(module, *extra, "--seed", seed, "--no-progress")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    assert "--seed" in line and seed in line and f"2^63-1 = {MAX_SEED}" in line
+
+
+def test_the_last_seeds_of_a_campaign_stay_within_the_bound(tmp_path):
+    one_line(run_command("quadsim.campaign", "--seeds", "2", "--seed", str(MAX_SEED), "--out", tmp_path / "c"),
+             "--seed", "--seeds 2", str(MAX_SEED + 1), "2^63-1")
+
+
+@pytest.mark.parametrize("old, new", [("--filters", "--filter"), ("--first-seed", "--seed")])
+def test_campaign_options_are_named_as_in_run_and_tune(tmp_path, old, new):
+    value = "ekf" if new == "--filter" else "3"
+    one_line(run_command("quadsim.campaign", "--seeds", "1", old, value, "--out", tmp_path / "c"), old)
+    assert new in run_command("quadsim.campaign", "--help").stdout
+
+
+def test_campaign_help_names_every_default_and_explains_every_option():
+    from quadsim.campaign import build_parser
+
+    text = run_command("quadsim.campaign", "--help").stdout
+    assert "runs/campaign" in text and "hurricane_cat5.yaml" in text
+    for action in build_parser()._actions:
+        if action.dest != "help":
+            assert action.help and ("default" in action.help or action.required), action.dest
+
+
+def test_a_second_campaign_into_the_same_out_is_refused_in_one_line(tmp_path):
+    out = tmp_path / "c"
+    store = TrialStore(out)
+    with store.locked("test"):
+        result = run_command("quadsim.campaign", "--filter", "ekf", "--seeds", "1", "--duration", "0.1",
+                             "--config", CAT5, "--out", out, "--workers", "1000", "--no-progress")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    warning, error = result.stderr.strip().splitlines()
+    # more workers than cores: one line, and the campaign runs on as many workers as there are cores
+    assert re.fullmatch(r"python -m quadsim\.campaign: warning: --workers 1000 is more than the \d+ cores? this "
+                        r"process may use; running \d+ workers?", warning), warning
+    assert f"--out {out} is in use by another campaign (pid {os.getpid()} on " in error
+    assert not (out / "trials").exists()
+    with store.locked("test"):  # released: the next campaign takes it
+        pass
+
+
+def _row(trial_id, **fields):
+    return {"trial_id": trial_id, "scenario": "hurricane_cat5", "filter": "ekf", "seed": 0, "status": "complete",
+            "duration_s": 1.0, "w20_mps": 70.0, "config_hash": "new", "code_digest": "abc"} | fields
+
+
+def test_plug_in_rows_are_one_version_of_the_code_until_either_changes():
+    frame = pd.DataFrame([_row("a"), _row("b", seed=1), _row("c", filter="m:F", code_digest="abc+p1"),
+                          _row("d", filter="m:F", seed=1, code_digest="abc+p1")])
+    assert code_versions(frame) == 1
+    frame.loc[3, "code_digest"] = "abc+p2"  # the plug-in's module was edited between the runs
+    assert code_versions(frame) == 2
+    frame.loc[3, "code_digest"], frame.loc[1, "code_digest"] = "abc+p1", "xyz"  # the package was
+    assert code_versions(frame) == 2
+    # a plug-in is fingerprinted by its module's source, the same in every process
+    cv = "examples.cv_filter:ConstantVelocityKF"
+    source = (Path(__file__).resolve().parents[1] / "examples" / "cv_filter.py").read_bytes()
+    assert plugin_digest(cv) == hashlib.sha256(source).hexdigest()[:12]
+
+
+def test_trials_of_an_earlier_version_of_a_scenario_are_noted(tmp_path):
+    store = TrialStore(tmp_path / "c")
+    for row in (_row("hurricane_cat5_ekf_seed0_aaa"), _row("hurricane_cat5_ekf_seed0_old", config_hash="old"),
+                _row("hurricane_cat5_ekf_seed1_old", seed=1, config_hash="old"),
+                _row("other_ekf_seed0_old", scenario="other", config_hash="old")):
+        store.save(row)
+    counts = earlier_scenario_versions(store.trials_dir, {"hurricane_cat5": "new"}, {"hurricane_cat5_ekf_seed0_aaa"})
+    assert counts == {"hurricane_cat5": 2}
+    frame = pd.DataFrame([_row("hurricane_cat5_ekf_seed0_aaa")])
+    frame.to_parquet(tmp_path / "c" / "trials.parquet")
+    result = run_command("quadsim.report", "--out", tmp_path / "c")
+    assert result.returncode == 0, result.stderr
+    assert ("2 trials were computed with an earlier version of scenario hurricane_cat5"
+            in (tmp_path / "c" / "report.md").read_text())
+
+
+def test_a_stored_trial_beyond_the_seed_bound_does_not_break_a_later_table(tmp_path):
+    config = load_scenario(CAT5)
+    specs = plan_trials([(str(CAT5), config)], ["ekf"], {}, range(1), 1.0)
+    store = TrialStore(tmp_path / "c")
+    store.save(_row("hurricane_cat5_ekf_seed18446744073709551616_abc", seed=2**64))  # stored before the bound
+    (spec,) = specs
+    store.save(_row(spec.trial_id))
+    frame = store.table(specs)
+    assert list(frame.trial_id) == [spec.trial_id]
+    assert pd.read_parquet(store.write_table(specs, frame)).seed.tolist() == [0]
+    # a stored file that is not a trial is named in one message, not a JSON traceback
+    store.path(spec.trial_id).write_text("{not json")
+    with pytest.raises(ValueError, match=re.escape(f"{spec.trial_id}.json is not a stored trial")):
+        store.table(specs)

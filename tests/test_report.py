@@ -280,3 +280,61 @@ def test_an_open_loop_campaign_has_no_envelope(tmp_path):
     text = write_report(trials(), tmp_path).read_text()
     assert "flight envelope" not in text.lower() and not (tmp_path / "envelope.png").exists()
     assert len(envelope_table(trials())) == 0
+
+
+# --- the command ---------------------------------------------------------------------------------------------
+
+from tests.conftest import run_command  # noqa: E402
+
+
+def one_line_error(result, *words):
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert lines[0].startswith("python -m quadsim.report: error: ") and all(w in lines[0] for w in words), lines[0]
+
+
+@pytest.mark.parametrize("how", [["--out", "{d}"], ["{d}"], ["{d}", "--out", "{d}"], []])
+def test_report_takes_the_campaigns_out_folder_as_the_campaign_names_it(tmp_path, how):
+    folder = tmp_path / "runs" / "campaign"  # the campaign's default --out, from the working directory
+    folder.mkdir(parents=True)
+    trials().to_parquet(folder / "trials.parquet")
+    result = run_command("quadsim.report", *[a.format(d=folder) for a in how])
+    assert result.returncode == 0, result.stderr
+    assert (folder / "report.md").read_text().startswith("# Monte Carlo campaign")
+
+
+def test_report_refuses_two_different_folders(tmp_path):
+    one_line_error(run_command("quadsim.report", tmp_path / "a", "--out", tmp_path / "b"), "--out", "give one")
+
+
+@pytest.mark.parametrize("make, words", [
+    (lambda d: (pd.DataFrame({"a": [1, 2]}).to_parquet(d / "trials.parquet"), d)[1],
+     ["trials.parquet", "not a campaign table", "no column trial_id"]),
+    (lambda d: (pd.DataFrame({"trial_id": ["x"], "seed": [0]}).to_parquet(d / "t.parquet"), d / "t.parquet")[1],
+     ["t.parquet", "not a directory"]),
+    (lambda d: ((d / "trials.parquet").write_bytes(b"PAR1 not really"), d)[1], ["trials.parquet", "cannot be read"]),
+    (lambda d: d / "empty", ["trials.parquet", "no such file"]),
+])
+def test_report_on_what_is_not_a_campaign_table_is_one_line(tmp_path, make, words):
+    one_line_error(run_command("quadsim.report", "--out", make(tmp_path)), *words)
+    assert not (tmp_path / "report.md").exists()
+
+
+def test_filter_names_are_shown_as_typed(tmp_path):
+    frame = trials()
+    frame.loc[frame["filter"] == "ukf", "filter"] = "my_filters:Kalman"
+    text = status_text(frame)
+    assert "ekf" in text and "my_filters:Kalman" in text and "EKF" not in text and "MY_FILTERS" not in text
+    report = write_report(frame, tmp_path).read_text()
+    assert "| calm | ekf |" in report and "| calm | my_filters:Kalman |" in report
+    assert "| EKF |" not in report and "MY_FILTERS" not in report
+
+
+def test_report_help_names_every_default_and_explains_every_option():
+    from quadsim.report import build_parser
+
+    assert "runs/campaign" in run_command("quadsim.report", "--help").stdout
+    for action in build_parser()._actions:
+        if action.dest != "help":
+            assert action.help and "default" in action.help, action.dest
