@@ -35,6 +35,11 @@ BAD_FILES = [
     ("huge_thrust.yaml", "vehicle.max_rotor_thrust_n", "--config"),
     ("coarse_physics_step.yaml", "timing.physics_step_s", "--config"),
     ("params_bad_alpha.yaml", "alpha", "--params"),
+    ("w20_huge.yaml", "wind.w20_mps", "--config"),
+    ("hold_below_ground.yaml", "control.reference", "--config"),
+    ("step_into_ground.yaml", "control.reference", "--config"),
+    ("figure8_into_ground.yaml", "control.reference", "--config"),
+    ("duration_not_whole_steps.yaml", "timing.duration_s", "--config"),
 ]
 WHOLE_FILE_FAULT = {"empty.yaml": "is empty", "comments_only.yaml": "is empty", "non_utf8.yaml": "not UTF-8",
                     "params_non_utf8.yaml": "not UTF-8"}
@@ -44,7 +49,13 @@ SUBPROCESS = ["alias_bomb.yaml", "duplicate_key.yaml", "empty.yaml", "non_utf8.y
 LINES = {name: line for name, line in [("alias_bomb.yaml", 4), ("duplicate_key.yaml", 8), ("nan_height.yaml", 3),
                                        ("tiny_inertia.yaml", 3), ("huge_mass.yaml", 3), ("dense_air.yaml", 5),
                                        ("params_bad_alpha.yaml", 3), ("params_duplicate_key.yaml", 5),
-                                       ("non_utf8.yaml", 1), ("params_non_utf8.yaml", 3)]}
+                                       ("non_utf8.yaml", 1), ("params_non_utf8.yaml", 3), ("w20_huge.yaml", 4),
+                                       ("hold_below_ground.yaml", 4), ("step_into_ground.yaml", 4),
+                                       ("figure8_into_ground.yaml", 6), ("duration_not_whole_steps.yaml", 4)]}
+#: What the line says of each bound that is not a plain range.
+REASONS = {"w20_huge.yaml": "at most 120 m/s", "hold_below_ground.yaml": "reaches altitude -1 m, at or below the ground",
+           "step_into_ground.yaml": "reaches altitude -2 m", "figure8_into_ground.yaml": "reaches altitude -0.25 m",
+           "duration_not_whole_steps.yaml": "whole number of control steps of 0.01 s"}
 
 
 def test_every_fixed_file_is_listed():
@@ -68,6 +79,7 @@ def check_line(name, key, stderr, prog="python -m quadsim.run"):
         assert WHOLE_FILE_FAULT[name] in line
     else:
         assert f" {key} = " in line or f" {key}: " in line, line
+    assert REASONS.get(name, "") in line, line
 
 
 @pytest.fixture(scope="module")
@@ -125,3 +137,23 @@ def test_a_thrust_limit_too_weak_to_hover_is_a_scenario_not_bad_input(tmp_path, 
                        "--out", str(tmp_path / "weak.rrd")])
     captured = capsys.readouterr()
     assert status != 2 and "error" not in captured.err and (tmp_path / "weak.rrd").exists()
+
+
+@pytest.mark.parametrize("kind", ["fifo", "device", "directory"])
+@pytest.mark.parametrize("module, option, extra", [("quadsim.run", "--config", []), ("quadsim.run", "--params", []),
+                                                   ("quadsim.tune", "--tuning", ["--filter", "ekf"]),
+                                                   ("quadsim.campaign", "--config", ["--seeds", "1"])])
+def test_what_is_not_a_regular_file_is_refused_not_read(tmp_path, kind, module, option, extra):
+    """A FIFO would block the read until something writes to it, a device might never end: refused at once."""
+    import os
+
+    from tests.conftest import run_command
+
+    path = {"fifo": tmp_path / "pipe.yaml", "device": Path("/dev/zero"), "directory": tmp_path}[kind]
+    if kind == "fifo":
+        os.mkfifo(path)
+    result = run_command(module, *extra, option, path, "--no-progress")
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    (line,) = result.stderr.strip().splitlines()
+    what = {"fifo": "is a FIFO", "device": "is a character device", "directory": "is a directory"}[kind]
+    assert f"{path}: {what}" in line and "not a regular file" in line, line

@@ -17,8 +17,8 @@ import pytest
 from scipy import stats
 
 from estimators.measurement import LinearMeasurement
-from quadsim.config import (CONFIG_DIR, SENSOR_BOUNDS, SENSOR_PRESETS, ConfigError, ScenarioConfig, SensorConfig,
-                            build, load_scenario)
+from quadsim.config import (CONFIG_DIR, SENSOR_BOUNDS, SENSOR_PRESETS, ConfigError, PositionConfig, ScenarioConfig,
+                            SensorConfig, build, load_scenario, with_sensor_preset)
 from quadsim.control.open_loop import Schedule
 from quadsim.experiment.trial import fly
 from quadsim.registry import CONTROLLERS, SENSORS
@@ -513,3 +513,62 @@ def test_every_sensor_is_recorded_at_its_own_times_and_its_tab_shows_it(tmp_path
     assert len(shown) == 10 and all(c in entities for c in shown), sorted(set(shown) - entities)
     tabs = record.blueprint(wind=False, duration_s=1.0, sensors=fields).root_container
     assert isinstance(tabs, rr.blueprint.Tabs) and [c.name for c in tabs.contents] == ["estimation", "sensors"]
+
+
+# --- sensors that never deliver ------------------------------------------------------------------------------
+
+SILENT = CONFIG_DIR.parent / "tests" / "data" / "silent_sensors"
+
+
+@pytest.mark.parametrize("name, sensor, why", [
+    ("latency_past_flight.yaml", "position", "latency_s = 5: no reading arrives within the 1 s flight"),
+    ("outage_over_flight.yaml", "gnss", "its outages_s cover every reading of the 1 s flight"),
+    ("barometer_drops_all.yaml", "barometer", "dropout_probability = 1: every reading is lost"),
+])
+def test_a_sensor_that_never_delivers_runs_with_one_warning_and_null_metrics(tmp_path, name, sensor, why):
+    import json
+
+    from tests.conftest import run_command
+
+    result = run_command("quadsim.run", "--config", SILENT / name, "--filter", "ekf", "--metrics", tmp_path / "m.json",
+                         "--out", tmp_path / "r.rrd", "--no-progress")
+    assert result.returncode == 0, result.stderr
+    (line,) = result.stderr.strip().splitlines()  # no numpy "Mean of empty slice", no RuntimeWarning
+    scenario = name.removesuffix(".yaml")
+    assert line == (f"python -m quadsim.run: warning: sensor {sensor} of {scenario} delivers no reading ({why}); "
+                    "its metrics are null")
+
+    def refuse(constant):
+        raise ValueError(f"non-standard JSON constant {constant}")
+
+    metrics = json.loads((tmp_path / "m.json").read_text(), parse_constant=refuse)
+    seen = metrics["filters"]["ekf"]["nis_by_sensor"][sensor]
+    assert seen == {"mean": None, "dof": seen["dof"], "updates": 0, "bounds_95": [None, None]}
+    if sensor in ("position", "gnss"):  # the position fix: nothing to score the raw measurements or J2 on
+        assert metrics["measurement_rmse"] == {"p_n": None, "h": None}
+        assert metrics["filters"]["ekf"]["cost_j2"] is None and metrics["filters"]["ekf"]["nis_mean"] is None
+    assert metrics["filters"]["ekf"]["rmse_position"] is not None  # the estimate is still scored on the truth
+
+
+@pytest.mark.parametrize("latency_s, delivered", [(0.99, True), (1.0, False)])
+def test_the_warning_and_the_trial_agree_on_the_last_reading_that_can_arrive(latency_s, delivered):
+    """At 100 Hz the first fix is sampled at 0.01 s: with 0.99 s of latency it arrives as the 1 s flight ends,
+    with 1 s it would arrive after."""
+    from quadsim.experiment.metrics import metrics_dict
+    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.world.sensors import silent_sensors
+
+    config = with_sensors(HOVER, position=PositionConfig(latency_s=latency_s))
+    assert silent_sensors(config, 1.0) == ({} if delivered else {
+        "position": f"latency_s = {latency_s:g}: no reading arrives within the 1 s flight"})
+    result = run_trial(config, seed=0, duration_s=1.0, filters={"ekf": default_params_for("ekf", config)})
+    updates = metrics_dict(result, 1.0)["filters"]["ekf"]["nis_by_sensor"]["position"]["updates"]
+    assert (updates > 0) == delivered
+
+
+def test_the_shipped_sensor_presets_always_deliver():
+    from quadsim.world.sensors import silent_sensors
+
+    for preset in SENSOR_PRESETS:
+        config = with_sensor_preset(HOVER, preset)
+        assert silent_sensors(config, config.timing.duration_s) == {}, preset
