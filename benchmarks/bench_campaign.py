@@ -113,7 +113,7 @@ def main():
 
     print("2. 100 seeds x EKF, UKF, PF x 60 s at hurricane_cat5 (300 trials), 2 workers:")
     if args.full_out is not None:
-        cmd = [sys.executable, "-m", "quadsim.campaign", "--filters", ",".join(FILTERS), "--seeds", "100",
+        cmd = [sys.executable, "-m", "quadsim.campaign", "--filter", ",".join(FILTERS), "--seeds", "100",
                "--duration", "60", "--config", str(CAT5), "--out", str(args.full_out), "--no-progress"]
         t0 = time.perf_counter()
         status = subprocess.run(cmd).returncode

@@ -4,8 +4,8 @@
 
 For example the paper's position fix against the px4_like sensors, open loop::
 
-    python -m quadsim.campaign --filters ekf,ukf --seeds 30 --duration 30 --out runs/paper
-    python -m quadsim.campaign --filters ekf,ukf,ekf_strapdown,ukf_strapdown --sensors px4_like \\
+    python -m quadsim.campaign --filter ekf,ukf --seeds 30 --duration 30 --out runs/paper
+    python -m quadsim.campaign --filter ekf,ukf,ekf_strapdown,ukf_strapdown --sensors px4_like \\
         --seeds 30 --duration 30 --out runs/px4
     python benchmarks/compare_sensors.py runs/paper runs/px4
 

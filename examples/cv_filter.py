@@ -9,7 +9,7 @@ vehicle's names where they mean the same thing: ``p_n`` and ``h`` (m) are the ve
 Run it (from the root of the checkout)::
 
     python -m quadsim.run --filter examples.cv_filter:ConstantVelocityKF
-    python -m quadsim.campaign --filters ekf,examples.cv_filter:ConstantVelocityKF --seeds 4 --duration 10
+    python -m quadsim.campaign --filter ekf,examples.cv_filter:ConstantVelocityKF --seeds 4 --duration 10
 
 The interface (``estimators.base.Filter``): built as ``cls(params, model)``; ``predict(u)`` once per control step
 with the commanded ``u = [F, tau]``; ``update(measurement)`` with each measurement that arrived, which carries
