@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
 import json
-import math
 import sys
 from pathlib import Path
 

@@ -410,7 +410,7 @@ from quadsim.campaign import campaign_filters, plugin_digest  # noqa: E402
 from quadsim.cli import MAX_SEED  # noqa: E402
 from quadsim.config import with_sensor_preset  # noqa: E402
 from quadsim.filters import estimator_names  # noqa: E402
-from quadsim.report import code_versions, earlier_scenario_versions, write_report  # noqa: E402
+from quadsim.report import code_versions, earlier_scenario_versions  # noqa: E402
 from tests.conftest import run_command  # noqa: E402
 
 

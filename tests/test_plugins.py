@@ -118,6 +118,8 @@ def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     for path in stored:  # every stored trial is strict JSON
         json.loads(path.read_text(), parse_constant=refuse)
     assert table.loc[table["filter"] == CV, "code_digest"].str.contains(r"\+").all()  # the plug-in's file counted
+    # ... and the package's filter beside it is the same version of the code: no note of two
+    assert "versions of the code" not in result.stderr and "versions of the code" not in (out / "report.md").read_text()
 
 
 def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
