@@ -537,7 +537,8 @@ def test_a_stored_trial_beyond_the_seed_bound_does_not_break_a_later_table(tmp_p
     config = load_scenario(CAT5)
     specs = plan_trials([(str(CAT5), config)], ["ekf"], {}, range(1), 1.0)
     store = TrialStore(tmp_path / "c")
-    store.save(_row("hurricane_cat5_ekf_seed18446744073709551616_abc", seed=2**64))  # beyond the bound, as a file from elsewhere may hold
+    # a seed beyond the bound, as a file from elsewhere may hold
+    store.save(_row("hurricane_cat5_ekf_seed18446744073709551616_abc", seed=2**64))
     (spec,) = specs
     store.save(_row(spec.trial_id))
     frame = store.table(specs)
