@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
 import json
-import math
 import sys
 from pathlib import Path
 
@@ -21,9 +20,11 @@ import numpy as np
 
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
+from quadsim.world.sensors import warn_silent_sensors
 from quadsim.world.truth import mix
-from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, fail, filter_list_option, filters_chosen,
-                         handled_signals, progress_bar, reported_errors, written_together)
+from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, filter_list_option,
+                         filters_chosen, handled_signals, progress_bar, reported_errors, seed_option,
+                         written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
                             with_sensor_preset)
 from quadsim.control.references import REFERENCES
@@ -51,9 +52,9 @@ def parse_args(argv: list[str] | None):
                    help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml), for every filter given "
                         "(default: none; each filter's own defaults, R = the true measurement covariance, Q sized to "
                         "the scenario's wind)")
-    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+    p.add_argument("--duration", type=duration_option, default=None, metavar="SECONDS",
                    help="simulated time (default: the config's timing.duration_s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random stream (default: 0)")
+    p.add_argument("--seed", type=seed_option, default=0, help="seed of every random stream (default: 0)")
     p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
     p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
                    help="also write the metrics as strict JSON (fields: docs/reference.md; default: none); it "
@@ -71,10 +72,6 @@ def parse_args(argv: list[str] | None):
     p.add_argument("--no-progress", action="store_true",
                    help="do not show the progress bar on stderr (default: shown for runs long enough to need it)")
     args = p.parse_args(argv)
-    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
-    if args.seed < 0:
-        p.error(f"--seed must be a non-negative integer, got {args.seed}")
     if args.params is not None and args.filter == "none":
         p.error("--params needs a filter (--filter NAME or all)")
     return args
@@ -185,9 +182,10 @@ def _main(args) -> int:
         print(f"{PROG}: note: {args.params} was tuned for {preset.filter}; using it for {', '.join(names)}",
               file=sys.stderr)
     duration_s = args.duration if args.duration is not None else config.timing.duration_s
-    n_steps = config.timing.n_control_steps(duration_s)
-    if n_steps < 1:
-        fail(PROG, f"--duration {duration_s:g} s is shorter than one control step ({config.timing.control_step_s:g} s)")
+    with reported_errors(PROG):
+        n_steps = config.timing.check_duration(duration_s, "--duration" if args.duration else "timing.duration_s",
+                                               None if args.duration else str(args.config))
+    warn_silent_sensors(PROG, config, duration_s)
     check_outputs(PROG, {"--out": (args.out, ".rrd"), "--metrics": (args.metrics, ".json")},
                   inputs={"--config": args.config, "--params": args.params})
     with reported_errors(PROG):

@@ -42,14 +42,16 @@ import yaml
 
 from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
-from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, ArgumentParser, Terminated,
-                         check_outputs, fail, handled_signals, progress_bar, reported_errors, written_together)
+from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, MAX_SEED, ArgumentParser, Terminated,
+                         check_outputs, duration_option, fail, handled_signals, progress_bar, reported_errors,
+                         seed_option, written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
                             require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
+from quadsim.world.sensors import warn_silent_sensors
 from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, default_params_for,
                                      flight_score, fly_population, model_of, run_trial)
 
@@ -474,9 +476,9 @@ def parse_args(argv):
     p.add_argument("--population", type=int, default=None,
                    help="population size, at least the number of starting points (the defaults and the paper "
                         "preset where one exists) (default: the --tuning file's, else 50, the paper's)")
-    p.add_argument("--duration", type=float, default=30.0, help="seconds per trajectory (default: 30)")
+    p.add_argument("--duration", type=duration_option, default=30.0, help="seconds per trajectory (default: 30)")
     p.add_argument("--seeds", type=int, default=1, metavar="K", help="trajectories to tune on (default: 1)")
-    p.add_argument("--seed", type=int, default=0, metavar="S",
+    p.add_argument("--seed", type=seed_option, default=0, metavar="S",
                    help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default: 0)")
     p.add_argument("--particles", type=int, default=None, help="particle count of a particle filter, fixed during "
                    "tuning (default: the preset's, else the filter's default); refused for a filter without particles")
@@ -497,10 +499,9 @@ def parse_args(argv):
             p.error(f"--{name} must be at least 1, got {value}")
     if args.particles is not None and not resolve(args.filter).particles:
         p.error(f"--particles {args.particles}: --filter {args.filter} has no particles")
-    if not (args.duration > 0 and np.isfinite(args.duration)):
-        p.error(f"--duration must be a positive finite number of seconds, got {args.duration}")
-    if args.seed < 0:
-        p.error(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.seed + args.seeds - 1 > MAX_SEED:
+        p.error(f"--seed {args.seed} --seeds {args.seeds} reach seed {args.seed + args.seeds - 1}, beyond 2^63-1 = "
+                f"{MAX_SEED}")
     if args.out is not None and args.out.suffix not in (".yaml", ".yml"):
         p.error(f"--out must end in .yaml, got {args.out}")
     return args
@@ -592,8 +593,9 @@ def _main(args) -> int:
     check_outputs(PROG, {"--out": (out, out.suffix), "--out (trace)": (csv_path, ".csv"),
                          "--out (plot)": (png_path, ".png")},
                   inputs={"--config": args.config, "--tuning": args.tuning})
-    if config.timing.n_control_steps(args.duration) < 1:
-        fail(PROG, f"--duration {args.duration:g} s is shorter than one control step")
+    with reported_errors(PROG):
+        config.timing.check_duration(args.duration, "--duration")
+    warn_silent_sensors(PROG, config, args.duration)
     with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
         check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
                      duration_option="--duration", copies=tuning.population,

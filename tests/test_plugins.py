@@ -99,7 +99,7 @@ def test_the_example_filter_runs_through_quadsim_run(tmp_path):
 
 def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     out = tmp_path / "campaign"
-    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filters", f"ekf,{CV}", "--seeds", "2",
+    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filter", f"ekf,{CV}", "--seeds", "2",
                              "--duration", "2", "--workers", "1", "--out", str(out), "--no-progress"],
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
@@ -118,6 +118,8 @@ def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     for path in stored:  # every stored trial is strict JSON
         json.loads(path.read_text(), parse_constant=refuse)
     assert table.loc[table["filter"] == CV, "code_digest"].str.contains(r"\+").all()  # the plug-in's file counted
+    # ... and the package's filter beside it is the same version of the code: no note of two
+    assert "versions of the code" not in result.stderr and "versions of the code" not in (out / "report.md").read_text()
 
 
 def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
