@@ -1,7 +1,7 @@
 """Closed-loop tuning throughput: a GA population flown side by side against the same candidates flown one at a time.
 
     python benchmarks/bench_closed_loop_tuning.py [--config configs/hold_mil_severe.yaml] [--population 20]
-                                                  [--duration 60] [--sample 3] [--filters ekf,ukf]
+                                                  [--duration 60] [--sample 3] [--filter ekf,ukf]
 
 Every candidate flies its own vehicle with the scenario's controller in the gusts and sensor noise of seed 0.
 Population: ``quadsim.tune.closed_loop_flights``, what ``quadsim.tune --cost tracking`` scores a generation with
@@ -48,7 +48,7 @@ def main(argv=None):
     ap.add_argument("--population", type=int, default=20)
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds per flight (default 60)")
     ap.add_argument("--sample", type=int, default=3, help="candidates flown one at a time (default 3)")
-    ap.add_argument("--filters", default="ekf,ukf")
+    ap.add_argument("--filter", default="ekf,ukf")
     args = ap.parse_args(argv)
     config = load_scenario(args.config)
     base = default_filter_params(config)
@@ -56,7 +56,7 @@ def main(argv=None):
     print(f"{config.name}, {args.duration:g} s = {n} control steps of {config.timing.control_step_s * 1e3:g} ms "
           f"({config.timing.substeps} physics steps each), population {args.population}, one at a time on "
           f"{args.sample}")
-    for name in args.filters.split(","):
+    for name in args.filter.split(","):
         population = make_population(base, name, args.population, np.random.default_rng(1))
         t_p, c_p, flights = timed(lambda: closed_loop_flights(name, population, config, 0, args.duration))
         steps_p = sum(truth.n_steps for truth, _ in flights)

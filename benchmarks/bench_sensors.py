@@ -1,7 +1,7 @@
 """What the sensors cost the filters: time per control step with the paper's position fix, with an IMU's gyro
 fused at 250 Hz, and with the px4_like sensors, and the time of one update of each kind.
 
-    python benchmarks/bench_sensors.py [--duration 10] [--repeat 3] [--seed 1] [--filters ekf,ukf,...]
+    python benchmarks/bench_sensors.py [--duration 10] [--repeat 3] [--seed 1] [--filter ekf,ukf,...]
 
 The target: fusing a 250 Hz IMU costs at most twice the position fix, per EKF/UKF control step.
 
@@ -129,11 +129,11 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds per replay (default 10)")
     ap.add_argument("--repeat", type=int, default=3, help="replays per case; the fastest is shown (default 3)")
     ap.add_argument("--seed", type=int, default=1, help="the flight's seed (default 1: the vehicle flies 10 s)")
-    ap.add_argument("--filters", default=",".join(MODEL_BASED + STRAPDOWN),
+    ap.add_argument("--filter", default=",".join(MODEL_BASED + STRAPDOWN),
                     help="comma-separated filters (default: ekf,ukf,ekf_strapdown,ukf_strapdown; the strapdown "
                          "ones run only with an IMU)")
     args = ap.parse_args(argv)
-    names = [s.strip() for s in args.filters.split(",") if s.strip()]
+    names = [s.strip() for s in args.filter.split(",") if s.strip()]
 
     flights = {}
     for label, config in sensor_sets().items():

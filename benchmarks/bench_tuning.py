@@ -115,7 +115,7 @@ def main(argv=None):
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--threshold", type=float, default=0.5, help="PF resampling threshold (default 0.5)")
     ap.add_argument("--sample", type=int, default=10, help="candidates timed one at a time (default 10)")
-    ap.add_argument("--filters", default="ekf,ukf,pf")
+    ap.add_argument("--filter", default="ekf,ukf,pf")
     args = ap.parse_args(argv)
 
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
@@ -127,7 +127,7 @@ def main(argv=None):
     print(f"{config.name}, {args.duration:g} s = {n_steps} steps per evaluation, population {P}, "
           f"sequential loop timed on {args.sample} candidates")
 
-    for name in args.filters.split(","):
+    for name in args.filter.split(","):
         rng = np.random.default_rng(1)
         if name == "pf":
             base_pf = base.replace(n_particles=args.particles, resample_threshold=args.threshold)

@@ -236,7 +236,7 @@ def test_the_oracle_has_nothing_to_tune(capsys):
     with pytest.raises(SystemExit) as exit_:
         main(["--filter", "oracle"])
     err = capsys.readouterr().err
-    assert exit_.value.code == 2 and "--filter oracle has nothing to tune" in err and "Traceback" not in err
+    assert exit_.value.code == 2 and "--filter: oracle has nothing to tune" in err and "Traceback" not in err
 
 
 def test_a_scenario_with_gains_stays_hashable_picklable_and_frozen():

@@ -286,7 +286,7 @@ def test_a_plug_in_that_is_not_a_filter_is_refused_by_campaign_before_any_trial(
     from tests.conftest import run_command
 
     out = tmp_path / "c"
-    result = run_command("quadsim.campaign", "--filters", f"ekf,{BAD}:ReturnsNone", "--seeds", "1", "--duration",
+    result = run_command("quadsim.campaign", "--filter", f"ekf,{BAD}:ReturnsNone", "--seeds", "1", "--duration",
                          "0.5", "--workers", "1", "--out", out, "--no-progress")
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
