@@ -15,7 +15,8 @@ import numpy as np
 
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.experiment import statistics
-from quadsim.experiment.trial import default_params_for, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_params_for
 
 
 def main():

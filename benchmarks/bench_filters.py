@@ -25,7 +25,7 @@ from estimators import EKF, UKF, ParticleFilter, RegularisedParticleFilter, kern
 from estimators.rbpf import RaoBlackwellisedParticleFilter
 from estimators.model import QuadrotorModel
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.experiment.trial import default_filter_params
+from quadsim.filters import default_filter_params
 
 MODEL = QuadrotorModel(dt_s=0.01)
 #: the paper's Category 5 scenario's default tuning, as the commands build it

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.run import write_recording
-from quadsim.experiment.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_filter_params
 
 
 def best_of(fn, repeats=3):

@@ -40,7 +40,8 @@ from collections import defaultdict
 import numpy as np
 
 from quadsim.config import CONFIG_DIR, ConfigError, ImuConfig, SensorConfig, load_scenario, with_sensor_preset
-from quadsim.experiment.trial import EstimatorRun, default_params_for, replay, run_trial
+from quadsim.experiment.trial import EstimatorRun, replay, run_trial
+from quadsim.filters import default_params_for
 from quadsim.filters import resolve
 
 SCENARIO = CONFIG_DIR / "hurricane_cat5.yaml"

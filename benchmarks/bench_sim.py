@@ -15,7 +15,7 @@ import numpy as np
 
 from quadsim.config import ScenarioConfig
 from quadsim.world.truth import TruthWorld
-from quadsim.experiment.trial import model_params
+from quadsim.filters import model_params
 
 
 def bare_loop(model, data, n_steps):

@@ -32,7 +32,8 @@ from estimators.pf import ParticlePopulation
 
 KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.experiment.trial import default_filter_params, filter_model, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_filter_params, filter_model
 
 
 def make_population(base, name, size, rng):

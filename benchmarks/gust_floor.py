@@ -23,7 +23,8 @@ import argparse
 import numpy as np
 
 from quadsim.config import CONFIG_DIR, load_scenario
-from quadsim.experiment.trial import gust_record, model_of
+from quadsim.experiment.trial import gust_record
+from quadsim.filters import model_of
 from quadsim.filters import resolve
 from quadsim.world.sensors import sample_steps
 

@@ -71,8 +71,10 @@ from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, 
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
                             load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
-from quadsim.experiment.trial import check_filter, check_memory, default_params_for, gust_record, run_trial
-from quadsim.filters import FILTERS, estimator_names, resolve
+from quadsim.experiment.trial import check_filter, check_memory, gust_record, run_trial
+from quadsim.filters import default_params_for
+from quadsim.filters import estimator_names, resolve
+from quadsim.registry import FILTERS
 from quadsim.wind import turbulence_params
 from quadsim.world.sensors import warn_silent_sensors
 

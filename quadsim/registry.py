@@ -8,7 +8,10 @@ A plug-in module registers its entries where it is defined (as dm_control's suit
     def von_karman(wind_config): ...
 
 and everything that lists or checks names (command-line choices, configuration checks, search spaces, colours)
-asks the registry. Adding a plug-in is one file plus its registration. ``resolve`` also accepts
+asks the registry. Each registry names the modules that hold its built-in entries and imports them, once, the
+first time it is asked: whoever asks first, the same names are there, and nothing below the plug-ins has to import
+them to fill the registry. Adding a built-in plug-in is one file plus its registration (and its module in the
+list below); a user's plug-in is ``module:attribute`` or an entry point. ``resolve`` also accepts
 ``module:attribute`` (any importable object) and, for registries with an entry-point group, what installed
 packages declare under that group (``[project.entry-points."quadsim.filters"]``).
 """
@@ -34,8 +37,11 @@ class UnknownName(ValueError):
 class Registry(Generic[T]):
     """Name -> entry, in registration order. ``kind`` names the plug-in in messages ("filter", "gust model")."""
 
-    def __init__(self, kind: str, *, entry_point_group: str | None = None):
+    def __init__(self, kind: str, *, builtins: tuple[str, ...] = (), entry_point_group: str | None = None):
         self.kind = kind
+        #: the modules whose import registers the package's own entries, in the order they are listed
+        self.builtins = builtins
+        self._loaded_builtins = not builtins
         self.entry_point_group = entry_point_group
         self._entries: dict[str, T] = {}
         self._broken: dict[str, str] = {}  # entry points that failed to load: name -> why
@@ -55,7 +61,15 @@ class Registry(Generic[T]):
         self._entries[name] = entry
         return entry
 
+    def _load_builtins(self) -> None:
+        if self._loaded_builtins:
+            return
+        self._loaded_builtins = True  # first: a built-in module that asks for the names while it loads sees its own
+        for module in self.builtins:
+            importlib.import_module(module)
+
     def _load_entry_points(self) -> None:
+        self._load_builtins()
         if self._loaded_entry_points:
             return
         self._loaded_entry_points = True
@@ -105,7 +119,9 @@ class Registry(Generic[T]):
         return adapt(name, obj) if adapt is not None else obj
 
 
-FILTERS: Registry = Registry("filter", entry_point_group="quadsim.filters")
-CONTROLLERS: Registry = Registry("controller")
-GUST_MODELS: Registry = Registry("gust model")
-SENSORS: Registry = Registry("sensor")
+FILTERS: Registry = Registry("filter", builtins=("quadsim.filters.builtin", "quadsim.filters.oracle"),
+                              entry_point_group="quadsim.filters")
+CONTROLLERS: Registry = Registry("controller", builtins=("quadsim.control.open_loop", "quadsim.control.cascade",
+                                                         "quadsim.control.lqr"))
+GUST_MODELS: Registry = Registry("gust model", builtins=("quadsim.wind.shaping",))
+SENSORS: Registry = Registry("sensor", builtins=("quadsim.world.sensors",))

@@ -35,17 +35,17 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.experiment import statistics
 from quadsim.cli import write_text_atomically, written_atomically
+from quadsim.experiment import statistics
+from quadsim.experiment.record import filter_style
+from quadsim.filters import resolve
+from quadsim.registry import FILTERS
 from quadsim.experiment.statistics import NEGLIGIBLE, Ratio, bootstrap_mean, wilson_interval
 
 
 
 def filter_colour(name: str) -> str:
     """The filter's colour in the plots: the recording's, from the filter registry (one palette)."""
-    from quadsim import control  # noqa: F401  (registers the oracle, and with it its colour)
-    from quadsim.experiment.record import filter_style
-
     return "#%02x%02x%02x" % filter_style(name).color
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
 TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "aborted", "error")
@@ -310,9 +310,6 @@ def _figure(width: float, height: float):
 def _is_estimator(name: str) -> bool:
     """False for a registered entry that does not estimate (the oracle); True for the others and for a filter
     this process cannot load."""
-    from quadsim import control  # noqa: F401  (registers the oracle)
-    from quadsim.filters import resolve
-
     try:
         return resolve(name).estimator
     except Exception:
@@ -320,8 +317,7 @@ def _is_estimator(name: str) -> bool:
 
 
 def _filters(frame) -> list[str]:
-    from quadsim.filters import FILTERS  # registered filters in registration order, then the others
-
+    # registered filters in registration order, then the others
     order = FILTERS.names()
     return [f for f in order if f in set(frame["filter"])] + sorted(set(frame["filter"]) - set(order))
 

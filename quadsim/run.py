@@ -30,7 +30,8 @@ from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
-from quadsim.experiment.trial import TrialResult, check_memory, default_params_for, run_trial, sensors_of
+from quadsim.experiment.trial import TrialResult, check_memory, run_trial
+from quadsim.filters import default_params_for, sensors_of
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"

@@ -52,8 +52,9 @@ from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
 from quadsim.world.sensors import warn_silent_sensors
-from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, default_params_for,
-                                     flight_score, fly_population, model_of, run_trial)
+from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, flight_score,
+                                      fly_population, run_trial)
+from quadsim.filters import default_params_for, model_of
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",

@@ -75,7 +75,7 @@ def build_filter(name, params, model, rng=None):
 
 @functools.cache
 def _hurricane_wind() -> dict:
-    from quadsim.experiment.trial import unmodelled_wind
+    from quadsim.filters import unmodelled_wind
 
     return unmodelled_wind(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"))
 

@@ -23,7 +23,8 @@ from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore,
                               scenario_hash)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
 from quadsim.run import metrics_dict
-from quadsim.experiment.trial import default_filter_params, gust_record, run_trial
+from quadsim.experiment.trial import gust_record, run_trial
+from quadsim.filters import default_filter_params
 from tests.test_outputs import interruptible
 
 CAT5 = CONFIG_DIR / "hurricane_cat5.yaml"

@@ -11,7 +11,8 @@ from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.control.cascade import Cascade
 from quadsim.control.lqr import Lqr, hover_linearisation, zoh
 from quadsim.control.references import Figure8, Hold, Step
-from quadsim.experiment.trial import default_filter_params, model_params, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_filter_params, model_params
 from quadsim.registry import CONTROLLERS
 
 SEVERE = load_scenario(CONFIG_DIR / "mil_severe.yaml")

@@ -181,7 +181,8 @@ def test_a_particle_filter_fuses_a_delayed_fix_with_the_numbers_it_would_have_dr
 def test_the_oracle_stays_the_truth_with_a_late_fix():
     # the oracle is handed each step's truth; a late GNSS fix must not make it go back to an older one
     from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
 
     config = with_sensor_preset(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), "px4_like")
     result = run_trial(config, seed=1, duration_s=1.0, filters={"oracle": default_params_for("oracle", config)})
@@ -199,7 +200,8 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
     its specific force less the commanded thrust (a new one every step) is zero, the drag's part, to 1e-9."""
     from quadsim.config import CONFIG_DIR, load_scenario
     from quadsim.control.open_loop import Schedule
-    from quadsim.experiment.trial import fly, model_params
+    from quadsim.experiment.trial import fly
+    from quadsim.filters import model_params
     from quadsim.world.sensors import ImuSensor
     from tests.test_sensors import carrying
 
@@ -263,7 +265,8 @@ def test_the_pitch_rate_stays_consistent_in_a_closed_loop_that_pitches_hard(name
     squared averages about 1, as a consistent filter's does (measured 0.87 for ekf, 1.03 for ekf_strapdown over these
     5 s); fused as read it was 8e4 and 5e3. The bound 3 is far from both."""
     from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
 
     config = with_sensor_preset(load_scenario(CONFIG_DIR / "hold_mil_severe.yaml"), "px4_like")
     result = run_trial(config, seed=0, duration_s=5.0, filters={name: default_params_for(name, config)})

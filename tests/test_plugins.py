@@ -6,7 +6,8 @@ import pytest
 
 from quadsim.config import CONFIG_DIR, load_scenario
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
-from quadsim.experiment.trial import default_filter_params, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_filter_params
 
 HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -184,11 +185,11 @@ def test_an_installed_package_registers_a_filter_through_the_entry_point_group(m
     monkeypatch.setattr(metadata, "entry_points", entry_points)
     registry = Registry("filter", entry_point_group="quadsim.filters")
     registry.register("ekf", ekf)
-    monkeypatch.setattr("quadsim.filters.FILTERS", registry)
+    monkeypatch.setattr("quadsim.filters.entries.FILTERS", registry)
     assert registry.names() == ("ekf", "cv") and seen == ["quadsim.filters"]
     entry = resolve("cv")
     params = default_filter_params(HURRICANE)
-    from quadsim.experiment.trial import filter_model
+    from quadsim.filters import filter_model
 
     f = entry.build(params, filter_model(HURRICANE), np.random.default_rng(0))
     assert type(f).__name__ == "ConstantVelocityKF" and f.state_names == ("p_n", "h", "u", "w")

@@ -12,7 +12,7 @@ from scipy import stats
 
 from estimators.model import STATE_NAMES
 from quadsim.experiment import record
-from quadsim.filters import FILTERS
+from quadsim.registry import FILTERS
 
 BUILT_IN = ("ekf", "ukf", "pf")
 PLUG_INS = ("examples.cv_filter:ConstantVelocityKF", "my_filters:KF2", "my_filters:KF10")
@@ -227,7 +227,8 @@ def test_an_abandoned_recording_leaves_no_file_and_the_earlier_one_untouched(tmp
 
 def test_closed_loop_each_estimate_is_drawn_against_its_own_vehicle_and_its_reference(tmp_path):
     from quadsim.config import CONFIG_DIR, load_scenario
-    from quadsim.experiment.trial import default_filter_params, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_filter_params
     from quadsim.run import write_recording
 
     config = load_scenario(CONFIG_DIR / "figure8_mil_moderate.yaml")

@@ -9,7 +9,8 @@ import pytest
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
 from quadsim.experiment.metrics import metrics_dict
 from quadsim.experiment.record import read_scalars
-from quadsim.experiment.trial import default_filter_params, default_params_for, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.filters import default_filter_params, default_params_for
 from quadsim.filters import estimator_names
 from tests.conftest import run_command
 

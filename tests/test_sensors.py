@@ -414,7 +414,7 @@ def test_a_preset_by_name_and_a_preset_with_changes(tmp_path):
 
 
 def test_sensor_presets_build_their_sensors():
-    from quadsim.experiment.trial import sensors_of
+    from quadsim.filters import sensors_of
 
     built = {s.name: s for s in sensors_of(with_sensors(HOVER, preset="px4_like"))}
     assert (built["imu"].rate_hz, built["barometer"].rate_hz, built["gnss"].rate_hz) == (250.0, 50.0, 10.0)
@@ -492,7 +492,8 @@ def test_every_sensor_is_recorded_at_its_own_times_and_its_tab_shows_it(tmp_path
     import rerun as rr
 
     from quadsim.experiment import record
-    from quadsim.experiment.trial import run_trial, sensors_of
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import sensors_of
     from quadsim.run import write_recording
 
     config = with_sensors(HOVER, preset="px4_like")
@@ -555,7 +556,8 @@ def test_the_warning_and_the_trial_agree_on_the_last_reading_that_can_arrive(lat
     """At 100 Hz the first fix is sampled at 0.01 s: with 0.99 s of latency it arrives as the 1 s flight ends,
     with 1 s it would arrive after."""
     from quadsim.experiment.metrics import metrics_dict
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
     from quadsim.world.sensors import silent_sensors
 
     config = with_sensors(HOVER, position=PositionConfig(latency_s=latency_s))

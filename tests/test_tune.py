@@ -9,8 +9,8 @@ import pytest
 
 from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario, with_sensor_preset
 from quadsim.experiment.metrics import cost_j1, cost_j2
-from quadsim.experiment.trial import (EstimatorRun, ExitStatus, TruthRecord, default_filter_params, default_params_for,
-                                      fly, fly_population, run_filter, run_trial)
+from quadsim.experiment.trial import EstimatorRun, ExitStatus, TruthRecord, fly, fly_population, run_filter, run_trial
+from quadsim.filters import default_filter_params, default_params_for
 from quadsim.filters import resolve
 from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
                           tune)

@@ -210,7 +210,7 @@ def test_settings_scale_the_model_and_unknown_ones_are_refused():
 
 
 def test_params_file_model_settings(tmp_path):
-    from quadsim.experiment.trial import default_params_for
+    from quadsim.filters import default_params_for
     from quadsim.filters import WIND_DRAG_NOISE
 
     good = tmp_path / "wind.yaml"
@@ -234,7 +234,7 @@ def test_params_file_model_settings(tmp_path):
 
 
 def test_scenario_defaults_and_disturbance_of_the_registered_filters():
-    from quadsim.experiment.trial import default_params_for, model_of
+    from quadsim.filters import default_params_for, model_of
     from quadsim.filters import resolve
     from quadsim.wind import gust_model
 
@@ -311,7 +311,8 @@ def test_tune_cli_runs_on_a_wind_filter(tmp_path):
 def test_metrics_give_the_wind_rmse_of_filters_with_gust_states():
     from quadsim.campaign import flatten_metrics
     from quadsim.experiment.metrics import metrics_dict
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
 
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     result = run_trial(config, seed=2, duration_s=1.0,
@@ -356,7 +357,8 @@ def test_the_wind_filters_fuse_the_accelerometer_and_see_the_gusts():
     the gyro alone 1 for the others), and the accelerometer makes the gusts observable: over 10 s of severe gusts
     ukf_wind's u_g error is below 0.15 of the gusts' RMS and its w_g error below 0.35 (measured 0.10 and 0.23)."""
     from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
 
     config = with_sensor_preset(load_scenario(CONFIG_DIR / "mil_severe.yaml"), "px4_like")
     result = run_trial(config, seed=0, duration_s=10.0,
@@ -426,7 +428,8 @@ def test_the_wind_filters_fuse_the_newest_imu_reading_of_a_step_with_its_age(mon
     per step, the newest, aged by the time since it (0 or 2 ms, with a 4 ms averaging interval: plus 4/3 ms);
     ``ukf`` fuses the step's gyro readings as one, their mean."""
     from quadsim.config import with_sensor_preset
-    from quadsim.experiment.trial import EstimatorRun, default_params_for, run_trial
+    from quadsim.experiment.trial import EstimatorRun, run_trial
+    from quadsim.filters import default_params_for
 
     given = {"ukf_wind": [], "ukf": []}
     original = EstimatorRun._current
@@ -479,7 +482,8 @@ def test_the_wind_filters_carry_the_barometer_bias_and_stay_consistent():
     filter's vehicle states)."""
     from quadsim.config import with_sensor_preset
     from quadsim.experiment.metrics import metrics_dict
-    from quadsim.experiment.trial import default_params_for, run_trial
+    from quadsim.experiment.trial import run_trial
+    from quadsim.filters import default_params_for
 
     config = with_sensor_preset(load_scenario(CONFIG_DIR / "mil_severe.yaml"), "px4_like")
     result = run_trial(config, seed=3, duration_s=30.0, filters={"ukf_wind": default_params_for("ukf_wind", config)})

@@ -13,11 +13,13 @@ flying filter's estimated drag acceleration ``[north, up]`` (m/s^2) when the fil
 else None; the cascade subtracts it from its acceleration setpoint (its ``feed_forward`` gain, 1 by default, 0 off).
 
 The closed-loop controllers (``cascade``, ``lqr``) track a reference (``quadsim.control.references``), saturate
-to the rotors' limits and count the steps they saturated (``n_saturated``). Importing this package also registers
-the ``oracle`` filter (``quadsim.control.oracle``), which flies on the true state.
+to the rotors' limits and count the steps they saturated (``n_saturated``). The registry loads the modules of
+the package's controllers the first time it is asked (``quadsim.registry.CONTROLLERS``); the filter that flies on
+the true state, the ``oracle``, is a filter (``quadsim.filters.oracle``).
 """
 
-from quadsim.control.open_loop import OpenLoopHover, Schedule  # noqa: F401  (registers open_loop)
-from quadsim.control.cascade import Cascade, CascadeGains  # noqa: F401  (registers cascade)
-from quadsim.control.lqr import Lqr, LqrGains  # noqa: F401  (registers lqr)
-from quadsim.control import oracle  # noqa: F401  (registers the oracle filter)
+from quadsim.control.cascade import Cascade, CascadeGains
+from quadsim.control.lqr import Lqr, LqrGains
+from quadsim.control.open_loop import OpenLoopHover, Schedule
+
+__all__ = ["Cascade", "CascadeGains", "Lqr", "LqrGains", "OpenLoopHover", "Schedule"]

@@ -25,6 +25,8 @@ import rerun.blueprint as rrb
 
 from estimators.model import STATE_NAMES
 from quadsim.experiment.metrics import chi2_mean_bounds
+from quadsim.filters import resolve
+from quadsim.registry import FILTERS
 
 TIMELINE = "sim_time"
 TRUTH_COLOR = (235, 235, 235)
@@ -194,8 +196,6 @@ class FilterStyle:
 
 def registered_colour(name: str) -> tuple[int, int, int] | None:
     """The colour of a registered filter's entry, or None."""
-    from quadsim.filters import FILTERS, resolve
-
     return resolve(name).colour if name in FILTERS else None
 
 

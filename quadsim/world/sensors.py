@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import functools
 import math
+import sys
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -452,20 +453,22 @@ class ImuSensor(Sensor):
         return LinearMeasurement("gyro", [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], self.R[2:, 2:] if R is None else R)
 
 
+def sensors_of(config) -> list:
+    """The sensors of scenario ``config``, built by their registry entries (the paper's: the position fix at every
+    control step)."""
+    return [SENSORS[name].from_config(config) for name in config.sensors.names]
+
+
 def silent_sensors(config, duration_s: float) -> dict[str, str]:
     """{sensor: why} for each sensor of scenario ``config`` that delivers no reading in ``duration_s``
     (``Sensor.undelivered``). Such a scenario runs: what needs the readings (that sensor's NIS, the measurement
     RMSE when it is the position fix) is null in the metrics."""
-    from quadsim.experiment.trial import sensors_of
-
     reasons = {s.name: s.undelivered(duration_s, config.timing.physics_step_s) for s in sensors_of(config)}
     return {name: why for name, why in reasons.items() if why is not None}
 
 
 def warn_silent_sensors(prog: str, config, duration_s: float) -> None:
     """One warning line on stderr per sensor of ``silent_sensors``."""
-    import sys
-
     for name, why in silent_sensors(config, duration_s).items():
         print(f"{prog}: warning: sensor {name} of {config.name} delivers no reading ({why}); its metrics are null",
               file=sys.stderr)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimators.model import STATE_NAMES
-from quadsim.filters import FilterEntry
+from quadsim.filters.entries import FilterEntry
 from quadsim.registry import FILTERS
 
 #: the oracle's stated variance of each state (its error is zero)
