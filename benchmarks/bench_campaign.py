@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quadsim.campaign import TrialStore, dask_client, plan_trials, run_campaign, run_spec
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 
 CAT5 = CONFIG_DIR / "hurricane_cat5.yaml"
 FILTERS = ["ekf", "ukf", "pf"]

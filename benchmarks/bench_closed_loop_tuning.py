@@ -21,7 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params
 from quadsim.tune import closed_loop_flights

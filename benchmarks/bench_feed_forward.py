@@ -13,7 +13,8 @@ import dataclasses
 
 import numpy as np
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment import statistics
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_params_for

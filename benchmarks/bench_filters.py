@@ -24,7 +24,8 @@ from filterpy.kalman import ExtendedKalmanFilter, MerweScaledSigmaPoints, Unscen
 from estimators import EKF, UKF, ParticleFilter, RegularisedParticleFilter, kernels
 from estimators.rbpf import RaoBlackwellisedParticleFilter
 from estimators.model import QuadrotorModel
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.filters import default_filter_params
 
 MODEL = QuadrotorModel(dt_s=0.01)

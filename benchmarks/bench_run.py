@@ -11,7 +11,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.run import write_recording
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params

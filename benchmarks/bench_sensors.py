@@ -39,7 +39,8 @@ from collections import defaultdict
 
 import numpy as np
 
-from quadsim.config import CONFIG_DIR, ConfigError, ImuConfig, SensorConfig, load_scenario, with_sensor_preset
+from quadsim.config import CONFIG_DIR, ConfigError, ImuConfig, SensorConfig, with_sensor_preset
+from quadsim.loading import load_scenario
 from quadsim.experiment.trial import EstimatorRun, replay, run_trial
 from quadsim.filters import default_params_for
 from quadsim.filters import resolve

@@ -81,7 +81,8 @@ def main():
 
 def wind_against_calm(duration_s: float = 60.0):
     """Wall time of a whole truth run (simulate_truth) in the paper's hurricane against the same run in calm air."""
-    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.config import CONFIG_DIR
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import simulate_truth
 
     hurricane = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")

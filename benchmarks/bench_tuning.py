@@ -31,7 +31,8 @@ from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.pf import ParticlePopulation
 
 KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params, filter_model
 

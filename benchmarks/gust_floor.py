@@ -22,7 +22,8 @@ import argparse
 
 import numpy as np
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment.trial import gust_record
 from quadsim.filters import model_of
 from quadsim.filters import resolve

@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment.trial import simulate_truth
 
 

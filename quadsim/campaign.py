@@ -68,8 +68,8 @@ import numpy as np
 from estimators import FilterParams
 from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, check_outputs, duration_option,
                          fail, handled_signals, progress_bar, reported_errors, seed_option, written_atomically)
-from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
-                            load_filter_params, load_scenario, with_sensor_preset)
+from quadsim.config import CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig, with_sensor_preset
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import finite_or_none
 from quadsim.experiment.trial import check_filter, check_memory, gust_record, run_trial
 from quadsim.filters import default_params_for

@@ -21,7 +21,7 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import yaml
 
@@ -284,20 +284,6 @@ class InitialState:
         return np.array([self.p_n, self.h, self.u, self.w, self.theta, self.q])
 
 
-def _wind_models() -> tuple[str, ...]:
-    """The gust models registered in ``quadsim.registry.GUST_MODELS`` (importing quadsim.wind registers the
-    built-in ones)."""
-    import quadsim.wind  # noqa: F401
-    from quadsim.registry import GUST_MODELS
-
-    return GUST_MODELS.names()
-
-
-def __getattr__(name: str) -> Any:
-    if name == "WIND_MODELS":  # read from the registry when asked, so a model registered later is listed
-        return _wind_models()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
 
 _DIRECT_TURBULENCE = ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m")
 
@@ -333,8 +319,6 @@ class WindConfig:
 
     def __post_init__(self):
         _check_bounds(self, "wind")
-        models = _wind_models()
-        require(self.model in models, "model", self.model, f"must be one of {', '.join(models)}")
         _positive(self, "air_density_kgpm3")
         _non_negative(self, "cda_x_m2", "cda_z_m2")
         require(math.isfinite(self.mean_wind_mps), "mean_wind_mps", self.mean_wind_mps, "must be finite")
@@ -342,12 +326,6 @@ class WindConfig:
         given = [getattr(self, k) is not None for k in _DIRECT_TURBULENCE]
         require(all(given) or not any(given), "sigma_u_mps", self.sigma_u_mps,
                  f"give all of {', '.join(_DIRECT_TURBULENCE)} or none of them")
-        from quadsim import wind
-
-        try:
-            wind.check_config(self)
-        except wind.WindParameterError as err:  # err.key is the key of this dataclass at fault
-            raise ConfigError(err.key, getattr(self, err.key, err.value), str(err)) from None
 
 
 def _check_outages(obj: Any) -> None:
@@ -515,12 +493,6 @@ class SensorConfig:
             if "gnss" not in given and "position" not in given:
                 given += ("position",)  # the paper's fix, unless the sections give one
             object.__setattr__(self, "names", given)
-        from quadsim.world import sensors  # noqa: F401  (registers the package's sensors)
-        from quadsim.registry import SENSORS
-
-        for name in self.names:
-            require(name in SENSORS, "names", list(self.names),
-                    f"{name!r} is not a registered sensor (known: {', '.join(SENSORS.names())})")
         require(len(set(self.names)) == len(self.names), "names", list(self.names), "lists a sensor twice")
         for name in SENSOR_SECTIONS:
             require(getattr(self, name) is None or name in self.names, name, _NO_VALUE,
@@ -574,47 +546,17 @@ class ReferenceConfig:
     omega_rps: float | None = None
 
     def __post_init__(self):
-        from quadsim.control.references import REFERENCES
-
-        require(self.kind in REFERENCES, "kind", self.kind, f"must be one of {', '.join(REFERENCES)}")
-        own = {f.name for f in dataclasses.fields(REFERENCES[self.kind])}
         for name in _REFERENCE_PARAMS:
             value = getattr(self, name)
-            if value is not None:
-                require(name in own, name, value, f"is not a parameter of the {self.kind} reference (its: "
-                        f"{', '.join(sorted(own))})")
-                require(math.isfinite(value), name, value, "must be a finite number")
+            require(value is None or math.isfinite(value), name, value, "must be a finite number")
         if self.kind == "figure8":
             for name in ("a_m", "b_m", "omega_rps"):
                 value = getattr(self, name)
                 require(value is None or value >= 0, name, value, "must be a non-negative number")
 
-    def lowest_altitude_m(self, initial: "InitialState") -> float:
-        """The lowest altitude the reference asks for, its ``h_m`` defaulting to ``initial.h``: hold its
-        ``h_m``, a step the lower of before and after, a figure-8 its centre less ``b_m``."""
-        ref = self.build(initial)
-        if self.kind == "step":
-            return min(ref.h_m, ref.h_m + ref.dh_m)
-        if self.kind == "figure8":
-            return ref.h_m - abs(ref.b_m)
-        return ref.h_m
-
-    def check_above_ground(self, initial: "InitialState", key: str = "control.reference") -> None:
-        """A ConfigError naming ``key`` when the reference reaches the ground (h <= 0): the controller would fly
-        the vehicle into it, and the flight would end as a crash caused by the scenario, not by a filter."""
-        low = self.lowest_altitude_m(initial)
-        given = "its h_m" if self.h_m is not None else "initial_state.h (its h_m by default)"
-        if not low > 0:
-            raise ConfigError(key, self.kind, f"reaches altitude {low:g} m, at or below the ground (h = 0): the "
-                              f"vehicle would be flown into it; raise {given}"
-                              + {"step": " or dh_m", "figure8": " or lower b_m"}.get(self.kind, ""))
-
-    def build(self, initial: "InitialState"):
-        """The reference object, its position parameters defaulting to ``initial``'s position."""
-        from quadsim.control.references import REFERENCES
-
-        given = {n: getattr(self, n) for n in _REFERENCE_PARAMS if getattr(self, n) is not None}
-        return REFERENCES[self.kind](**{"p_n_m": initial.p_n, "h_m": initial.h, **given})
+    def given(self) -> dict[str, float]:
+        """The parameters this section gives (the others take the kind's defaults)."""
+        return {n: getattr(self, n) for n in _REFERENCE_PARAMS if getattr(self, n) is not None}
 
 
 @dataclass(frozen=True)
@@ -629,50 +571,7 @@ class ControlConfig:
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
 
     def __post_init__(self):
-        from quadsim import control  # noqa: F401  (registers the controllers)
-        from quadsim.registry import CONTROLLERS
-
         object.__setattr__(self, "gains", FrozenDict(self.gains))
-        require(self.controller in CONTROLLERS, "controller", self.controller,
-                f"must be one of {', '.join(CONTROLLERS.names())}")
-        self.gains_of(self.controller)
-
-    def gains_of(self, controller: str):
-        """The gains dataclass of ``controller`` with this section's ``gains`` applied (None for a controller
-        without gains, which then must be given none); ConfigError naming the gain at fault."""
-        from quadsim.registry import CONTROLLERS
-
-        cls = getattr(CONTROLLERS[controller], "Gains", None)
-        if cls is None:
-            if self.gains:
-                name, value = next(iter(self.gains.items()))
-                raise ConfigError(f"gains.{name}", value, f"the {controller} controller has no gains")
-            return None
-        known = {f.name for f in dataclasses.fields(cls)}
-        for name, value in self.gains.items():
-            require(name in known, f"gains.{name}", value, f"is not a gain of the {controller} controller "
-                    f"(known: {', '.join(sorted(known))})")
-        try:
-            return cls(**self.gains)
-        except ValueError as err:  # the gains' own check: "<gain> must be ..., got <value>"
-            name, _, reason = str(err).partition(" ")
-            raise ConfigError(f"gains.{name}", self.gains.get(name), reason.rsplit(", got ", 1)[0]) from None
-
-    def build(self, config: "ScenarioConfig", controller: str | None = None, reference: str | None = None):
-        """The controller for ``config``: ``controller`` overrides this section's (this section's gains apply to
-        its own controller only; another takes its default gains), ``reference`` the reference's kind (a
-        different kind takes its own defaults); a reference that reaches the ground is a ConfigError naming
-        ``--reference`` (it came from the option) or ``control.reference``."""
-        from quadsim.registry import CONTROLLERS
-
-        name = controller or self.controller
-        entry = CONTROLLERS[name]
-        if getattr(entry, "Gains", None) is None:  # open loop, or a controller of the entry(config) form only
-            return entry(config)
-        gains = self.gains_of(name) if name == self.controller else entry.Gains()
-        ref = self.reference if reference in (None, self.reference.kind) else ReferenceConfig(reference)
-        ref.check_above_ground(config.initial_state, "--reference" if reference is not None else "control.reference")
-        return entry(config, gains=gains, reference=ref.build(config.initial_state))
 
 
 @dataclass(frozen=True)
@@ -689,10 +588,6 @@ class ScenarioConfig:
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):
-        from quadsim.registry import CONTROLLERS
-
-        if getattr(CONTROLLERS[self.control.controller], "Gains", None) is not None:  # it tracks the reference
-            self.control.reference.check_above_ground(self.initial_state)
         # sensors sample on the physics grid: at most once per physics step
         physics_hz = 1.0 / self.timing.physics_step_s
         for name in SENSOR_SECTIONS:
@@ -939,22 +834,20 @@ def _line_of(key: str | None, lines: dict[str, int]) -> int | None:
     return None
 
 
-def load(cls: type, path: str | Path) -> Any:
-    """Read dataclass ``cls`` from a YAML file; every error names the file (and line). Sets ``source`` when
-    ``cls`` has it."""
+def load(cls: type, path: str | Path, *, check: Callable[[Any], None] | None = None) -> Any:
+    """Read dataclass ``cls`` from a YAML file; every error names the file (and line). ``check(value)``, when
+    given, checks what the data alone cannot (``quadsim.loading``: the plug-in names); its ConfigError's dotted key
+    is placed in the file the same way. Sets ``source`` when ``cls`` has it."""
     data, lines = _parse(Path(path))
     try:
         value = build(cls, data)
+        if check is not None:
+            check(value)
     except ConfigError as err:
         raise err.within(source=str(path), line=_line_of(err.key, lines)) from None
     if "source" in {f.name for f in dataclasses.fields(cls)}:
         value = dataclasses.replace(value, source=str(path))
     return value
-
-
-def load_scenario(path: str | Path) -> ScenarioConfig:
-    """Read a scenario YAML file (see ``configs/``)."""
-    return load(ScenarioConfig, path)
 
 
 # --- filter parameter files (configs/filters/*.yaml) ----------------------------------------------------------
@@ -998,11 +891,6 @@ class FilterParamsFile:
     source: str = field(default="<defaults>", compare=False)
 
     def __post_init__(self):
-        if self.filter is not None:
-            from quadsim.filters import FILTERS  # the registry lists the filter names
-
-            require(self.filter in FILTERS or ":" in self.filter, "filter", self.filter,
-                    f"must be one of {', '.join(FILTERS.names())} or a module:attribute")
         for key, n in (("q", 6), ("r", 2), ("x0", 6), ("p0", 6)):
             value = getattr(self, key)
             require(value is None or len(value) == n, key, value, f"must list {n} numbers")
@@ -1050,8 +938,3 @@ class FilterParamsFile:
             except ValueError as err:
                 raise ConfigError("model", dict(self.model), str(err), self.source) from None
         return params
-
-
-def load_filter_params(path: str | Path) -> FilterParamsFile:
-    """Read a ``--params`` YAML file (see ``configs/filters/``)."""
-    return load(FilterParamsFile, path)

@@ -25,13 +25,14 @@ from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, filter_list_option,
                          filters_chosen, handled_signals, progress_bar, reported_errors, seed_option,
                          written_together)
-from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
-                            with_sensor_preset)
+from quadsim.config import CONFIG_DIR, SENSOR_PRESETS, with_sensor_preset
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
 from quadsim.experiment.trial import TrialResult, check_memory, run_trial
 from quadsim.filters import default_params_for, sensors_of
+from quadsim.control.build import build_controller
 
 PROG = "python -m quadsim.run"
 DEFAULT_CONFIG = CONFIG_DIR / "hurricane_cat5.yaml"
@@ -173,7 +174,7 @@ def _main(args) -> int:
         defaults = {name: default_params_for(name, config) for name in names}
         params = {name: preset.apply(defaults[name]) if preset else defaults[name] for name in names}
     with reported_errors(PROG):
-        controller = config.control.build(config, args.controller, args.reference)
+        controller = build_controller(config, args.controller, args.reference)
     if args.reference is not None and controller.open_loop:
         fail(PROG, f"--reference {args.reference} needs a closed-loop controller (--controller "
              f"{', '.join(n for n in CONTROLLERS.names() if n != 'open_loop')})")

@@ -45,8 +45,8 @@ from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, MAX_SEED, ArgumentParser, Terminated,
                          check_outputs, duration_option, fail, handled_signals, progress_bar, reported_errors,
                          seed_option, written_together)
-from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
-                            require, with_sensor_preset)
+from quadsim.config import CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, require, with_sensor_preset
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.filters import FilterEntry, filter_option, resolve
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.registry import FILTERS
@@ -55,6 +55,7 @@ from quadsim.world.sensors import warn_silent_sensors
 from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, flight_score,
                                       fly_population, run_trial)
 from quadsim.filters import default_params_for, model_of
+from quadsim.control.build import build_controller
 
 PROG = "python -m quadsim.tune"
 PRESETS = {("ekf", "j1"): "paper_ekf_j1.yaml", ("ekf", "j2"): "paper_ekf_j2.yaml", ("ukf", "j1"): "paper_ukf_j1.yaml",
@@ -168,7 +169,7 @@ class TuningData:
 
     @classmethod
     def make(cls, config: ScenarioConfig, seeds: Sequence[int], duration_s: float) -> "TuningData":
-        closed = not config.control.build(config).open_loop
+        closed = not build_controller(config).open_loop
         trials = () if closed else tuple(run_trial(config, seed=s, duration_s=duration_s) for s in seeds)
         return cls(config, trials, tuple(seeds), duration_s, closed)
 
@@ -239,7 +240,7 @@ def closed_loop_flights(filter_name: str, candidates: Sequence[FilterParams], co
     """Every candidate flies its own vehicle with the scenario's controller in the gusts and sensor noise of
     ``seed`` (the streams of ``run_trial``), all side by side (``fly_population``, one batched filter):
     ``(truth, flight_score)`` per candidate."""
-    controllers = [config.control.build(config) for _ in candidates]
+    controllers = [build_controller(config) for _ in candidates]
     flights = fly_population(config, controllers, seed=seed, duration_s=duration_s,
                              estimators=PopulationEstimates(filter_name, candidates, config))
     reference = getattr(controllers[0], "reference", None)
@@ -550,7 +551,7 @@ def holdout_warnings(filter_name: str, params: FilterParams, config: ScenarioCon
 def _main(args) -> int:
     with reported_errors(PROG):
         config = with_sensor_preset(load_scenario(args.config), args.sensors)
-        open_loop = config.control.build(config).open_loop
+        open_loop = build_controller(config).open_loop
     if args.cost is None:
         args.cost = "j1" if open_loop else "tracking"
     if open_loop and args.cost == "tracking":

@@ -13,7 +13,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, ScenarioConfig, load_scenario
+from quadsim.config import CONFIG_DIR, ScenarioConfig
+from quadsim.loading import load_scenario
 
 
 ROOT = Path(__file__).resolve().parents[1]

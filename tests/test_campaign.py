@@ -21,7 +21,8 @@ import pytest
 from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore, code_digest, dask_client,
                               digest_of_code, flatten_metrics, load_params, params_hash, plan_trials, run_campaign, run_spec,
                               scenario_hash)
-from quadsim.config import CONFIG_DIR, MODEL_PATH, load_scenario
+from quadsim.config import CONFIG_DIR, MODEL_PATH
+from quadsim.loading import load_scenario
 from quadsim.run import metrics_dict
 from quadsim.experiment.trial import gust_record, run_trial
 from quadsim.filters import default_filter_params

@@ -4,7 +4,8 @@
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, ConfigError, load_filter_params, load_scenario
+from quadsim.config import CONFIG_DIR, ConfigError
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.record import read_scalars
 from tests.conftest import run_command
 

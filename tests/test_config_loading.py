@@ -11,8 +11,8 @@ import yaml
 from estimators import FilterParams
 from quadsim import config as cfg
 from quadsim.config import (BOUNDS, CONFIG_DIR, ROOT, ConfigError, FilterParamsFile, InitialState, ScenarioConfig,
-                            SensorConfig, TimingConfig, VehicleConfig, WindConfig, build, load, load_filter_params,
-                            load_scenario, load_yaml, short_repr)
+                            SensorConfig, TimingConfig, VehicleConfig, WindConfig, build, load, load_yaml, short_repr)
+from quadsim.loading import load_filter_params, load_scenario
 
 BAD = ROOT / "tests" / "data" / "bad_configs"
 

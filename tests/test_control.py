@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 
 from estimators.model import QuadrotorModel
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.control.cascade import Cascade
 from quadsim.control.lqr import Lqr, hover_linearisation, zoh
 from quadsim.control.references import Figure8, Hold, Step
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params, model_params
 from quadsim.registry import CONTROLLERS
+from quadsim.control.build import build_controller
 
 SEVERE = load_scenario(CONFIG_DIR / "mil_severe.yaml")
 CALM = dataclasses.replace(SEVERE, wind=dataclasses.replace(SEVERE.wind, model="none", w20_mps=0.0))
@@ -209,13 +211,13 @@ def test_shipped_scenarios_and_the_command_line_choose_the_controller(tmp_path):
     assert [c.wind.w20_mps for c in cats] == [33.0, 43.0, 50.0, 58.0, 70.0]
     for c in cats + [load_scenario(CONFIG_DIR / f"hold_mil_{lvl}.yaml") for lvl in ("light", "moderate", "severe")]:
         assert c.control.controller == "cascade" and c.initial_state.h == 10.0
-        assert c.control.build(c).reference == Hold(0.0, 10.0)
+        assert build_controller(c).reference == Hold(0.0, 10.0)
     f8 = load_scenario(CONFIG_DIR / "figure8_mil_moderate.yaml")
-    assert f8.control.build(f8).reference == Figure8(0.0, 10.0, 1.25, 0.75, 1.0)
+    assert build_controller(f8).reference == Figure8(0.0, 10.0, 1.25, 0.75, 1.0)
     # the command line's choice over the scenario's; another controller takes its default gains
-    built = f8.control.build(f8, "lqr", "step")
+    built = build_controller(f8, "lqr", "step")
     assert isinstance(built, Lqr) and built.reference == Step(0.0, 10.0) and built.gains == Lqr.Gains()
-    assert SEVERE.control == ControlConfig() and CONTROLLERS["open_loop"] is type(SEVERE.control.build(SEVERE))
+    assert SEVERE.control == ControlConfig() and CONTROLLERS["open_loop"] is type(build_controller(SEVERE))
 
 
 def test_run_flies_the_oracle_with_a_closed_loop_controller(tmp_path, capsys):
@@ -250,7 +252,7 @@ def test_a_scenario_with_gains_stays_hashable_picklable_and_frozen():
     assert pickle.loads(pickle.dumps(config)) == config
     with pytest.raises(TypeError):
         config.control.gains["rate_p"] = 1.0
-    assert config.control.build(config).gains.rate_p == 10.0
+    assert build_controller(config).gains.rate_p == 10.0
 
 
 def test_a_closed_loop_recording_holds_each_flight_its_reference_commands_and_rotors(tmp_path):

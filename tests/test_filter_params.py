@@ -11,7 +11,7 @@ import yaml
 from tests.conftest import build_filter, paper_params
 from estimators import EKF, UKF, FilterParams, ParticleFilter, default_q_diagonal
 from estimators.model import QuadrotorModel
-from quadsim.config import load_filter_params
+from quadsim.loading import load_filter_params
 
 PRESETS = Path(__file__).resolve().parents[1] / "configs" / "filters"
 GOOD_Q = np.diag([1e-4] * 6)

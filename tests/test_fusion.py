@@ -180,7 +180,8 @@ def test_a_particle_filter_fuses_a_delayed_fix_with_the_numbers_it_would_have_dr
 
 def test_the_oracle_stays_the_truth_with_a_late_fix():
     # the oracle is handed each step's truth; a late GNSS fix must not make it go back to an older one
-    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.config import CONFIG_DIR, with_sensor_preset
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_params_for
 
@@ -198,7 +199,8 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
     rate than the one the filter holds at the end. Carried by the commanded torques, a noise-free reading is the
     truth's rate at the end of the step it was taken in, to rounding (1e-9 against |q| up to 0.3 rad/s); in calm air
     its specific force less the commanded thrust (a new one every step) is zero, the drag's part, to 1e-9."""
-    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.config import CONFIG_DIR
+    from quadsim.loading import load_scenario
     from quadsim.control.open_loop import Schedule
     from quadsim.experiment.trial import fly
     from quadsim.filters import model_params
@@ -230,7 +232,8 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
 def test_several_readings_of_one_step_are_fused_as_one_after_another():
     """Three rate readings in one step, fused as their mean with R / 3, give the posterior of three sequential
     updates (the information form of the Kalman update: the same numbers to rounding)."""
-    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.config import CONFIG_DIR
+    from quadsim.loading import load_scenario
 
     @dataclass(frozen=True)
     class Rate:
@@ -264,7 +267,8 @@ def test_the_pitch_rate_stays_consistent_in_a_closed_loop_that_pitches_hard(name
     noise within one control step. With its readings carried to the step's end the pitch rate's normalised error
     squared averages about 1, as a consistent filter's does (measured 0.87 for ekf, 1.03 for ekf_strapdown over these
     5 s); fused as read it was 8e4 and 5e3. The bound 3 is far from both."""
-    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.config import CONFIG_DIR, with_sensor_preset
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_params_for
 

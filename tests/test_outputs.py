@@ -91,7 +91,8 @@ def test_campaign_refuses_durations_before_any_trial(tmp_path, duration, fragmen
 
 
 def test_the_memory_estimate_names_what_makes_a_run_too_big():
-    from quadsim.config import ConfigError, load_scenario
+    from quadsim.config import ConfigError
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import check_memory
     from quadsim.filters import default_filter_params
 

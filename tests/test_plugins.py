@@ -4,7 +4,8 @@ tests/test_wind_force.py). Each plug-in below is defined in this file only and r
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params
@@ -241,7 +242,7 @@ def test_the_example_filter_is_tuned_by_quadsim_tune(tmp_path):
     rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in result.stdout.splitlines()
             if line.split() and line.split()[0] in ("default", "tuned")}
     assert 0 < rows["tuned"][0] <= rows["default"][0] < float("inf")  # finite costs: every candidate ran
-    from quadsim.config import load_filter_params
+    from quadsim.loading import load_filter_params
 
     assert load_filter_params(out).filter == CV
 

@@ -197,7 +197,8 @@ def test_nonlinear_sensor_is_linearised_per_particle():
 
 
 def test_runs_in_a_trial_and_is_registered():
-    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.config import CONFIG_DIR
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_filter_params
     from quadsim.filters import resolve

@@ -226,7 +226,8 @@ def test_an_abandoned_recording_leaves_no_file_and_the_earlier_one_untouched(tmp
 
 
 def test_closed_loop_each_estimate_is_drawn_against_its_own_vehicle_and_its_reference(tmp_path):
-    from quadsim.config import CONFIG_DIR, load_scenario
+    from quadsim.config import CONFIG_DIR
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_filter_params
     from quadsim.run import write_recording

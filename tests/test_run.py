@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import metrics_dict
 from quadsim.experiment.record import read_scalars
 from quadsim.experiment.trial import run_trial

@@ -18,7 +18,8 @@ from scipy import stats
 
 from estimators.measurement import LinearMeasurement
 from quadsim.config import (CONFIG_DIR, SENSOR_BOUNDS, SENSOR_PRESETS, ConfigError, PositionConfig, ScenarioConfig,
-                            SensorConfig, build, load_scenario, with_sensor_preset)
+                            SensorConfig, build, with_sensor_preset)
+from quadsim.loading import load_scenario
 from quadsim.control.open_loop import Schedule
 from quadsim.experiment.trial import fly
 from quadsim.registry import CONTROLLERS, SENSORS

@@ -9,7 +9,8 @@ import pytest
 
 from quadsim import run as run_command
 from quadsim.experiment import trial
-from quadsim.config import CONFIG_DIR, load_scenario
+from quadsim.config import CONFIG_DIR
+from quadsim.loading import load_scenario
 from quadsim.experiment.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
 from quadsim.experiment.trial import ExitStatus, simulate_truth
 from tests.conftest import run_command as run_in_process

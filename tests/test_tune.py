@@ -7,7 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR, load_filter_params, load_scenario, with_sensor_preset
+from quadsim.config import CONFIG_DIR, with_sensor_preset
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import cost_j1, cost_j2
 from quadsim.experiment.trial import EstimatorRun, ExitStatus, TruthRecord, fly, fly_population, run_filter, run_trial
 from quadsim.filters import default_filter_params, default_params_for
@@ -15,6 +16,7 @@ from quadsim.filters import resolve
 from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
                           tune)
 from quadsim.tune import main as tune_main
+from quadsim.control.build import build_controller
 from tests.conftest import run_command
 
 CONFIG = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
@@ -173,10 +175,10 @@ def test_fly_population_flies_each_vehicle_as_fly_alone_bit_for_bit(preset, name
     def runs():
         return [EstimatorRun(name, resolve(name), default_params_for(name, config), config, 4, n) for name in names]
 
-    together = fly_population(config, [config.control.build(config) for _ in names], seed=4, duration_s=1.0,
+    together = fly_population(config, [build_controller(config) for _ in names], seed=4, duration_s=1.0,
                               estimators=_EachAlone(runs()))
     for name, run, (truth, sensors) in zip(names, runs(), together):
-        alone, alone_sensors = fly(config, config.control.build(config), seed=4, duration_s=1.0, estimator=run)
+        alone, alone_sensors = fly(config, build_controller(config), seed=4, duration_s=1.0, estimator=run)
         for field in ("time_s", "state", "command", "gust", "wind_force"):
             np.testing.assert_array_equal(getattr(truth, field), getattr(alone, field), err_msg=f"{name} {field}")
         assert truth.status is alone.status

@@ -23,7 +23,8 @@ import scipy.signal
 import scipy.stats
 
 from quadsim import wind
-from quadsim.config import CONFIG_DIR, WindConfig, load_scenario
+from quadsim.config import CONFIG_DIR, WindConfig
+from quadsim.loading import load_scenario
 from quadsim import registry
 from quadsim.wind import shaping
 
@@ -499,9 +500,6 @@ HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml").wind
 
 def test_built_in_gust_models_are_registered_in_order():
     assert registry.GUST_MODELS.names()[:4] == ("von_karman", "dryden", "paper", "none")
-    from quadsim import config
-
-    assert config.WIND_MODELS == registry.GUST_MODELS.names()
 
 
 @pytest.mark.parametrize("name", registry.GUST_MODELS.names())

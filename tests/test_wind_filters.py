@@ -12,7 +12,8 @@ import pytest
 from estimators import EKF, UKF, FilterParams, Measurement, default_params, position_measurement
 from estimators.model import QuadrotorModel, QuadrotorParams
 from estimators.wind import WindEKF, WindModel, WindParams, WindUKF
-from quadsim.config import CONFIG_DIR, ConfigError, load_filter_params, load_scenario
+from quadsim.config import CONFIG_DIR, ConfigError
+from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import chi2_mean_bounds
 from quadsim.world.aero import drag_force
 
@@ -356,7 +357,8 @@ def test_the_wind_filters_fuse_the_accelerometer_and_see_the_gusts():
     """With the px4_like IMU the wind filters fuse the whole reading (the NIS of the imu has 3 degrees of freedom,
     the gyro alone 1 for the others), and the accelerometer makes the gusts observable: over 10 s of severe gusts
     ukf_wind's u_g error is below 0.15 of the gusts' RMS and its w_g error below 0.35 (measured 0.10 and 0.23)."""
-    from quadsim.config import CONFIG_DIR, load_scenario, with_sensor_preset
+    from quadsim.config import CONFIG_DIR, with_sensor_preset
+    from quadsim.loading import load_scenario
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_params_for
 

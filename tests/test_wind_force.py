@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from estimators import model
-from quadsim.config import CONFIG_DIR, InitialState, load_scenario
+from quadsim.config import CONFIG_DIR, InitialState
+from quadsim.loading import load_scenario
 from quadsim.registry import GUST_MODELS
 from quadsim.world.truth import TruthWorld
 from quadsim.experiment.trial import simulate_truth

@@ -18,8 +18,9 @@ the package's controllers the first time it is asked (``quadsim.registry.CONTROL
 the true state, the ``oracle``, is a filter (``quadsim.filters.oracle``).
 """
 
+# in the order the registry lists them: the paper's open loop first
+from quadsim.control.open_loop import OpenLoopHover, Schedule
 from quadsim.control.cascade import Cascade, CascadeGains
 from quadsim.control.lqr import Lqr, LqrGains
-from quadsim.control.open_loop import OpenLoopHover, Schedule
 
 __all__ = ["Cascade", "CascadeGains", "Lqr", "LqrGains", "OpenLoopHover", "Schedule"]

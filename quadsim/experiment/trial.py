@@ -41,6 +41,7 @@ from quadsim.wind import gust_model
 from quadsim.world.aero import WindForce, gust_to_world_wind
 from quadsim.world.sensors import NOISE_CHUNK, Sample, SensorRecord
 from quadsim.world.truth import TruthWorld
+from quadsim.control.build import build_controller
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
 CommandFn = Callable[[float, int], np.ndarray]
@@ -970,7 +971,7 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
     filters = filters or {}
     if controller is None or isinstance(controller, str):
         def make(config, name=controller):
-            return config.control.build(config, name)
+            return build_controller(config, name)
     elif hasattr(controller, "command"):
         make = lambda config, given=controller: given  # noqa: E731  (fly() resets it at each flight)
     else:
