@@ -2,7 +2,7 @@
 
 The filters' model has no wind, so the wind's drag is an unmodelled acceleration of size ``a`` (m/s^2) along each
 axis, correlated over ``tau`` (s). This module knows no scenario: the caller gives ``a`` and ``tau`` per axis
-(``quadsim.experiment.trial.default_filter_params`` computes them from the scenario: a one-sigma gust's drag
+(``quadsim.filters.default_filter_params`` computes them from the scenario: a one-sigma gust's drag
 ``rho CdA sigma^2 / (2 m)`` and ``tau = L / V``; docs/reference.md, "Default tuning", has the paper's figures).
 
 Discretisation (``kind="white_noise"``, the default): each velocity is a random walk that must drift as much as

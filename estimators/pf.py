@@ -68,6 +68,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .capabilities import ReportsParticles
 from . import kernels, resampling
 from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
 from .model import QuadrotorModel
@@ -584,7 +585,7 @@ class ParticlePopulation(FilterLayout):
             self.n_resamples[rows] += 1
 
 
-class ParticleFilter:
+class ParticleFilter(ReportsParticles):
     """Bootstrap particle filter (see the module docstring): a ``ParticlePopulation`` of one; with
     ``regularised``, the regularised particle filter (kernel jitter after each resampling).
 

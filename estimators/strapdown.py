@@ -38,6 +38,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from .capabilities import PredictsWithSensor
 from .ekf import EKF
 from .model import STATE_NAMES
 from .ukf import UKF
@@ -139,14 +140,14 @@ def strapdown_q_diagonal(noise: ImuNoise, dt_s: float, *, position_var_m2: float
                      Ba**2 * dt_s, Ba**2 * dt_s, Bg**2 * dt_s, max(baro_bias_walk_m_per_rts**2 * dt_s, 1e-12)])
 
 
-class StrapdownEKF(EKF):
+class StrapdownEKF(PredictsWithSensor, EKF):
     """The EKF on ``StrapdownModel``: predicts with the IMU's mean reading over each step (``input_sensor``)."""
 
     name = "ekf_strapdown"
     input_sensor = "imu"
 
 
-class StrapdownUKF(UKF):
+class StrapdownUKF(PredictsWithSensor, UKF):
     """The UKF on ``StrapdownModel``: predicts with the IMU's mean reading over each step (``input_sensor``)."""
 
     name = "ukf_strapdown"

@@ -50,6 +50,7 @@ from functools import cached_property
 import numpy as np
 from scipy import linalg
 
+from .capabilities import EstimatesDisturbance, ModelsItsSensors
 from .base import FilterParams
 from .ekf import EKF
 from .model import STATE_NAMES, QuadrotorParams, f, jacobian, rk4_step, taylor_transition
@@ -452,7 +453,7 @@ class DragAccelerometer:
         return self.R + J @ self.model.gust_change_covariance(self.age_s) @ J.T
 
 
-class _DisturbanceEstimate:
+class _DisturbanceEstimate(ModelsItsSensors, EstimatesDisturbance):
     """What the wind filters add to the EKF and UKF: the model must be a ``WindModel``, and
     ``disturbance_accel`` is the drag acceleration of the current estimate."""
 

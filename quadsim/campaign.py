@@ -70,7 +70,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, 
                          fail, handled_signals, progress_bar, reported_errors, seed_option, written_atomically)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig, with_sensor_preset
 from quadsim.loading import load_filter_params, load_scenario
-from quadsim.experiment.metrics import finite_or_none
+from quadsim.experiment.metrics import finite_or_none, metrics_dict  # metrics_dict: the one schema of a trial's results
 from quadsim.experiment.trial import check_filter, check_memory, gust_record, run_trial
 from quadsim.filters import default_params_for
 from quadsim.filters import estimator_names, resolve
@@ -304,8 +304,6 @@ def run_spec(spec: TrialSpec) -> dict:
     outside the trial (a lost worker) are not rows: the scheduler
     runs the trial again, or the next run of the campaign does.
     """
-    from quadsim.experiment.metrics import metrics_dict  # the one schema of a trial's results (docs/reference.md)
-
     t0 = time.perf_counter()
     try:
         result = run_trial(spec.config, seed=spec.seed, duration_s=spec.duration_s,

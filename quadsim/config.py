@@ -25,6 +25,8 @@ from typing import Any, Callable, NamedTuple
 
 import yaml
 
+from estimators import FilterParams
+from estimators.wind import SETTINGS, WindModel
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG_DIR = ROOT / "configs"
 MODEL_PATH = ROOT / "models" / "planar_quadrotor.xml"
@@ -868,7 +870,7 @@ class FilterParamsFile:
     ``model`` sets the wind filters' model (``estimators.wind.SETTINGS``): the mismatch between what they assume
     and the scenario's truth (the defaults are the scenario's values).
 
-    Keys left out take the run's defaults (``quadsim.experiment.trial.default_filter_params``). ``filter`` names the
+    Keys left out take the run's defaults (``quadsim.filters.default_filter_params``). ``filter`` names the
     filter the values were tuned for; the run warns when it differs. Every value is checked when the file is read,
     as ``estimators.FilterParams`` would check it, and ``n_particles`` is at most 10^7.
     """
@@ -898,8 +900,6 @@ class FilterParamsFile:
                 f"must be at most {MAX_PARTICLES:.0e} (each copy of the particles would take "
                 f"{48 * (self.n_particles or 0) / 1e9:.3g} GB)")
         if self.model is not None:
-            from estimators.wind import SETTINGS, WindModel
-
             for key, value in self.model.items():
                 require(key in SETTINGS, f"model.{key}", value,
                         f"is not a model setting (known: {', '.join(SETTINGS)})")
@@ -908,8 +908,6 @@ class FilterParamsFile:
             except ValueError as err:
                 raise ConfigError("model", dict(self.model), str(err)) from None
         # Check now, before any work, rather than when a run applies the file to its defaults.
-        from estimators import FilterParams
-
         self.apply(FilterParams(Q=[[1.0 if i == j else 0.0 for j in range(6)] for i in range(6)],
                                 R=[[1.0, 0.0], [0.0, 1.0]]))
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.cli import write_text_atomically, written_atomically
+from quadsim.cli import ArgumentParser, fail, handled_signals, write_text_atomically, written_atomically
 from quadsim.experiment import statistics
 from quadsim.experiment.record import filter_style
 from quadsim.filters import resolve
@@ -892,8 +892,6 @@ DEFAULT_DIR = Path("runs/campaign")
 
 def build_parser():
     """The command's options (``--help`` names each default)."""
-    from quadsim.cli import ArgumentParser
-
     p = ArgumentParser(prog="python -m quadsim.report",
                        description="Rebuild DIR/report.md and its plots from DIR/trials.parquet, the table a "
                                    "campaign writes (python -m quadsim.campaign --out DIR).")
@@ -907,8 +905,6 @@ def build_parser():
 
 def main(argv: list[str] | None = None) -> int:
     import pandas as pd
-
-    from quadsim.cli import fail, handled_signals
 
     p = build_parser()
     args = p.parse_args(argv)

@@ -45,14 +45,15 @@ from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, MAX_SEED, ArgumentParser, Terminated,
                          check_outputs, duration_option, fail, handled_signals, progress_bar, reported_errors,
                          seed_option, written_together)
-from quadsim.config import CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, require, with_sensor_preset
+from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, FilterParamsFile, ScenarioConfig, load, require,
+                            with_sensor_preset)
 from quadsim.loading import load_filter_params, load_scenario
 from quadsim.filters import FilterEntry, filter_option, resolve
-from quadsim.experiment.metrics import cost_j1, cost_j2
+from quadsim.experiment.metrics import FilterStatus, cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
 from quadsim.world.sensors import warn_silent_sensors
-from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_memory, flight_score,
+from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_filter, check_memory, flight_score,
                                       fly_population, run_trial)
 from quadsim.filters import default_params_for, model_of
 from quadsim.control.build import build_controller
@@ -361,8 +362,6 @@ def tune(filter_name: str, cost: str, data: TuningData, tuning: TuningConfig, *,
 def params_file_key(block) -> str | None:
     """The ``--params`` file key a search-space block is written under (``log10_q`` -> ``q``; a model setting
     ``model.<name>``), or None."""
-    from quadsim.config import FilterParamsFile
-
     key = getattr(block, "file_key", None) or block.name.removeprefix("log10_")
     if key.startswith("model.") and len(key) > len("model."):
         return key
@@ -534,8 +533,6 @@ def holdout_warnings(filter_name: str, params: FilterParams, config: ScenarioCon
                      duration_s: float) -> list[str]:
     """What a run of the tuned filter would report on ``seeds`` (its statuses and, closed loop, its vehicle's),
     for each seed that is not ``ok`` / ``complete``."""
-    from quadsim.experiment.metrics import FilterStatus
-
     found = []
     for seed in seeds:
         trial = run_trial(config, seed=seed, duration_s=duration_s, filters={filter_name: params})
@@ -572,8 +569,6 @@ def _main(args) -> int:
                      if v is not None}
         tuning = dataclasses.replace(tuning, **overrides)
         defaults = default_params_for(args.filter, config)
-        from quadsim.experiment.trial import check_filter
-
         check_filter(args.filter, defaults, config)  # a plug-in that cannot be built or lacks a member: refused now
         starts = {"default": defaults}
         preset_name = PRESETS.get((args.filter, args.cost))

@@ -83,7 +83,7 @@ def _hurricane_wind() -> dict:
 
 def paper_params(dt_s=0.01, **options):
     """``estimators.default_params`` sized to the paper's Category 5 scenario (Q from its wind, R = 0.01 m^2), as
-    ``quadsim.experiment.trial.default_filter_params`` sizes it: estimators itself knows no scenario."""
+    ``quadsim.filters.default_filter_params`` sizes it: estimators itself knows no scenario."""
     from estimators import default_params
 
     options.setdefault("measurement_var_m2", 0.01)

@@ -9,6 +9,7 @@ import pytest
 
 from quadsim import run as run_command
 from quadsim.experiment import trial
+from quadsim import filters
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
 from quadsim.experiment.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
@@ -186,7 +187,7 @@ class Explodes:
 
 def test_a_filter_that_raises_is_lost_with_its_error_and_the_others_carry_on():
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
-    params = trial.default_filter_params(config)
+    params = filters.default_filter_params(config)
     result = trial.run_trial(config, seed=5, duration_s=1.0, filters={"tests.test_statuses:Explodes": params,
                                                                       "ekf": params})
     status, detail, _ = result.statuses["tests.test_statuses:Explodes"]
@@ -224,7 +225,7 @@ def test_whatever_a_plug_in_raises_is_its_status_and_the_run_writes_its_outputs(
 
 def test_a_plug_in_that_raises_system_exit_is_lost_and_the_other_filters_carry_on():
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
-    params = trial.default_filter_params(config)
+    params = filters.default_filter_params(config)
     name = f"{BAD}:ExitsInPredict"
     result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: params, "ekf": params})
     assert result.statuses[name][:2] == (FilterStatus.LOST, "it raised SystemExit(0) at t = 0.05 s")
@@ -261,7 +262,7 @@ def test_a_non_finite_estimate_in_closed_loop_aborts_that_flight_and_the_others_
         f"python -m quadsim.run: warning: {name} lost: non-finite estimate at t = 0.10 s"])
     # beside it, the EKF's vehicle flies the whole second on its own estimate
     config = load_scenario(SEVERE)
-    params = trial.default_filter_params(config)
+    params = filters.default_filter_params(config)
     both = trial.run_trial(config, seed=0, duration_s=1.0, filters={name: params, "ekf": params})
     assert both.truths[name].status is ExitStatus.ABORTED and both.truths["ekf"].status is ExitStatus.COMPLETE
     assert both.statuses["ekf"][0] is FilterStatus.OK and both.truths["ekf"].time_s[-1] == pytest.approx(1.0)
@@ -271,7 +272,7 @@ def test_a_filter_that_raises_in_closed_loop_aborts_its_flight():
     # without an estimate the controller would fly on blind (hover) and the flight read as complete
     config = load_scenario(SEVERE)
     name = f"{BAD}:ExitsInPredict"
-    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: trial.default_filter_params(config)})
+    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: filters.default_filter_params(config)})
     truth = result.truths[name]
     assert truth.status is ExitStatus.ABORTED and truth.event_time_s == pytest.approx(0.05)
     assert truth.status_detail == f"the controller had no usable estimate: {name} raised SystemExit(0) at t = 0.05 s"
@@ -282,7 +283,7 @@ def test_a_filter_that_raises_in_closed_loop_aborts_its_flight():
 def test_a_non_finite_estimate_open_loop_is_lost_and_the_truth_flies_on():
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     name = f"{BAD}:NaNEstimate"
-    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: trial.default_filter_params(config)})
+    result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: filters.default_filter_params(config)})
     assert result.truth.status is ExitStatus.COMPLETE and result.truth.n_steps == 50
     assert result.statuses[name][:2] == (FilterStatus.LOST, "its estimate is not finite from t = 0.10 s")
 

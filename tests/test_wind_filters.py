@@ -212,7 +212,7 @@ def test_settings_scale_the_model_and_unknown_ones_are_refused():
 
 def test_params_file_model_settings(tmp_path):
     from quadsim.filters import default_params_for
-    from quadsim.filters import WIND_DRAG_NOISE
+    from quadsim.filters.builtin import WIND_DRAG_NOISE
 
     good = tmp_path / "wind.yaml"
     good.write_text("filter: ukf_wind\nmodel:\n  cda_x_m2: 0.04\n  gust_tau_scale: [2.0, 1.0]\n  gust_model: dryden\n")
@@ -283,10 +283,11 @@ def test_feed_forward_off_is_the_plain_cascade_and_on_subtracts_the_drag():
 def test_closed_loop_without_feed_forward_flies_as_without_a_disturbance(monkeypatch):
     """A closed-loop flight on ukf_wind with control.gains.feed_forward = 0 equals the same flight whose
     controller is never given the disturbance; with the feed-forward on it differs."""
+    from quadsim import filters
     from quadsim.experiment import trial
 
     config = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
-    params = {"ukf_wind": trial.default_params_for("ukf_wind", config)}
+    params = {"ukf_wind": filters.default_params_for("ukf_wind", config)}
     off = dataclasses.replace(config, control=dataclasses.replace(config.control, gains={"feed_forward": 0.0}))
     a = trial.run_trial(off, seed=3, duration_s=1.0, filters=params)
     on = trial.run_trial(config, seed=3, duration_s=1.0, filters=params)

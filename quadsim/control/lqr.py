@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from estimators.model import jacobian
+from estimators.model import QuadrotorParams, jacobian
 from quadsim.control.base import ClosedLoop
 from quadsim.registry import CONTROLLERS
 
@@ -41,8 +41,6 @@ class LqrGains:
 
 def hover_linearisation(mass_kg: float, gravity_mps2: float, inertia_kgm2: float) -> tuple[np.ndarray, np.ndarray]:
     """Continuous ``(A, B)`` of ``[p_n, h, u, w, theta, q]`` and ``[F, tau]`` at hover."""
-    from estimators.model import QuadrotorParams
-
     A = jacobian(np.zeros(6), QuadrotorParams(mass_kg=mass_kg, gravity_mps2=gravity_mps2,
                                               pitch_inertia_kgm2=inertia_kgm2))
     B = np.zeros((6, 2))

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
+from estimators.model import STATE_NAMES
+
 # Weights of the paper's smoothing cost J2 (Sec. III-C): b1, b2 on the measurement residual, a1, a2 on smoothness.
 J2_WEIGHTS = {"b1": 1.0, "b2": 60.0, "a1": 10.0, "a2": 5.0}
 
@@ -243,8 +245,6 @@ def metrics_dict(result, duration_s: float) -> dict:
     (strict JSON). The one schema of a trial's results: ``python -m quadsim.run --metrics`` writes it and the
     campaign's rows flatten it. Closed loop, the top-level status is the first filter's flight and each filter has
     its own ``flight``. Fields: see docs/reference.md."""
-    from estimators.model import STATE_NAMES
-
     truth = result.truth
     m_rmse = result.measurement_rmse
     out = {"config": result.config.source, "scenario": result.config.name, "seed": result.seed,

@@ -28,6 +28,8 @@ from typing import Callable
 import numpy as np
 
 from estimators import FilterParams, Measurement
+from estimators.capabilities import (EstimatesDisturbance, ModelsItsSensors, PredictsWithSensor, ReadsTruth,
+                                     ReportsParticles)
 from estimators.model import STATE_NAMES
 from quadsim import interrupts
 from quadsim.config import ConfigError, ScenarioConfig
@@ -278,7 +280,7 @@ class EstimatorRun:
         # How this filter sees each sensor: its own model of the sensor where it has one (``measurement_model_for``:
         # the wind filters' accelerometer), else the sensor's, the position fix with the filter's own (tunable) R,
         # any other sensor with its true noise.
-        own = getattr(f, "measurement_model_for", None)
+        own = f.measurement_model_for if isinstance(f, ModelsItsSensors) else None
         self.models = {}
         #: the components of a sensor's reading that its measurement model explains (the IMU's: the gyro), if not all
         self.rows = {}
@@ -288,9 +290,9 @@ class EstimatorRun:
             if mine is None and getattr(s, "model_rows", None) is not None:
                 self.rows[s.name] = np.asarray(s.model_rows)
         #: a filter that is given the true state of each step (the oracle) before its predict and update
-        self.wants_truth = bool(getattr(f, "wants_truth", False))
+        self.wants_truth = isinstance(f, ReadsTruth)
         #: the sensor whose readings drive this filter's prediction instead of the command (strapdown), or None
-        self.input_sensor = getattr(f, "input_sensor", None)
+        self.input_sensor = f.input_sensor if isinstance(f, PredictsWithSensor) else None
         if self.input_sensor is not None and self.input_sensor not in self.models:
             raise ConfigError("--filter", name, f"predicts with the {self.input_sensor!r} sensor, which the scenario "
                               f"does not carry (its sensors: {', '.join(self.models)})")
@@ -311,7 +313,7 @@ class EstimatorRun:
         self.y, self.S = self.innovations.get(self.fix) or (np.full((n_steps, 2), np.nan),
                                                             np.full((n_steps, 2, 2), np.nan))
         self.step_time_s = np.full(n_steps, np.nan)
-        self.ess = np.full(n_steps, np.nan) if hasattr(f, "ess") else None
+        self.ess = np.full(n_steps, np.nan) if isinstance(f, ReportsParticles) else None
         self.error: str | None = None  # what it raised, and when
         #: why the trial stopped this filter (what it raised, or a non-finite estimate in closed loop) and when
         self.failure: tuple[str, float] | None = None
@@ -365,7 +367,7 @@ class EstimatorRun:
     def disturbance_accel(self) -> np.ndarray | None:
         """The filter's estimated drag acceleration [north, up] (m/s^2) of the last step, for a controller's
         feed-forward: None when the filter gives none (no ``disturbance_accel``), broke down, or it is not finite."""
-        if self.failure is not None or not hasattr(self.filter, "disturbance_accel"):
+        if self.failure is not None or not isinstance(self.filter, EstimatesDisturbance):
             return None
         try:
             d = np.asarray(self.filter.disturbance_accel, dtype=float)
@@ -524,6 +526,7 @@ class EstimatorRun:
 
     def record(self) -> "FilterRecord":
         f, v, e = self.filter, self.vehicle_index, self.estimated
+        particles = isinstance(f, ReportsParticles)
         if len(e) == len(STATE_NAMES):
             # C order, as the scores' sums over time round by memory layout
             x, P = np.ascontiguousarray(self.x[:, v]), np.ascontiguousarray(self.P[:, v[:, None], v])
@@ -533,8 +536,8 @@ class EstimatorRun:
             x[:, e], P[:, e[:, None], e] = self.x[:, v], self.P[:, v[:, None], v]
         return FilterRecord(name=self.name, x=x, P=P, y=self.y, S=self.S,
                             step_time_s=self.step_time_s,
-                            n_degenerate_updates=int(getattr(f, "n_degenerate_updates", 0)),
-                            n_underflow_updates=int(getattr(f, "n_underflow_updates", 0)),
+                            n_degenerate_updates=int(f.n_degenerate_updates) if particles else 0,
+                            n_underflow_updates=int(f.n_underflow_updates) if particles else 0,
                             ess=self.ess, error=self.error, failure=self.failure, state_names=self.state_names,
                             estimated=e,
                             x_all=self.x,

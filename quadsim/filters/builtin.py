@@ -74,7 +74,7 @@ WIND_DRAG_NOISE = {"ekf_wind": 0.3, "ukf_wind": 0.05}
 
 
 def wind_params(config, name: str) -> FilterParams:
-    """The wind filter ``name``'s default params: those of the vehicle's six states (``trial.default_filter_params``)
+    """The wind filter ``name``'s default params: those of the vehicle's six states (``quadsim.filters.default_filter_params``)
     with the unmodelled acceleration cut to its ``WIND_RESIDUAL_FRACTION``, and its ``WIND_DRAG_NOISE``; the gust
     blocks come from the model."""
     base = default_filter_params(config)
@@ -122,7 +122,7 @@ def strapdown_params(config, name: str = "ekf_strapdown") -> FilterParams:
     """The strapdown filters' default params: Q from the scenario IMU's datasheet densities (white noise and bias
     random walks, ``estimators.strapdown.strapdown_q_diagonal``), P0 of the biases from its turn-on bias std (at
     least ``STRAPDOWN_BIAS_STD_FLOOR``), R, x0 and the vehicle's P0 as every filter's
-    (``trial.default_filter_params``)."""
+    (``quadsim.filters.default_filter_params``)."""
     imu = _scenario_imu(config, name)
     baro = next((s for s in sensors_of(config) if s.name == "barometer"), None)
     base = default_filter_params(config)
@@ -155,7 +155,7 @@ RBPF_PARTICLES = 500
 
 
 def rbpf_params(config) -> FilterParams:
-    """The RBPF's default params: every filter's (``trial.default_filter_params``) with ``RBPF_PARTICLES``."""
+    """The RBPF's default params: every filter's (``quadsim.filters.default_filter_params``) with ``RBPF_PARTICLES``."""
     return default_filter_params(config).replace(n_particles=RBPF_PARTICLES)
 
 

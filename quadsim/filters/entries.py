@@ -100,8 +100,8 @@ class FilterEntry:
     estimator : False for an entry that does not estimate (the oracle, which is given the true state): it is left
         out of ``estimator_names``, what "all filters" means.
     model_for(config) -> the process model the filter runs on in scenario ``config`` (None: the 6-state analytic
-        model, ``quadsim.experiment.trial.filter_model``).
-    params_for(config) -> its default ``FilterParams`` in ``config`` (None: ``trial.default_filter_params``).
+        model, ``quadsim.filters.filter_model``).
+    params_for(config) -> its default ``FilterParams`` in ``config`` (None: ``quadsim.filters.default_filter_params``).
     A filter whose model needs scenario constants (the wind filters: rho, CdA, the gusts' sigma and L / V) or
     whose state is not the vehicle's six gives both.
     needs_sensor : a sensor the scenario must carry for this filter (the strapdown filters' ``imu``); "all

@@ -1,7 +1,7 @@
 """The oracle: a "filter" that knows the true state. Flown with a closed-loop controller it is the ceiling every
 estimator is judged against (the vehicle flies on the truth itself).
 
-The trial gives every filter whose ``wants_truth`` is True the true state of each step before its predict and
+The trial gives every filter that ``ReadsTruth`` (``estimators.capabilities``) the true state of each step before its predict and
 update (``EstimatorRun.step``); the oracle's estimate is that state, its covariance a negligible 1e-12 on each
 state (zero error, kept positive definite so that the scores and statuses stay defined), and its innovation the
 position reading against the truth with the sensor's own covariance, so its NIS is the sensor's.
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from estimators.capabilities import ReadsTruth
 from estimators.model import STATE_NAMES
 from quadsim.filters.entries import FilterEntry
 from quadsim.registry import FILTERS
@@ -19,10 +20,9 @@ from quadsim.registry import FILTERS
 ORACLE_VARIANCE = 1e-12
 
 
-class Oracle:
+class Oracle(ReadsTruth):
     """The true vehicle state as the estimate (set through ``truth`` by the trial)."""
 
-    wants_truth = True
     state_names = STATE_NAMES
 
     def __init__(self, params, model):
