@@ -32,8 +32,10 @@ class ReadsTruth(ABC):
 
 
 class PredictsWithSensor(ABC):
-    """``predict`` takes the readings of the sensor named ``input_sensor`` (their mean over the step, ``(m,)``)
-    instead of the commanded ``[F, tau]``; that sensor is not also fused by ``update``."""
+    """``predict`` takes the readings of the sensor named ``input_sensor`` instead of the commanded ``[F, tau]``:
+    their mean over the step, ``(m,)``, and for a sensor whose readings are carried to the step's end (the IMU) one
+    more entry, the mean pitch rate carried there (the IMU: ``[f_x, f_z, q, q_end]``, as
+    ``estimators.strapdown.StrapdownModel`` reads it). That sensor is not also fused by ``update``."""
 
     #: the name of the sensor whose readings drive the prediction (a scenario must carry it)
     input_sensor: str

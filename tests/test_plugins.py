@@ -9,6 +9,7 @@ from quadsim.loading import load_scenario
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params
+from tests.conftest import run_command
 
 HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -295,3 +296,75 @@ def test_a_plug_in_that_is_not_a_filter_is_refused_by_campaign_before_any_trial(
         f"python -m quadsim.campaign: error: --filter {BAD}:ReturnsNone: its constructor returned None, not a filter "
         "(give a class, or a function returning a filter object)"]
     assert not (out / "trials").exists()
+
+
+DECLARED = "tests.data.plugins.declared"
+
+
+def test_a_filter_that_predicts_with_the_imu_runs_from_outside_the_package(tmp_path):
+    """Declared ``PredictsWithSensor``: the loop hands it the IMU's mean reading (its predict refuses anything
+    else), and a scenario without an IMU refuses it in one line naming the filter."""
+    name = f"{DECLARED}:ConstantVelocityOnImu"
+    metrics = tmp_path / "m.json"
+    result = run_command("quadsim.run", "--filter", name, "--sensors", "px4_like", "--duration", "2", "--seed", "3",
+                         "--out", tmp_path / "r.rrd", "--metrics", metrics, "--no-progress")
+    assert result.returncode == 0, result.stderr
+    got = json.loads(metrics.read_text())["filters"][name]
+    assert got["status"] == "ok" and got["rmse"]["p_n"] is not None
+    refused = run_command("quadsim.run", "--filter", name, "--duration", "1", "--out", tmp_path / "x.rrd",
+                          "--no-progress")
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert "VelocityOnImu" in refused.stderr and "imu" in refused.stderr  # the name, shortened to fit the line
+
+
+def test_a_declared_capability_works_through_tune_and_campaign(tmp_path):
+    """The disturbance filter is tuned (open loop: closed-loop tuning flies batched populations, which only the
+    EKF and UKF have); tune replays commands and the position fix only, so it refuses a filter that predicts with
+    the IMU in one line, as it refuses the strapdown filters; the campaign flies both."""
+    imu, push = f"{DECLARED}:ConstantVelocityOnImu", f"{DECLARED}:ConstantVelocityWithPush"
+    tuned = run_command("quadsim.tune", "--filter", push, "--generations", "1", "--population", "4", "--duration", "1", "--out", tmp_path / "t.yaml",
+                        "--no-progress")
+    assert tuned.returncode == 0, tuned.stderr
+    assert (tmp_path / "t.yaml").is_file()
+    refused = run_command("quadsim.tune", "--filter", imu, "--sensors", "px4_like", "--out", tmp_path / "u.yaml",
+                          "--no-progress")
+    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+    assert "ConstantVelocityOnImu" in refused.stderr
+    out = tmp_path / "campaign"
+    done = run_command("quadsim.campaign", "--filter", f"{imu},{push}", "--sensors", "px4_like", "--seeds", "1",
+                       "--duration", "1", "--workers", "1", "--out", out, "--no-progress")
+    assert done.returncode == 0, done.stderr
+    import pandas as pd
+
+    table = pd.read_parquet(out / "trials.parquet")
+    assert sorted(table["filter"]) == sorted([imu, push]) and (table["status"] == "complete").all()
+    assert (table["filter_status"] == "ok").all()
+
+
+def test_a_declared_disturbance_reaches_the_controller():
+    """Declared ``EstimatesDisturbance``: the cascade feeds its push forward, so the flight's commands differ from
+    the same tracker's without it (the estimates are the same filter's)."""
+    config = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
+    params = default_filter_params(config)
+    plain = run_trial(config, seed=2, duration_s=0.5, filters={CV: params})
+    pushed = run_trial(config, seed=2, duration_s=0.5, filters={f"{DECLARED}:ConstantVelocityWithPush": params})
+    a = plain.truths[CV].command
+    b = pushed.truths[f"{DECLARED}:ConstantVelocityWithPush"].command
+    assert a.shape == b.shape and not np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", FILTERS.names())
+def test_every_registered_filter_keeps_the_contract(name):
+    """Built as a trial builds it, each registered filter has the minimum (``check_built``), and what its entry says
+    agrees with what the filter declares (``estimators.capabilities``)."""
+    from estimators.capabilities import PredictsWithSensor, ReadsTruth
+    from quadsim.config import with_sensor_preset
+    from quadsim.filters import check_built, default_params_for, model_of, resolve
+
+    config = with_sensor_preset(HURRICANE, "px4_like")
+    entry = resolve(name)
+    f = entry.build(default_params_for(name, config), model_of(entry, config), np.random.default_rng(0))
+    names = check_built(name, f)
+    assert "p_n" in names and "h" in names
+    assert entry.needs_sensor == (f.input_sensor if isinstance(f, PredictsWithSensor) else None)
+    assert entry.estimator is not isinstance(f, ReadsTruth)

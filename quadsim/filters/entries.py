@@ -21,6 +21,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from estimators import FilterParams, Measurement, position_measurement
+from estimators.capabilities import PredictsWithSensor, ReadsTruth
 from estimators.model import STATE_NAMES
 from estimators.wind import WindParams
 from quadsim import interrupts
@@ -122,7 +123,9 @@ class FilterEntry:
 
     @classmethod
     def of(cls, name: str, obj: Any) -> "FilterEntry":
-        """``obj`` as an entry: an entry as it is, or a filter class built as ``cls(params, model[, rng])``."""
+        """``obj`` as an entry: an entry as it is, or a filter class built as ``cls(params, model[, rng])``, whose
+        declared capabilities (``estimators.capabilities``) say which sensor it needs (``PredictsWithSensor``) and
+        whether it estimates at all (``ReadsTruth``: it does not)."""
         if isinstance(obj, FilterEntry):
             return obj
         if not callable(obj):
@@ -133,7 +136,10 @@ class FilterEntry:
             takes_rng = False
         build = (lambda p, m, rng: obj(p, m, rng)) if takes_rng else (lambda p, m, rng: obj(p, m))
         doc = (inspect.getdoc(obj) or "").split("\n")[0]
-        return cls(name=name, build=build, description=doc)
+        declared = obj if isinstance(obj, type) else type(None)
+        needs = obj.input_sensor if issubclass(declared, PredictsWithSensor) else None
+        return cls(name=name, build=build, description=doc, needs_sensor=needs,
+                   estimator=not issubclass(declared, ReadsTruth))
 
     def run_population(self, candidates: Sequence[FilterParams], model: Any, commands: np.ndarray,
                        measurements: np.ndarray, rng: np.random.Generator) -> np.ndarray:
