@@ -3,6 +3,7 @@ collapsed), in the table, the metrics file (strict JSON) and the exit status."""
 
 import dataclasses
 import json
+import signal
 import subprocess
 import sys
 
@@ -238,11 +239,13 @@ def test_a_plug_in_that_raises_system_exit_is_lost_and_the_other_filters_carry_o
 
 def test_a_ctrl_c_while_a_plug_in_runs_still_stops_the_command(tmp_path):
     # the same KeyboardInterrupt as above, but behind it a SIGINT the command received: the user's, exit 130
-    # (a real process: a test runner's worker may ignore SIGINT, which the command then leaves ignored)
+    # A real process, started as a terminal starts one: a test runner's worker ignores SIGINT, and a command
+    # started ignoring it leaves it ignored (as a background job's).
     out, metrics = tmp_path / "r.rrd", tmp_path / "m.json"
     result = subprocess.run([sys.executable, "-m", "quadsim.run", "--filter", f"{BAD}:CtrlCInPredict", "--duration",
                              "0.5", "--out", str(out), "--metrics", str(metrics), "--no-progress"],
-                            capture_output=True, text=True, timeout=120)
+                            capture_output=True, text=True, timeout=120,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert result.returncode == 130
     assert result.stderr.strip().splitlines() == ["python -m quadsim.run: interrupted; nothing half-written was kept"]
     assert not out.exists() and not metrics.exists()
