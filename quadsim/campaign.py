@@ -67,7 +67,8 @@ import numpy as np
 
 from estimators import FilterParams
 from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, check_outputs, duration_option,
-                         fail, handled_signals, progress_bar, reported_errors, seed_option, written_atomically)
+                         fail, handled_signals, path_option, progress_bar, reported_errors, seed_option,
+                         written_atomically)
 from quadsim.config import (CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig,
                             load_filter_params, load_scenario, with_sensor_preset)
 from quadsim.experiment.metrics import finite_or_none
@@ -333,6 +334,9 @@ def run_spec(spec: TrialSpec) -> dict:
 
 class TrialStore:
     """``DIR/trials/<trial id>.json`` per finished trial; ``DIR/trials.parquet`` assembled from them."""
+
+    #: what the store writes in ``DIR`` (besides the trial files in ``trials/``)
+    WRITES = ("trials", "trials.parquet", ".lock")
 
     def __init__(self, directory: Path):
         self.directory = Path(directory)
@@ -672,7 +676,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario (required)")
     p.add_argument("--seed", type=seed_option, default=0, metavar="S",
                    help="first seed: the trials run seeds S .. S+N-1 (default: 0)")
-    p.add_argument("--config", type=Path, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",
+    p.add_argument("--config", type=path_option, nargs="+", default=[DEFAULT_CONFIG], metavar="PATH",
                    help=f"scenario YAMLs (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)})")
     p.add_argument("--params", nargs="+", default=[], metavar="[FILTER=]PATH",
                    help="filter parameter YAMLs, one per filter: FILTER=PATH, or PATH for the filter its `filter:` "
@@ -686,7 +690,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="Dask scheduler address (e.g. tcp://host:8786) instead of local processes (default: none, "
                         "local processes)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="DIR",
+    p.add_argument("--out", type=path_option, default=DEFAULT_OUT, metavar="DIR",
                    help=f"output directory (default: {DEFAULT_OUT}); one campaign at a time may write it")
     p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: each "
@@ -741,6 +745,8 @@ def load_params(entries: list[str], filters: list[str]) -> dict[str, tuple[str, 
         head, sep, tail = entry.partition("=")
         named = sep and re.fullmatch(r"[A-Za-z0-9_.:]+", head)  # a registered name or module:attribute
         path = tail if named else entry
+        if not path.strip():  # an empty path would be read as the current folder
+            raise ConfigError("--params", entry, "names no file: give FILTER=PATH or PATH")
         preset = load_filter_params(path)
         name = head if named else preset.filter
         if name is None:
@@ -787,7 +793,11 @@ def _main(args) -> int:
                 check_memory(config, n_steps, {name: preset.apply(defaults) if preset else defaults},
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",
                              params_source=None if preset is None else label)
-    check_outputs(PROG, {"--out": (args.out, "")})
+    from quadsim.report import REPORT_FILES
+
+    check_outputs(PROG, {"--out": (args.out, "")},
+                  inputs={"--config": args.config, "--params": [path for path, _ in params.values()]},
+                  contents={"--out": TrialStore.WRITES + REPORT_FILES})
     cores = usable_cores()
     if args.scheduler is None and args.workers > cores:
         # Single-threaded trials: workers beyond the cores only take turns on them, and each holds its own memory.

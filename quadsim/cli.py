@@ -15,6 +15,7 @@ import argparse
 import os
 import signal
 import sys
+from collections.abc import Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -105,6 +106,14 @@ def duration_option(value: str) -> float:
     return seconds
 
 
+def path_option(value: str) -> Path:
+    """argparse type of every file or folder option: a path, but not an empty one (``Path("")`` is the current
+    folder, which the option did not mean)."""
+    if not value.strip():
+        raise argparse.ArgumentTypeError(f"an empty path {value!r}: give a file or folder name")
+    return Path(value)
+
+
 def fail(prog: str, message: str) -> "NoReturn":  # noqa: F821
     print(f"{prog}: error: {message}", file=sys.stderr)
     raise SystemExit(EXIT_USAGE)
@@ -132,7 +141,8 @@ def write_text_atomically(path: Path, text: str) -> None:
 
 def check_writable(prog: str, path: Path) -> None:
     """Fail now, before any work, if ``path`` could not be written later (a missing or read-only folder)."""
-    probe = path.with_name(f".{path.name}.probe")
+    # as long a name as the longest partial file a writer makes beside ``path`` (``.NAME.partial.png``)
+    probe = path.with_name(f".{path.name}.partial-probe")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         probe.write_bytes(b"")
@@ -152,35 +162,49 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def check_outputs(prog: str, outputs: dict[str, tuple[Path | None, str]],
-                  inputs: dict[str, Path | None] | None = None) -> None:
+                  inputs: dict[str, Path | Sequence[Path] | None] | None = None, *,
+                  contents: dict[str, Sequence[str]] | None = None) -> None:
     """Refuse, before any work, outputs that would destroy something: ``outputs[option] = (path, suffix)``,
-    ``inputs[option] = path`` every file the command reads (its --config, --params, --tuning, ...).
+    ``inputs[option] = path`` (or a list of paths) every file the command reads (its --config, --params,
+    --tuning, ...), ``contents[option]`` the names a directory output writes inside itself.
 
     Each path must end in its suffix (``""`` for a directory), must not be an existing directory (for a file) or
     file (for a directory), must not lie inside the package's shipped ``configs/``, must not be one of the
-    command's inputs (the same path, a symbolic or a hard link to it), and no two options may name the same path.
-    Overwriting an earlier output of the same kind is allowed (it is replaced in one step).
+    command's inputs (the same path, a symbolic or a hard link to it), nor may a directory output write one of its
+    ``contents`` onto an input; no two options may name the same path. Overwriting an earlier output of the same
+    kind is allowed (it is replaced in one step).
     """
-    inputs = {option: path for option, path in (inputs or {}).items() if path is not None}
+    read_by: list[tuple[str, Path]] = []
+    for source, paths in (inputs or {}).items():
+        for read in ([] if paths is None else [paths] if isinstance(paths, (str, Path)) else paths):
+            read_by.append((source, Path(read)))
     seen: dict[Path, str] = {}
     for option, (path, suffix) in outputs.items():
         if path is None:
             continue
+        try:  # a name the system cannot even look up (too long, say) is refused here, not mid-run
+            is_dir, exists = path.is_dir(), path.exists()
+            resolved = path.resolve()
+        except OSError as err:
+            fail(prog, f"{option} {path}: {err.strerror or err}")
         if suffix and path.suffix != suffix:
             fail(prog, f"{option} must end in {suffix}, got {path}")
-        if suffix and path.is_dir():
+        if suffix and is_dir:
             fail(prog, f"{option} {path} is a directory; give a file name ending in {suffix}")
-        if not suffix and path.exists() and not path.is_dir():
+        if not suffix and exists and not is_dir:
             fail(prog, f"{option} {path} is a file; give a directory")
-        resolved = path.resolve()
         if resolved == PACKAGE_CONFIGS or PACKAGE_CONFIGS in resolved.parents:
             fail(prog, f"{option} {path} is inside the shipped configs/ folder; write outputs elsewhere "
                        "(e.g. runs/)")
-        for source, read in inputs.items():
+        for source, read in read_by:
             if _same_file(path, read):
                 names = (f"and {source} both name {read}" if path == read
                          else f"{path} and {source} {read} are one file")
                 fail(prog, f"{option} {names}: the output would replace the input; write it elsewhere")
+            for name in (contents or {}).get(option, ()):
+                if _same_file(path / name, read):
+                    fail(prog, f"{option} {path} writes {path / name}, which is {source} {read}: the output would "
+                               "replace the input; move the input or write elsewhere")
         if resolved in seen:
             fail(prog, f"{option} and {seen[resolved]} both name {path}; give each output its own file")
         seen[resolved] = option

@@ -806,6 +806,10 @@ def truth_check(frame) -> str:
             "comparisons are not valid for them.")
 
 
+#: the files ``write_report`` writes in its folder
+REPORT_FILES = ("report.md", "rmse_position.png", "tradeoff.png", "nees.png", "envelope.png")
+
+
 def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
                  filters: list[str] | None = None, notes: list[str] = ()) -> Path:
     """Write ``out_dir/report.md`` with ``rmse_position.png``, ``tradeoff.png`` and ``nees.png``.
@@ -896,14 +900,14 @@ DEFAULT_DIR = Path("runs/campaign")
 
 def build_parser():
     """The command's options (``--help`` names each default)."""
-    from quadsim.cli import ArgumentParser
+    from quadsim.cli import ArgumentParser, path_option
 
     p = ArgumentParser(prog="python -m quadsim.report",
                        description="Rebuild DIR/report.md and its plots from DIR/trials.parquet, the table a "
                                    "campaign writes (python -m quadsim.campaign --out DIR).")
-    p.add_argument("dir", type=Path, nargs="?", default=None, metavar="DIR",
+    p.add_argument("dir", type=path_option, nargs="?", default=None, metavar="DIR",
                    help="a campaign's output directory, as --out (default: --out's)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=path_option, default=None, metavar="DIR",
                    help=f"a campaign's output directory, the campaign's --out (default: {DEFAULT_DIR}, the "
                         "campaign's default)")
     return p

@@ -23,7 +23,7 @@ from quadsim.experiment import record
 from quadsim.world.sensors import warn_silent_sensors
 from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, filter_list_option,
-                         filters_chosen, handled_signals, progress_bar, reported_errors, seed_option,
+                         filters_chosen, handled_signals, path_option, progress_bar, reported_errors, seed_option,
                          written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, load_filter_params, load_scenario,
                             with_sensor_preset)
@@ -46,17 +46,18 @@ def parse_args(argv: list[str] | None):
                         "truth and measurements (with a closed-loop controller each flies its own vehicle); all "
                         "(every registered estimator the scenario can run, the oracle aside); none (truth only). "
                         "Default: ukf")
-    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+    p.add_argument("--config", type=path_option, default=DEFAULT_CONFIG,
                    help=f"scenario YAML (default: {DEFAULT_CONFIG.relative_to(CONFIG_DIR.parent)}, the paper's case)")
-    p.add_argument("--params", type=Path, default=None,
+    p.add_argument("--params", type=path_option, default=None,
                    help="filter parameters YAML (e.g. configs/filters/paper_ukf_j1.yaml), for every filter given "
                         "(default: none; each filter's own defaults, R = the true measurement covariance, Q sized to "
                         "the scenario's wind)")
     p.add_argument("--duration", type=duration_option, default=None, metavar="SECONDS",
                    help="simulated time (default: the config's timing.duration_s)")
     p.add_argument("--seed", type=seed_option, default=0, help="seed of every random stream (default: 0)")
-    p.add_argument("--out", type=Path, default=Path("runs/run.rrd"), help="recording to write (default: runs/run.rrd)")
-    p.add_argument("--metrics", type=Path, default=None, metavar="PATH.json",
+    p.add_argument("--out", type=path_option, default=Path("runs/run.rrd"),
+                   help="recording to write (default: runs/run.rrd)")
+    p.add_argument("--metrics", type=path_option, default=None, metavar="PATH.json",
                    help="also write the metrics as strict JSON (fields: docs/reference.md; default: none); it "
                         "and the recording replace earlier files together, at the end")
     p.add_argument("--controller", default=None, choices=CONTROLLERS.names(), metavar="NAME",
