@@ -99,7 +99,7 @@ class Registry(Generic[T]):
             obj: Any = importlib.import_module(module_name)
             for part in attribute.split("."):
                 obj = getattr(obj, part)
-        except (ImportError, AttributeError, ValueError) as err:
+        except (Exception, SystemExit) as err:  # anything the module raises while importing (a Ctrl-C aside)
             raise UnknownName(self.kind, name, self.names(),
                               f"cannot load {self.kind} {name!r}: {type(err).__name__}: {err}") from None
         return adapt(name, obj) if adapt is not None else obj

@@ -286,6 +286,10 @@ class EstimatorRun:
             self.state_names = check_built(name, f)
         except ValueError as err:
             raise ConfigError(None, None, f"--filter {name}: {err}") from None
+        except BaseException as err:  # a member that raises when it is read is the plug-in's fault too
+            if interrupts.by_user(err):
+                raise
+            raise ConfigError(None, None, f"--filter {name}: reading its members raised {_raised(err)}") from None
         # How this filter sees each sensor: its own model of the sensor where it has one (``measurement_model_for``:
         # the wind filters' accelerometer), else the sensor's, the position fix with the filter's own (tunable) R,
         # any other sensor with its true noise.
@@ -557,8 +561,12 @@ def _raised(err: BaseException, t_s: float | None = None) -> str:
     """One line naming what a filter raised (and when): ``RuntimeError at t = 0.50 s: its message`` for an
     ``Exception``, ``SystemExit(0) at t = 0.01 s`` for the others (whose arguments are what they carry)."""
     when = "" if t_s is None else f" at t = {t_s:.2f} s"
+    try:  # a plug-in's exception whose own __str__ raises still gets its line
+        message = str(err)
+    except Exception:
+        message = "(its message cannot be shown)"
     if isinstance(err, Exception):
-        text = f"{type(err).__name__}{when}: {err}" if str(err) else f"{type(err).__name__}{when}"
+        text = f"{type(err).__name__}{when}: {message}" if message else f"{type(err).__name__}{when}"
     else:
         text = f"{err!r}{when}"
     return text.splitlines()[0][:300] if text else type(err).__name__
