@@ -138,12 +138,25 @@ BOUNDS: dict[str, Bound] = {
     "wind.w20_mps": Bound(0.0, 120.0, "m/s", "as the mean wind: beyond the 113 m/s record surface gust, "
                           "MIL-F-8785C's low-altitude model and the quadratic drag describe no real air"),
     "wind.mean_wind_mps": Bound(-120.0, 120.0, "m/s", "beyond the 113 m/s record surface gust"),
+    # the other wind speeds and lengths a scenario can give, bounded as W20 and the low-altitude model bound theirs
+    "wind.altitude_m": Bound(1.0, 304.8, "m", "the vehicle's own size above ground to MIL-F-8785C's low-altitude "
+                             "1000 ft"),
+    "wind.airspeed_mps": Bound(0.1, 120.0, "m/s", "V, a frozen field passing at walking pace up to the W20 bound"),
+    "wind.sigma_u_mps": Bound(0.0, 120.0, "m/s", "as W20: beyond the 113 m/s record surface gust"),
+    "wind.sigma_w_mps": Bound(0.0, 120.0, "m/s", "as W20: beyond the 113 m/s record surface gust"),
+    "wind.length_u_m": Bound(1.0, 1000.0, "m", "as altitude_m (L_w = h at low altitude) to past MIL-F-8785C's "
+                             "533 m at altitude"),
+    "wind.length_w_m": Bound(1.0, 1000.0, "m", "as altitude_m (L_w = h at low altitude) to past MIL-F-8785C's "
+                             "533 m at altitude"),
+    "initial_state.u": Bound(-120.0, 120.0, "m/s", "as the wind: faster than any quadrotor flies"),
+    "initial_state.w": Bound(-120.0, 120.0, "m/s", "as the wind: faster than any quadrotor flies"),
+    "initial_state.q": Bound(-100.0, 100.0, "rad/s", "16 turns a second, past a racing quadrotor's flips"),
     "wind.cop_offset_m": Bound(-2.0, 2.0, "m", "within the largest frame"),
     "sensors.position_std_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
 }
 #: The same ranges for every position fix (``sensors.position``, ``sensors.gnss``).
 _FIX_BOUNDS = {
-    "rate_hz": Bound(0.0, 1e6, "Hz", "above 0; at most the physics rate", low_open=True),
+    "rate_hz": Bound(1e-5, 1e6, "Hz", "fewer than one reading in the longest flight, a day, to the physics rate"),
     "std_p_n_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
     "std_h_m": Bound(1e-4, 100.0, "m", "0.1 mm motion capture to a 100 m degraded GPS fix"),
     "latency_s": Bound(0.0, 10.0, "s", "0 to ten times a slow receiver's 1 s"),
@@ -264,7 +277,10 @@ class TimingConfig:
 
 @dataclass(frozen=True)
 class InitialState:
-    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down. All finite."""
+    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down. All finite.
+
+    Checked ranges (:data:`BOUNDS`): u and w -120 to 120 m/s; q -100 to 100 rad/s.
+    """
 
     p_n: float = 0.0
     h: float = 10.0
@@ -277,6 +293,7 @@ class InitialState:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             require(math.isfinite(value), f.name, value, "must be a finite number")
+        _check_bounds(self, "initial_state")
 
     def as_array(self):
         import numpy as np
@@ -313,7 +330,8 @@ class WindConfig:
     frozen field passes) defaults to W20.
 
     Checked ranges (:data:`BOUNDS`): W20 0 to 120 m/s; air density 0.01 to 10 kg/m^3; each drag area 0 to 5 m^2;
-    mean wind -120 to 120 m/s; centre-of-pressure offset -2 to 2 m.
+    mean wind -120 to 120 m/s; centre-of-pressure offset -2 to 2 m; altitude_m 1 to 304.8 m; V 0.1 to 120 m/s (W20
+    too when V defaults to it); each sigma 0 to 120 m/s; each length 1 to 1000 m.
     """
 
     model: str = "none"
@@ -333,6 +351,9 @@ class WindConfig:
 
     def __post_init__(self):
         _check_bounds(self, "wind")
+        if self.model != "none" and self.airspeed_mps is None and self.w20_mps > 0:  # V defaults to W20: bound it so
+            require(BOUNDS["wind.airspeed_mps"].holds(self.w20_mps), "w20_mps", self.w20_mps, "is also V (airspeed_mps "
+                    f"defaults to it), which {BOUNDS['wind.airspeed_mps'].describe()}; give airspeed_mps")
         models = _wind_models()
         require(self.model in models, "model", self.model, f"must be one of {', '.join(models)}")
         _positive(self, "air_density_kgpm3")
@@ -363,8 +384,8 @@ class PositionConfig:
 
     Readings describe the vehicle at their sample time and reach the filters ``latency_s`` later; each is lost
     with ``dropout_probability`` (independently), and every one sampled in an interval of ``outages_s``
-    (``[[start_s, end_s], ...]``) is lost. Checked ranges (:data:`SENSOR_BOUNDS`): rate above 0 and at most the
-    physics rate; standard deviations 0.0001 to 100 m; latency 0 to 10 s; dropout probability 0 to 1.
+    (``[[start_s, end_s], ...]``) is lost. Checked ranges (:data:`SENSOR_BOUNDS`): rate 1e-5 Hz to the physics
+    rate; standard deviations 0.0001 to 100 m; latency 0 to 10 s; dropout probability 0 to 1.
     """
 
     SECTION = "position"

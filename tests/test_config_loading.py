@@ -238,7 +238,8 @@ def test_a_file_written_by_tune_reads_back(tmp_path):
 
 # --- physical ranges ----------------------------------------------------------------------------------------------
 
-SECTIONS = {"vehicle": VehicleConfig, "timing": TimingConfig, "wind": WindConfig, "sensors": SensorConfig}
+SECTIONS = {"vehicle": VehicleConfig, "timing": TimingConfig, "wind": WindConfig, "sensors": SensorConfig,
+            "initial_state": InitialState}
 def scenario_with(key, value):
     section, name = key.split(".")
     data = {name: value}
@@ -246,6 +247,8 @@ def scenario_with(key, value):
         data["control_step_s"] = 0.01  # a multiple of every physics step in range
     if key == "timing.control_step_s":
         data["physics_step_s"] = 1e-6  # the finest physics step divides every control step in range
+    if name in ("sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m"):  # the four are given together
+        data = {"sigma_u_mps": 1.0, "sigma_w_mps": 1.0, "length_u_m": 10.0, "length_w_m": 10.0, **data}
     return build(ScenarioConfig, {section: data})
 
 
