@@ -43,8 +43,8 @@ import yaml
 from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, MAX_SEED, ArgumentParser, Terminated,
-                         check_outputs, duration_option, fail, handled_signals, progress_bar, reported_errors,
-                         seed_option, written_together)
+                         check_outputs, duration_option, fail, handled_signals, path_option, progress_bar,
+                         reported_errors, seed_option, written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, load, load_filter_params, load_scenario,
                             require, with_sensor_preset)
 from quadsim.filters import FilterEntry, filter_option, resolve
@@ -180,7 +180,16 @@ def check_closed_loop_sensors(config: ScenarioConfig) -> None:
     if tuple(sensors.names) != ("position",):
         raise ConfigError("sensors.names", list(sensors.names), "closed-loop tuning reads the paper's position "
                           "fix only (--sensors paper)", config.source)
-    fix = sensors.position
+    check_fix_every_step(config, "closed-loop tuning reads the paper's position fix only: one reading every "
+                                 "control step, on time, none lost")
+
+
+def check_fix_every_step(config: ScenarioConfig, why: str) -> None:
+    """ConfigError (the key, its value, ``why``) unless the scenario's position fix reads once every control step,
+    on time and never lost: the batched filters read one bare reading a step, and a missing one would make every
+    candidate's estimate NaN (cost inf) rather than a result."""
+    name = config.sensors.position_fix
+    fix = getattr(config.sensors, name, None)
     if fix is None:
         return
     rate_ok = fix.rate_hz is None or abs(fix.rate_hz * config.timing.control_step_s - 1.0) < 1e-9
@@ -188,8 +197,7 @@ def check_closed_loop_sensors(config: ScenarioConfig) -> None:
                            ("dropout_probability", fix.dropout_probability, fix.dropout_probability == 0),
                            ("outages_s", [list(o) for o in fix.outages_s], not fix.outages_s)):
         if not ok:
-            raise ConfigError(f"sensors.position.{key}", value, "closed-loop tuning reads the paper's position "
-                              "fix only: one reading every control step, on time, none lost", config.source)
+            raise ConfigError(f"sensors.{name}.{key}", value, why, config.source)
 
 
 class PopulationEstimates:
@@ -466,9 +474,9 @@ def parse_args(argv):
                    "smoothness cost, no truth) for an open-loop scenario (default j1); tracking (each candidate "
                    "flies its own vehicle: RMSE of its truth against the reference, a crash ranked by its time) "
                    "for a closed-loop one (its default; ekf and ukf, the paper's position fix)")
-    p.add_argument("--config", type=Path, default=CONFIG_DIR / "hurricane_cat5.yaml",
+    p.add_argument("--config", type=path_option, default=CONFIG_DIR / "hurricane_cat5.yaml",
                    help="scenario YAML (default: configs/hurricane_cat5.yaml, the paper's case)")
-    p.add_argument("--tuning", type=Path, default=None,
+    p.add_argument("--tuning", type=path_option, default=None,
                    help="YAML with GA settings and bounds (TuningConfig keys; default: none, the paper's settings "
                         "and the filter's own bounds)")
     p.add_argument("--generations", type=int, default=None,
@@ -482,7 +490,7 @@ def parse_args(argv):
                    help="first trajectory seed: tunes on the runs of seeds S .. S+K-1 (default: 0)")
     p.add_argument("--particles", type=int, default=None, help="particle count of a particle filter, fixed during "
                    "tuning (default: the preset's, else the filter's default); refused for a filter without particles")
-    p.add_argument("--out", type=Path, default=None, metavar="PATH.yaml",
+    p.add_argument("--out", type=path_option, default=None, metavar="PATH.yaml",
                    help="params file to write (default: runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
     p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
@@ -565,6 +573,9 @@ def _main(args) -> int:
     with reported_errors(PROG):
         if not open_loop:  # a sensor the population cannot read is refused now, before any work
             check_closed_loop_sensors(config)
+        else:
+            check_fix_every_step(config, "tuning replays the position fix once every control step: give it a "
+                                         "reading every step, on time, none lost (--sensors paper or mocap)")
         tuning = load(TuningConfig, args.tuning) if args.tuning else TuningConfig()
         overrides = {k: v for k, v in (("generations", args.generations), ("population", args.population))
                      if v is not None}
@@ -596,10 +607,23 @@ def _main(args) -> int:
     with reported_errors(PROG):
         config.timing.check_duration(args.duration, "--duration")
     warn_silent_sensors(PROG, config, args.duration)
+    n_steps = config.timing.n_control_steps(args.duration)
     with reported_errors(PROG):  # the whole population's filters on one trajectory at a time, before any work
-        check_memory(config, config.timing.n_control_steps(args.duration), {args.filter: starts["default"]},
-                     duration_option="--duration", copies=tuning.population,
+        check_memory(config, n_steps, {args.filter: starts["default"]}, duration_option="--duration",
                      params_source="--particles" if args.particles else None)
+        try:  # the same with every candidate at once: too big now is the population's size
+            check_memory(config, n_steps, {args.filter: starts["default"]}, duration_option="--duration",
+                         copies=tuning.population, params_source="--particles" if args.particles else None)
+        except ConfigError as err:
+            source = None if args.population is not None or args.tuning is None else str(args.tuning)
+            raise ConfigError("--population" if args.population is not None else "population", tuning.population,
+                              f"its candidates at once: {err.reason.removesuffix('; run shorter')}", source) from None
+        if open_loop:  # the fixed trajectories of every tuning seed are held for the whole search
+            try:
+                check_memory(config, n_steps * args.seeds, {}, duration_option="--seeds")
+            except ConfigError as err:
+                raise ConfigError("--seeds", args.seeds, f"{args.seeds} trajectories of {args.duration:g} s, held "
+                                  f"for the whole search: {err.reason.removesuffix('; run shorter')}") from None
     # a start outside the search bounds is scored clipped to them: say so, and label it as what it is
     space = SearchSpace(entry, tuning, next(iter(starts.values())))
     for name in list(starts):
