@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadsim.cli import ArgumentParser, fail, handled_signals, write_text_atomically, written_atomically
+from quadsim.cli import ArgumentParser, fail, handled_signals, path_option, write_text_atomically, written_atomically
 from quadsim.experiment import statistics
 from quadsim.experiment.record import filter_style
 from quadsim.filters import resolve
@@ -802,6 +802,10 @@ def truth_check(frame) -> str:
             "comparisons are not valid for them.")
 
 
+#: the files ``write_report`` writes in its folder
+REPORT_FILES = ("report.md", "rmse_position.png", "tradeoff.png", "nees.png", "envelope.png")
+
+
 def write_report(frame, out_dir: Path, *, title: str = "Monte Carlo campaign",
                  filters: list[str] | None = None, notes: list[str] = ()) -> Path:
     """Write ``out_dir/report.md`` with ``rmse_position.png``, ``tradeoff.png`` and ``nees.png``.
@@ -895,9 +899,9 @@ def build_parser():
     p = ArgumentParser(prog="python -m quadsim.report",
                        description="Rebuild DIR/report.md and its plots from DIR/trials.parquet, the table a "
                                    "campaign writes (python -m quadsim.campaign --out DIR).")
-    p.add_argument("dir", type=Path, nargs="?", default=None, metavar="DIR",
+    p.add_argument("dir", type=path_option, nargs="?", default=None, metavar="DIR",
                    help="a campaign's output directory, as --out (default: --out's)")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=path_option, default=None, metavar="DIR",
                    help=f"a campaign's output directory, the campaign's --out (default: {DEFAULT_DIR}, the "
                         "campaign's default)")
     return p
