@@ -56,8 +56,8 @@ def test_campaign_refuses_a_params_file_where_its_out_writes(tmp_path):
 
 def test_campaign_out_may_be_the_folder_of_its_config(tmp_path):
     # the folder is not the file: only the names the campaign writes are refused, so the check passes here
-    from quadsim.cli import check_outputs
     from quadsim.campaign import TrialStore
+    from quadsim.cli import check_outputs
     from quadsim.report import REPORT_FILES
 
     config = tmp_path / "scenario.yaml"
