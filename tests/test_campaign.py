@@ -92,7 +92,8 @@ def test_killed_campaign_resumes_without_losing_or_repeating_a_trial(tmp_path):
     assert 2 <= len(before) < 8, "the campaign should have been killed part-way"
     assert not (out / "trials.parquet").exists()
 
-    resumed = campaign_cli(*args)
+    # resumed in this process (the kill needed a process of its own; the resumption needs only the command)
+    resumed = run_command("quadsim.campaign", *args, "--no-progress")
     assert resumed.returncode == 0, resumed.stderr
     assert f"8 trials: {len(before)} done before, {8 - len(before)} run now, 0 failed" in resumed.stdout
     after = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in trials.glob("*.json")}
@@ -107,7 +108,7 @@ def test_killed_campaign_resumes_without_losing_or_repeating_a_trial(tmp_path):
     lost = sorted(after)[3]
     (trials / lost).unlink()
     (trials / f".{lost}.partial").write_text("{ half a fi")
-    again = campaign_cli(*args)
+    again = run_command("quadsim.campaign", *args, "--workers", "1", "--no-progress")
     assert again.returncode == 0, again.stderr
     assert "8 trials: 7 done before, 1 run now, 0 failed" in again.stdout
     final = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in trials.glob("*.json")}

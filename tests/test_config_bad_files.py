@@ -43,9 +43,9 @@ BAD_FILES = [
 ]
 WHOLE_FILE_FAULT = {"empty.yaml": "is empty", "comments_only.yaml": "is empty", "non_utf8.yaml": "not UTF-8",
                     "params_non_utf8.yaml": "not UTF-8"}
-# One of each kind through the real command (a fault of the YAML, of the whole file, of a scenario value, of a
-# --params value); each start imports the whole stack, so every other file runs through main() only.
-SUBPROCESS = ["alias_bomb.yaml", "non_utf8.yaml", "tiny_inertia.yaml", "params_bad_alpha.yaml"]
+# Through the real command, a fault of the YAML and a fault of a value (the interpreter's own exit path, stderr
+# and status); each start imports the whole stack, so every file (these too) runs through main() as well.
+SUBPROCESS = ["alias_bomb.yaml", "tiny_inertia.yaml"]
 LINES = {name: line for name, line in [("alias_bomb.yaml", 4), ("duplicate_key.yaml", 8), ("nan_height.yaml", 3),
                                        ("tiny_inertia.yaml", 3), ("huge_mass.yaml", 3), ("dense_air.yaml", 5),
                                        ("params_bad_alpha.yaml", 3), ("params_duplicate_key.yaml", 5),
