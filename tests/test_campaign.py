@@ -77,7 +77,7 @@ def test_cluster_trials_equal_serial_trials(tmp_path, small_pf):
 
 def test_killed_campaign_resumes_without_losing_or_repeating_a_trial(tmp_path):
     out = tmp_path / "campaign"
-    args = ["--filter", "ekf,ukf", "--seeds", "4", "--duration", "6", "--config", CAT5, "--out", out]
+    args = ["--filter", "ekf,ukf", "--seeds", "4", "--duration", "2", "--config", CAT5, "--out", out]
     trials = out / "trials"
     proc = subprocess.Popen([sys.executable, "-m", "quadsim.campaign", *map(str, args), "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)

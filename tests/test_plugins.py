@@ -102,9 +102,8 @@ def test_the_example_filter_runs_through_quadsim_run(tmp_path):
 
 def test_the_example_filter_runs_through_quadsim_campaign(tmp_path):
     out = tmp_path / "campaign"
-    result = subprocess.run([sys.executable, "-m", "quadsim.campaign", "--filter", f"ekf,{CV}", "--seeds", "2",
-                             "--duration", "2", "--workers", "1", "--out", str(out), "--no-progress"],
-                            capture_output=True, text=True, timeout=300)
+    result = run_command("quadsim.campaign", "--filter", f"ekf,{CV}", "--seeds", "2", "--duration", "2", "--workers",
+                         "1", "--out", out, "--no-progress")
     assert result.returncode == 0, result.stderr
     import pandas as pd
 

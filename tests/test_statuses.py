@@ -309,3 +309,13 @@ def test_an_aborted_flight_is_counted_by_the_report_as_flown_and_not_survived():
     assert (after.flown, after.survived, after.crashes) == (before.flown, before.survived - 1, before.crashes)
     counts = status_counts(frame).set_index(["scenario", "filter"]).loc[("hold_mil_light", "ekf")]
     assert (counts["aborted"], counts["complete"], counts["filter lost"]) == (1, 9, 1)
+
+
+def test_a_plug_in_whose_estimate_turns_complex_is_lost_without_a_warning(tmp_path):
+    name = f"{BAD}:TurnsComplex"
+    result = run_cli("--filter", name, "--duration", "0.5", "--out", tmp_path / "r.rrd", "--metrics",
+                     tmp_path / "m.json")
+    assert result.returncode == 0, result.stderr
+    assert "ComplexWarning" not in result.stderr and "Traceback" not in result.stderr, result.stderr
+    status = json.loads((tmp_path / "m.json").read_text())["filters"][name]
+    assert status["status"] == "lost" and "complex" in status["status_detail"], status

@@ -182,6 +182,8 @@ def layout_problem(x: Any, P: Any, n: int) -> str | None:
         return f"x has {what}, state_names names {n}"
     if np.shape(P) != (n, n):
         return f"P has shape {np.shape(P)}, not ({n}, {n}) for the {n} states of state_names"
+    if np.iscomplexobj(x) or np.iscomplexobj(P):
+        return "x or P holds complex numbers; a state and its covariance are real"
     return None
 
 

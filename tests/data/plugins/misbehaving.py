@@ -92,3 +92,13 @@ class NaNStart(ConstantVelocityKF):
     def __init__(self, params, model):
         super().__init__(params, model)
         self.P = np.full((4, 4), np.nan)
+
+
+class TurnsComplex(ConstantVelocityKF):
+    """Its estimate becomes complex at its fifth update (a square root of a negative number, say)."""
+
+    def update(self, measurement):
+        super().update(measurement)
+        self.k = getattr(self, "k", 0) + 1
+        if self.k == 5:
+            self.x = self.x + 0j
