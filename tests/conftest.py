@@ -58,6 +58,17 @@ def run_command(module: str, *args: str) -> subprocess.CompletedProcess:
                                        err.getvalue())
 
 
+def one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
+    """Bad input as every command must refuse it: exit status 2, one line on stderr holding each of ``fragments``,
+    no traceback."""
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    for fragment in fragments:
+        assert fragment in lines[0], (fragment, lines[0])
+
+
 @pytest.fixture
 def hover_config() -> ScenarioConfig:
     return load_scenario(CONFIG_DIR / "paper_hover.yaml")

@@ -8,19 +8,11 @@ from pathlib import Path
 import pytest
 
 from quadsim.config import CONFIG_DIR
-from tests.conftest import run_command
+from tests.conftest import one_line_error, run_command
 
 DATA = Path(__file__).parent / "data" / "adversarial"
 PLUGINS = "tests.data.adversarial.plugins"
 
-
-def one_line_error(result, *fragments):
-    assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, lines
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
 
 
 def files_in(folder: Path) -> dict[str, bytes]:

@@ -13,20 +13,12 @@ from pathlib import Path
 import pytest
 
 from quadsim.cli import PACKAGE_CONFIGS
-from tests.conftest import run_command
+from tests.conftest import one_line_error, run_command
 
 
 def run_cli(*args, module="quadsim.run"):
     return run_command(module, *args, "--no-progress")
 
-
-def one_line_error(result, *fragments):
-    assert result.returncode == 2, result.stderr
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, lines
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
 
 
 @pytest.mark.parametrize("args, fragments", [

@@ -384,7 +384,7 @@ class EstimatorRun:
     def step(self, k: int, t_s: float, command: np.ndarray, readings: list, truth: np.ndarray | None = None) -> None:
         """Predict with ``command`` (or the input sensor's readings), update with a ``Measurement`` of each
         ``(sensor, z, sample_time_s)`` of ``readings`` that arrived in control step ``k`` (ending at ``t_s``),
-        record step ``k``; a filter that ``wants_truth`` is first given ``truth``, the true state at ``t_s``."""
+        record step ``k``; a filter that ``ReadsTruth`` is first given ``truth``, the true state at ``t_s``."""
         if self.failure is not None:
             return
         f = self.filter
