@@ -67,7 +67,7 @@ import numpy as np
 
 from estimators import FilterParams
 from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, check_outputs, duration_option,
-                         fail, handled_signals, path_option, progress_bar, reported_errors, seed_option,
+                         fail, filter_list_option, handled_signals, path_option, progress_bar, reported_errors, seed_option,
                          written_atomically)
 from quadsim.config import CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig, with_sensor_preset
 from quadsim.loading import load_filter_params, load_scenario
@@ -637,24 +637,6 @@ def run_campaign(specs, store: TrialStore, client, *, progress: bool = False,
 # --- the command -----------------------------------------------------------------------------------------------
 
 
-def filter_list(value: str) -> list[str]:
-    """argparse type of ``--filter``: comma-separated filter names (registered or module:attribute), each once."""
-    import argparse
-
-    names = [n.strip() for n in value.split(",") if n.strip()]
-    if not names:
-        raise argparse.ArgumentTypeError(f"names no filter: {value!r} (choose from {', '.join(FILTERS.names())} or "
-                                         "give module:attribute)")
-    for name in names:
-        try:
-            resolve(name)
-        except (ValueError, TypeError) as err:
-            raise argparse.ArgumentTypeError(str(err)) from None
-    if len(set(names)) != len(names):
-        raise argparse.ArgumentTypeError(f"lists a filter twice: {value}")
-    return names
-
-
 def usable_cores() -> int:
     """The cores this process may run on (its CPU affinity where the system tells it)."""
     try:
@@ -668,10 +650,10 @@ def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Run every (scenario, seed, filter) trial in worker processes or on a "
                        "Dask cluster, keep each finished trial, and write OUT/trials.parquet and OUT/report.md. "
                        "Run the same command again to resume.")
-    p.add_argument("--filter", type=filter_list, default=None, metavar="NAME[,NAME...]",
-                   help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute "
-                        "(default: every registered estimator, the oracle aside, that every --config scenario can "
-                        "run with its sensors)")
+    p.add_argument("--filter", type=filter_list_option, default="all", metavar="NAME[,NAME...]",
+                   help=f"comma-separated filters: registered ({', '.join(FILTERS.names())}) or module:attribute, "
+                        "as run takes them; all: every registered estimator, the oracle aside, that every --config "
+                        "scenario can run with its sensors (default: all)")
     p.add_argument("--seeds", type=int, required=True, metavar="N", help="number of seeds per scenario (required)")
     p.add_argument("--seed", type=seed_option, default=0, metavar="S",
                    help="first seed: the trials run seeds S .. S+N-1 (default: 0)")
@@ -711,6 +693,9 @@ def parse_args(argv: list[str] | None):
     if len(set(map(str, args.config))) != len(args.config):
         p.error("--config lists a file twice")
     # Refused now, from the sizes alone: the plan is lazy, but the store is one file per trial (see MAX_TRIALS).
+    if args.filter == "none":
+        p.error("--filter none: a campaign needs at least one filter")
+    args.filter = None if args.filter == "all" else list(args.filter)  # None: what every scenario can run
     n_filters = len(args.filter) if args.filter is not None else len(estimator_names())
     n_trials = args.seeds * len(args.config) * n_filters
     if n_trials > MAX_TRIALS:
