@@ -65,9 +65,9 @@ def main(argv=None):
         sample = population[: args.sample]
         t_s, c_s, singles = timed(lambda: [run_trial(config, seed=0, duration_s=args.duration, filters={name: p})
                                            for p in sample])
-        steps_s = sum(r.truths[name].n_steps for r in singles)
-        gap = max(abs(f["tracking_rmse_position"] - r.flights[name]["tracking_rmse_position"])
-                  / r.flights[name]["tracking_rmse_position"]
+        steps_s = sum(r.flights[name].truth.n_steps for r in singles)
+        gap = max(abs(f["tracking_rmse_position"] - r.flights[name].score["tracking_rmse_position"])
+                  / r.flights[name].score["tracking_rmse_position"]
                   for (_, f), r in zip(flights, singles) if "tracking_rmse_position" in f)
         crashed = sum(truth.status.value != "complete" for truth, _ in flights)
         print(f"\n{name}: population {steps_p / t_p:8.0f} candidate-steps/s ({t_p:6.2f} s wall, {c_p:6.2f} s CPU for "

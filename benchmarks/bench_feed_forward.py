@@ -35,7 +35,7 @@ def main():
         on = run_trial(config, seed=seed, duration_s=args.duration, filters=params)
         plain = run_trial(off, seed=seed, duration_s=args.duration, filters={"ukf_wind": params["ukf_wind"]})
         for key, result, name in zip(rmse, (on, on, plain), ("ukf", "ukf_wind", "ukf_wind")):
-            rmse[key].append(result.flights[name]["tracking_rmse_position"])
+            rmse[key].append(result.flights[name].score["tracking_rmse_position"])
         print(f"seed {seed}: " + ", ".join(f"{k} {v[-1]:.4f} m" for k, v in rmse.items()), flush=True)
     base = np.array(rmse["ukf"])
     print(f"{config.name}, {args.seeds} seeds x {args.duration:g} s: mean tracking RMSE " +

@@ -41,7 +41,9 @@ import numpy as np
 
 from quadsim.config import CONFIG_DIR, ConfigError, ImuConfig, SensorConfig, with_sensor_preset
 from quadsim.loading import load_scenario
-from quadsim.experiment.trial import EstimatorRun, replay, run_trial
+from quadsim.experiment.estimator_run import EstimatorRun
+from quadsim.experiment.loop import replay
+from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_params_for
 from quadsim.filters import resolve
 

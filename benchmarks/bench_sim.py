@@ -83,7 +83,7 @@ def wind_against_calm(duration_s: float = 60.0):
     """Wall time of a whole truth run (simulate_truth) in the paper's hurricane against the same run in calm air."""
     from quadsim.config import CONFIG_DIR
     from quadsim.loading import load_scenario
-    from quadsim.experiment.trial import simulate_truth
+    from quadsim.experiment.loop import simulate_truth
 
     hurricane = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     calm = dataclasses.replace(hurricane, wind=dataclasses.replace(hurricane.wind, model="none"))

@@ -24,7 +24,7 @@ import numpy as np
 
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
-from quadsim.experiment.trial import gust_record
+from quadsim.experiment.vehicles import gust_record
 from quadsim.filters import model_of
 from quadsim.filters import resolve
 from quadsim.world.sensors import sample_steps

@@ -16,7 +16,7 @@ import numpy as np
 
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
-from quadsim.experiment.trial import simulate_truth
+from quadsim.experiment.loop import simulate_truth
 
 
 def main(argv=None) -> int:

@@ -53,6 +53,7 @@ import json
 import logging
 import os
 import re
+import shlex
 import signal
 import socket
 import sys
@@ -72,7 +73,10 @@ from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, 
 from quadsim.config import CONFIG_DIR, MODEL_PATH, SENSOR_PRESETS, ConfigError, ScenarioConfig, with_sensor_preset
 from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import finite_or_none, metrics_dict  # metrics_dict: the one schema of a trial's results
-from quadsim.experiment.trial import check_filter, check_memory, gust_record, run_trial
+from quadsim.experiment.estimator_run import check_filter
+from quadsim.experiment.memory import check_memory
+from quadsim.experiment.trial import run_trial
+from quadsim.experiment.vehicles import gust_record
 from quadsim.filters import default_params_for, estimator_names, resolve
 from quadsim.registry import FILTERS
 from quadsim.wind import turbulence_params
@@ -308,14 +312,11 @@ def run_spec(spec: TrialSpec) -> dict:
     try:
         result = run_trial(spec.config, seed=spec.seed, duration_s=spec.duration_s,
                            filters={spec.filter: spec.params})
-        # What every filter at this seed must share: open loop the truth and the measurements; closed loop each
-        # filter flies its own vehicle, so the gusts it flies in (the sensor noise comes from the same stream too),
-        # the whole record: a vehicle that crashes early has flown only part of it
-        if result.open_loop:
-            data = result.truth.state.tobytes() + result.measurement.tobytes()
-        else:
-            gust = gust_record(spec.config, spec.seed, spec.config.timing.n_control_steps(spec.duration_s))
-            data = b"" if gust is None else gust.tobytes()
+        # What every filter at this seed must share, open or closed loop: the gusts its vehicle flies in (the
+        # sensor noise comes from the seed's streams too), the whole record: a vehicle that crashes early has
+        # flown only part of it
+        gust = gust_record(spec.config, spec.seed, spec.config.timing.n_control_steps(spec.duration_s))
+        data = b"" if gust is None else gust.tobytes()
         outcome = flatten_metrics(metrics_dict(result, spec.duration_s), spec.filter) | {
             "error": None, "truth_digest": hashlib.sha256(data).hexdigest()[:16]}
     except Exception as err:
@@ -476,6 +477,27 @@ def _signals_deferred():
 
 
 @contextmanager
+def _workers_spawned_ignoring_sigint():
+    """While a LocalCluster starts: its worker processes are spawned with SIGINT ignored from the moment they
+    exist (through a two-line shell wrapper of this interpreter, ``trap '' INT``), so that a Ctrl-C to the process
+    group in that window cannot print a KeyboardInterrupt traceback from a worker still importing
+    ``multiprocessing``, before the top of this module can ignore it. An ignored SIGINT survives ``exec``, and
+    Python then installs no handler of its own."""
+    import multiprocessing
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="quadsim-worker-") as directory:
+        wrapper = Path(directory) / "python"
+        wrapper.write_text(f"#!/bin/sh\ntrap '' INT\nexec {shlex.quote(sys.executable)} \"$@\"\n")
+        wrapper.chmod(0o755)
+        multiprocessing.set_executable(str(wrapper))
+        try:
+            yield
+        finally:
+            multiprocessing.set_executable(sys.executable)
+
+
+@contextmanager
 def dask_client(scheduler: str | None, *, workers: int = 2, connect_timeout_s: float = CONNECT_TIMEOUT_S):
     """A ``distributed.Client``: a LocalCluster of ``workers`` single-threaded processes, or ``scheduler``."""
     import dask
@@ -490,7 +512,7 @@ def dask_client(scheduler: str | None, *, workers: int = 2, connect_timeout_s: f
         with dask.config.set({"distributed.nanny.pre-spawn-environ": environ,
                               "distributed.comm.timeouts.connect": f"{connect_timeout_s}s"}):
             if scheduler is None:
-                with _signals_deferred():
+                with _signals_deferred(), _workers_spawned_ignoring_sigint():
                     # No dashboard, and the scheduler's small HTTP server on a free port: no clash with another
                     # cluster.
                     cluster = LocalCluster(n_workers=workers, processes=True, threads_per_worker=1,

@@ -30,7 +30,9 @@ from quadsim.loading import load_filter_params, load_scenario
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS, FILTERS
 from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step, normalised_squared
-from quadsim.experiment.trial import TrialResult, check_memory, run_trial
+from quadsim.experiment.memory import check_memory
+from quadsim.experiment.records import TrialResult
+from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_params_for, sensors_of
 from quadsim.control.build import build_controller
 
@@ -107,17 +109,16 @@ def write_recording(path: Path, result: TrialResult) -> Path:
                 nis = normalised_squared(f.y, f.S)
             record.write_estimate(rec, name, t[1:len(own) + 1], f.x, f.P, own, nees, nis, extra=f.extra_states,
                                   nees_dof=len(f.estimated))
-        if not result.open_loop:
-            for name in result.filters:
-                own = result.truth_of(name)
-                # the rotor thrusts MuJoCo flew: the mixing, then each rotor clipped to its range
-                rotors = np.clip(np.array([mix(F, tau, v.arm_length_m) for F, tau in own.command]).reshape(-1, 2),
-                                 0.0, v.max_rotor_thrust_n)
-                fixes = result.flight_sensors.get(name, {}).get("position")
-                record.write_flight(rec, name, own.time_s, own.state, own.command, rotors,
-                                    result.reference_paths.get(name),
-                                    None if fixes is None else (fixes.time_s, fixes.z))
-        flights = () if result.open_loop else tuple(result.filters)
+        flown = [f for f in result.vehicles if f.flown_by is not None]  # each a filter flew on its own estimate
+        for flight in flown:
+            own = flight.truth
+            # the rotor thrusts MuJoCo flew: the mixing, then each rotor clipped to its range
+            rotors = np.clip(np.array([mix(F, tau, v.arm_length_m) for F, tau in own.command]).reshape(-1, 2),
+                             0.0, v.max_rotor_thrust_n)
+            fixes = flight.sensors.get("position")
+            record.write_flight(rec, flight.flown_by, own.time_s, own.state, own.command, rotors,
+                                flight.reference_path, None if fixes is None else (fixes.time_s, fixes.z))
+        flights = tuple(f.flown_by for f in flown)
         # the paper's position fix is the estimation tab's measurement; any other sensor has a tab of its own
         shown = fields if set(fields) != {"position"} else None
         return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
@@ -129,11 +130,12 @@ def write_recording(path: Path, result: TrialResult) -> Path:
 
 def flight_table(result: TrialResult) -> str:
     """Closed loop: how each filter's own vehicle flew (tracking against the reference, saturation, pitch)."""
-    width = max([6, *map(len, result.flights)])
+    flown = [flight for flight in result.vehicles if flight.flown_by is not None]
+    width = max([6, *(len(flight.flown_by) for flight in flown)])
     rows = [f"{'flew on':{width}s} {'track p_n':>9s} {'track h':>8s} {'p95':>7s} {'max':>7s} {'sat.':>6s} "
             f"{'pitch range':>14s} flight"]
-    for name, f in result.flights.items():
-        truth = result.truth_of(name)
+    for flight in flown:
+        name, f, truth = flight.flown_by, flight.score, flight.truth
         track = f.get("tracking_rmse", {"p_n": float("nan"), "h": float("nan")})
         sat = f["saturation_fraction"]
         rows.append(f"{name:{width}s} {track['p_n']:9.4f} {track['h']:8.4f} {f.get('tracking_p95', float('nan')):7.3f} "
@@ -220,7 +222,7 @@ def _main(args) -> int:
           f"{config.timing.control_step_s * 1e3:g} ms, seed {args.seed}, {truth.status.value}")
     if names:
         print(table(result))
-        if result.flights:
+        if any(f.flown_by is not None for f in result.vehicles):
             print(flight_table(result))
     else:
         drift = np.abs(truth.state - truth.state[0]).max(axis=0)
@@ -229,8 +231,7 @@ def _main(args) -> int:
     print(f"recording: {out}  (open with: rerun {out})")
     if args.metrics:
         print(f"metrics: {args.metrics}")
-    # open loop one truth; closed loop each filter's own flight
-    flown = {"truth": truth} if result.open_loop else {f"{n}'s vehicle": t for n, t in result.truths.items()}
+    flown = {f.label: f.truth for f in result.vehicles}  # one truth, or each filter's own vehicle
     for label, flight in flown.items():
         if flight.status.value != "complete":
             print(f"{PROG}: {'error' if flight.status.failed else 'warning'}: {label} {flight.status.value}: "

@@ -53,8 +53,13 @@ from quadsim.experiment.metrics import FilterStatus, cost_j1, cost_j2
 from quadsim.registry import FILTERS
 from quadsim.seeding import stream
 from quadsim.world.sensors import warn_silent_sensors
-from quadsim.experiment.trial import (ExitStatus, TrialResult, TruthRecord, check_filter, check_memory, flight_score,
-                                      fly_population, run_trial)
+from quadsim.experiment.estimator_run import check_filter
+from quadsim.experiment.memory import check_memory
+from quadsim.experiment.records import ExitStatus, TrialResult, TruthRecord
+from quadsim.control.open_loop import Schedule
+from quadsim.experiment.loop import Estimators, fly
+from quadsim.experiment.trial import flight_score, run_trial
+from quadsim.experiment.vehicles import RecordedVehicle, population
 from quadsim.filters import default_params_for, model_of
 from quadsim.control.build import build_controller
 
@@ -203,12 +208,12 @@ def check_fix_every_step(config: ScenarioConfig, why: str) -> None:
             raise ConfigError(f"sensors.{name}.{key}", value, why, config.source)
 
 
-class PopulationEstimates:
-    """A batched EKF or UKF population as the estimator moment of ``fly_population``: candidate i estimates, and
-    so steers, vehicle i. Step for step what ``EstimatorRun`` does with the single filter (predict with the
-    vehicle's command, update with its position reading read with the candidate's own R), to rounding: the batched
-    products round differently from filterpy's at the last bit. A candidate whose filter breaks down gives no
-    estimate from then on (its controller hovers), as a filter that raises in a trial."""
+class PopulationEstimates(Estimators):
+    """A batched EKF or UKF population as the estimator moment of the loop: candidate i estimates, and so steers,
+    vehicle i. Step for step what ``EstimatorRun`` does with the single filter (predict with the vehicle's command,
+    update with its position reading read with the candidate's own R), to rounding: the batched products round
+    differently from filterpy's at the last bit. A candidate whose filter breaks down gives no estimate from then
+    on (its controller hovers), as a filter that raises in a trial."""
 
     def __init__(self, filter_name: str, candidates: Sequence[FilterParams], config: ScenarioConfig):
         check_closed_loop_sensors(config)
@@ -234,6 +239,33 @@ class PopulationEstimates:
         return [None if failed[i] else x[i].copy() for i in range(len(x))]
 
 
+class RecordedEstimates(Estimators):
+    """A population filter (``FilterEntry.population_filter``) as the estimator moment of the loop over one flown
+    flight (open loop): every candidate predicts with the flight's command and updates with its position fix,
+    one reading every control step (``check_fix_every_step``). ``x`` (P, n_steps, n) holds every candidate's
+    estimate after each step, NaN from the step a candidate broke down at."""
+
+    def __init__(self, population, n_steps: int, fix: str):
+        self.population, self.n_steps, self.fix = population, n_steps, fix
+        self.x: np.ndarray | None = None
+
+    def step(self, k: int, t_s: float, commands: np.ndarray, readings: list[list], truths: np.ndarray,
+             flying: list[int]) -> None:
+        f = self.population
+        f.predict(commands[0])
+        f.update(next(z for name, z, _ in readings[0] if name == self.fix))
+        if self.x is None:
+            self.x = np.empty((len(f.x), self.n_steps, f.x.shape[1]))
+        self.x[:, k] = f.x
+        if k + 1 == self.n_steps:
+            failed_at = getattr(f, "failed_at", None)
+            for i in [] if failed_at is None else np.flatnonzero(failed_at >= 0):
+                self.x[i, failed_at[i]:] = np.nan
+
+    def estimates(self) -> list:
+        return [None]
+
+
 def tracking_cost(truth: TruthRecord, flight: dict, duration_s: float) -> float:
     """A closed-loop flight's cost: the tracking RMSE of its truth against the reference (m); a crash
     ``CRASH_COST`` plus the seconds lost before ``duration_s``; a failed physics run infinite."""
@@ -247,12 +279,13 @@ def tracking_cost(truth: TruthRecord, flight: dict, duration_s: float) -> float:
 def closed_loop_flights(filter_name: str, candidates: Sequence[FilterParams], config: ScenarioConfig, seed: int,
                         duration_s: float) -> list[tuple[TruthRecord, dict]]:
     """Every candidate flies its own vehicle with the scenario's controller in the gusts and sensor noise of
-    ``seed`` (the streams of ``run_trial``), all side by side (``fly_population``, one batched filter):
+    ``seed`` (the streams of ``run_trial``), all side by side (the loop, one batched filter):
     ``(truth, flight_score)`` per candidate."""
     controllers = [build_controller(config) for _ in candidates]
-    flights = fly_population(config, controllers, seed=seed, duration_s=duration_s,
-                             estimators=PopulationEstimates(filter_name, candidates, config))
-    reference = getattr(controllers[0], "reference", None)
+    n = config.timing.n_control_steps(duration_s)
+    flights = fly(population(config, seed, n, len(candidates)), controllers,
+                  PopulationEstimates(filter_name, candidates, config), dt_s=config.timing.control_step_s)
+    reference = controllers[0].reference
     if reference is None:
         raise ConfigError("control.reference", None, "closed-loop tuning scores the flight against the "
                           "controller's reference, and this controller has none", config.source)
@@ -280,8 +313,12 @@ def population_costs(filter_name: str, candidates: Sequence[FilterParams], data:
     model = model_of(entry, data.config)
     total = np.zeros(len(candidates))
     for trial in data.trials:
-        est = entry.run_population(candidates, model, trial.truth.command, trial.measurement,
-                                   stream(trial.seed, filter_name))[..., :2]
+        estimates = RecordedEstimates(entry.population_filter(candidates, model, stream(trial.seed, filter_name)),
+                                      trial.truth.n_steps, data.config.sensors.position_fix)
+        fly([RecordedVehicle(trial.vehicles[0])], [Schedule(lambda t_s, k, u=trial.truth.command: u[k],
+                                                             data.config.timing.control_step_s)],
+            estimates, dt_s=data.config.timing.control_step_s)
+        est = estimates.x[..., :2]
         if cost == "j1":
             total += cost_j1(est, trial.truth.state[1:, :2])
         else:
@@ -547,9 +584,9 @@ def holdout_warnings(filter_name: str, params: FilterParams, config: ScenarioCon
         status, detail, _ = trial.statuses[filter_name]
         if status is not FilterStatus.OK:
             found.append(f"seed {seed}: {status.value} ({detail})")
-        if not trial.open_loop and trial.truth_of(filter_name).status.value != "complete":
-            truth = trial.truth_of(filter_name)
-            found.append(f"seed {seed}: its vehicle {truth.status.value} ({truth.status_detail})")
+        flight = trial.flights[filter_name]
+        if flight.flown_by == filter_name and flight.truth.status.value != "complete":
+            found.append(f"seed {seed}: its vehicle {flight.truth.status.value} ({flight.truth.status_detail})")
     return found
 
 

@@ -24,7 +24,8 @@ from quadsim.campaign import (MAX_TRIALS, TIMING_COLUMNS, TrialSpec, TrialStore,
 from quadsim.config import CONFIG_DIR, MODEL_PATH
 from quadsim.loading import load_scenario
 from quadsim.run import metrics_dict
-from quadsim.experiment.trial import gust_record, run_trial
+from quadsim.experiment.trial import run_trial
+from quadsim.experiment.vehicles import gust_record
 from quadsim.filters import default_filter_params
 from tests.test_outputs import interruptible
 
@@ -269,8 +270,8 @@ def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):
     for row in table.itertuples():
         serial = run_trial(scenario, seed=int(row.seed), duration_s=2.0,
                            filters={row.filter: default_filter_params(scenario)})
-        assert row.tracking_rmse_position == serial.flights[row.filter]["tracking_rmse_position"]
-        assert row.flight_time_s == serial.truths[row.filter].time_s[-1] == 2.0
+        assert row.tracking_rmse_position == serial.flights[row.filter].score["tracking_rmse_position"]
+        assert row.flight_time_s == serial.flights[row.filter].truth.time_s[-1] == 2.0
     text = (out / "report.md").read_text()
     assert "## The flight envelope" in text and (out / "envelope.png").is_file()
     assert "| hold_cat5 | 70 | oracle | 2 / 2 | 100% [34%, 100%] |" in text  # Wilson, 2 of 2

@@ -81,17 +81,18 @@ def test_hold_with_the_oracle_in_calm_air_stays_at_the_setpoint(name):
     controller = CONTROLLERS[name](CALM)
     result = run_trial(CALM, seed=0, duration_s=10.0, filters={"oracle": default_filter_params(CALM)},
                        controller=controller)
-    truth = result.truths["oracle"]
+    truth = result.flights["oracle"].truth
     assert truth.status.value == "complete"
     assert np.abs(truth.state - HOVER).max() < 1e-6
     assert result.scores["oracle"].rmse_position == 0.0  # the oracle's estimate is the truth
-    flight = result.flights["oracle"]  # its flight, scored against the reference
+    flight = result.flights["oracle"].score  # its flight, scored against the reference
     assert flight["tracking_rmse_position"] < 1e-6 and flight["tracking_max"] < 1e-6
     assert flight["saturation_fraction"] == 0.0 and abs(flight["pitch_max_rad"]) < 1e-6
 
 
 def test_the_flight_score_measures_the_truth_against_the_reference():
-    from quadsim.experiment.trial import TruthRecord, flight_score
+    from quadsim.experiment.records import TruthRecord
+    from quadsim.experiment.trial import flight_score
 
     t = np.arange(5) * 0.01
     state = np.zeros((5, 6))
@@ -119,7 +120,7 @@ def test_a_step_settles_within_the_time_the_gains_promise(cls):
     controller = cls(CALM, reference=Step(0.0, 10.0, *offset, t_step_s=t_step))
     result = run_trial(CALM, seed=0, duration_s=t_step + promise + 3.0,
                        filters={"oracle": default_filter_params(CALM)}, controller=controller)
-    truth = result.truths["oracle"]
+    truth = result.flights["oracle"].truth
     assert controller.n_saturated == 0 and np.abs(truth.state[:, 4]).max() < 0.03
     after = truth.time_s >= t_step + promise  # MuJoCo truth within the band from the promised time on
     error = truth.state[after, :2] - (HOVER[:2] + offset)
@@ -135,8 +136,8 @@ def test_saturation_is_counted_when_the_rotors_cannot_hover(cls):
     controller = cls(weak)
     result = run_trial(weak, seed=0, duration_s=1.0, filters={"oracle": default_filter_params(weak)},
                        controller=controller)
-    assert controller.n_saturated == controller.n_steps == result.truths["oracle"].n_steps
-    np.testing.assert_allclose(result.truths["oracle"].command[1:, 0], 12.0)  # both rotors at their 6 N
+    assert controller.n_saturated == controller.n_steps == result.flights["oracle"].truth.n_steps
+    np.testing.assert_allclose(result.flights["oracle"].truth.command[1:, 0], 12.0)  # both rotors at their 6 N
 
 
 def test_saturation_keeps_the_collective_and_scales_the_differential():
@@ -172,14 +173,14 @@ def test_each_flight_starts_the_controller_afresh():
     together = run_trial(SEVERE, seed=1, duration_s=3.0, filters={"oracle": params, "ekf": params},
                          controller=Cascade(SEVERE))
     alone = run_trial(SEVERE, seed=1, duration_s=3.0, filters={"ekf": params}, controller=Cascade(SEVERE))
-    np.testing.assert_array_equal(together.truths["ekf"].state, alone.truths["ekf"].state)
-    assert not np.array_equal(together.truths["oracle"].state, together.truths["ekf"].state)
+    np.testing.assert_array_equal(together.flights["ekf"].truth.state, alone.flights["ekf"].truth.state)
+    assert not np.array_equal(together.flights["oracle"].truth.state, together.flights["ekf"].truth.state)
 
 
 def test_oracle_replayed_open_loop_is_the_truth():
     params = default_filter_params(SEVERE)
     result = run_trial(SEVERE, seed=0, duration_s=2.0, filters={"oracle": params})
-    assert result.open_loop
+    assert result.flights["oracle"].flown_by is None and len(result.vehicles) == 1  # one flight, flown by none
     np.testing.assert_array_equal(result.filters["oracle"].x, result.truth.state[1:])
 
 

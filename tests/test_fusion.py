@@ -18,7 +18,8 @@ from estimators import (EKF, UKF, FilterParams, LinearMeasurement, Measurement, 
                         RegularisedParticleFilter, position_measurement)
 from estimators.model import QuadrotorModel
 from estimators.rbpf import RaoBlackwellisedParticleFilter
-from quadsim.experiment.trial import EstimatorRun
+from quadsim.experiment.estimator_run import EstimatorRun
+from quadsim.world.sensors import Sensor
 from quadsim.filters import FilterEntry
 from quadsim.seeding import stream
 from tests.test_filters_linear import LinearModel
@@ -108,14 +109,15 @@ def test_multi_rate_kalman_filter_equals_the_closed_form(kind):
 
 
 @dataclass(frozen=True)
-class DelayedFix:
+class DelayedFix(Sensor):
     """A position fix that describes the vehicle ``latency_s`` before it is delivered."""
 
     latency_s: float
     name: str = "fix"
+    R = np.diag([0.1**2, 0.15**2])
 
     def measurement_model(self, R=None):
-        return position_measurement(np.diag([0.1**2, 0.15**2]) if R is None else R)
+        return position_measurement(self.R if R is None else R)
 
 
 @pytest.mark.parametrize("kind", [EKF, UKF])
@@ -202,7 +204,7 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
     from quadsim.config import CONFIG_DIR
     from quadsim.loading import load_scenario
     from quadsim.control.open_loop import Schedule
-    from quadsim.experiment.trial import fly
+    from quadsim.experiment.loop import fly_one
     from quadsim.filters import model_params
     from quadsim.world.sensors import ImuSensor
     from tests.test_sensors import carrying
@@ -216,7 +218,7 @@ def test_an_imu_reading_at_the_end_of_its_step_is_the_rate_there_and_the_specifi
     commands = np.column_stack([rng.uniform(12.0, 17.0, 200), rng.uniform(-0.05, 0.05, 200)])
     with carrying(calm, exact) as config:
         schedule = Schedule(lambda t, k: commands[k], config.timing.control_step_s)
-        truth, records = fly(config, schedule, duration_s=0.5)
+        truth, records = fly_one(config, schedule, duration_s=0.5)
     imu, dt, h = records["exact_imu"], config.timing.control_step_s, config.timing.physics_step_s
     assert np.ptp(truth.state[:, 5]) > 0.05
     seen, moved = [], []
@@ -236,9 +238,10 @@ def test_several_readings_of_one_step_are_fused_as_one_after_another():
     from quadsim.loading import load_scenario
 
     @dataclass(frozen=True)
-    class Rate:
+    class Rate(Sensor):
         name: str = "rate"
         latency_s: float = 0.0
+        R = RATE.R
 
         def measurement_model(self, R=None):
             return RATE

@@ -85,7 +85,7 @@ def test_campaign_refuses_durations_before_any_trial(tmp_path, duration, fragmen
 def test_the_memory_estimate_names_what_makes_a_run_too_big():
     from quadsim.config import ConfigError
     from quadsim.loading import load_scenario
-    from quadsim.experiment.trial import check_memory
+    from quadsim.experiment.memory import check_memory
     from quadsim.filters import default_filter_params
 
     config = load_scenario(PACKAGE_CONFIGS / "hurricane_cat5.yaml")

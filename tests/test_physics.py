@@ -9,7 +9,7 @@ import pytest
 from estimators import model
 from quadsim.config import InitialState, compute_substeps
 from quadsim.world.truth import TruthWorld
-from quadsim.experiment.trial import simulate_truth
+from quadsim.experiment.loop import simulate_truth
 from quadsim.filters import model_params
 from tests.conftest import with_timing
 

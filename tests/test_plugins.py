@@ -6,7 +6,9 @@ import pytest
 
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
+from quadsim.control.contract import Controller
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
+from quadsim.world.sensors import NoiseSource, Sensor
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params
 from tests.conftest import run_command
@@ -14,7 +16,7 @@ from tests.conftest import run_command
 HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
 
-class AltitudeHold:
+class AltitudeHold(Controller):
     """A closed-loop test controller: PD on the estimated height and pitch (thrust about m g, no position hold)."""
 
     open_loop = False
@@ -43,14 +45,14 @@ def test_a_registered_closed_loop_controller_flies_each_filter_on_its_own_estima
     params = default_filter_params(HURRICANE)
     result = run_trial(HURRICANE, seed=0, duration_s=20.0, filters={"ekf": params, "ukf": params},
                        controller="test_altitude_hold")  # by its registered name
-    assert not result.open_loop and set(result.truths) == {"ekf", "ukf"}
+    assert [f.flown_by for f in result.vehicles] == ["ekf", "ukf"] and set(result.flights) == {"ekf", "ukf"}
     open_loop = run_trial(HURRICANE, seed=0, duration_s=20.0)
     assert open_loop.truth.status.value == "crashed"
-    ekf, ukf = result.truths["ekf"], result.truths["ukf"]
+    ekf, ukf = result.flights["ekf"].truth, result.flights["ukf"].truth
     # the same gusts and the same sensor-noise draws, but each vehicle steered by its own filter
     np.testing.assert_array_equal(ekf.gust, ukf.gust)
     assert not np.array_equal(ekf.state, ukf.state)
-    for name, truth in result.truths.items():
+    for name, truth in ((name, flight.truth) for name, flight in result.flights.items()):
         # open loop the vehicle falls 10 m to the ground; on its estimate the controller holds 10 m +- 2 m
         assert truth.status.value == "complete", (name, truth.status_detail)
         assert np.abs(truth.state[:, 1] - 10.0).max() < 2.0
@@ -64,7 +66,7 @@ def test_a_registered_closed_loop_controller_flies_each_filter_on_its_own_estima
         assert flights[n]["saturation_fraction"] is None  # a controller that does not count saturation says so
         assert "tracking_rmse" not in flights[n]  # and one without a reference is not scored against one
     # the command a vehicle flew is the one its filter predicted with: the loop feeds back the applied command
-    np.testing.assert_array_equal(result.truths["ekf"].command[0], [HURRICANE.vehicle.mass_kg * 9.81, 0.0])
+    np.testing.assert_array_equal(result.flights["ekf"].truth.command[0], [HURRICANE.vehicle.mass_kg * 9.81, 0.0])
 
 
 def test_unknown_plug_in_names_are_one_clear_error():
@@ -133,9 +135,12 @@ def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
     from quadsim.registry import SENSORS
 
     @dataclasses.dataclass(frozen=True)
-    class Altimeter:
+    class Altimeter(Sensor):
         std_m: float = 0.02
-        period_steps: int = 2  # at half the control rate
+        rate_hz: float = 50.0  # at half the control rate
+        latency_s: float = 0.0
+        dropout_probability: float = 0.0
+        outages_s: tuple = ()
         name: str = "test_altimeter"
         size: int = 1
 
@@ -147,8 +152,11 @@ def test_the_example_filter_fuses_a_sensor_it_has_never_seen():
         def R(self):
             return np.array([[self.std_m**2]])
 
-        def read(self, state, rng):
-            return state[1:2] + self.std_m * rng.standard_normal(1)
+        def clean(self, sample):
+            return sample.state[1:2]
+
+        def noise_source(self, rng):
+            return NoiseSource(rng, [self.std_m])
 
         def measurement_model(self, R=None):
             return LinearMeasurement("test_altimeter", [[0, 1.0, 0, 0, 0, 0]], self.R if R is None else R)
@@ -347,8 +355,8 @@ def test_a_declared_disturbance_reaches_the_controller():
     params = default_filter_params(config)
     plain = run_trial(config, seed=2, duration_s=0.5, filters={CV: params})
     pushed = run_trial(config, seed=2, duration_s=0.5, filters={f"{DECLARED}:ConstantVelocityWithPush": params})
-    a = plain.truths[CV].command
-    b = pushed.truths[f"{DECLARED}:ConstantVelocityWithPush"].command
+    a = plain.flights[CV].truth.command
+    b = pushed.flights[f"{DECLARED}:ConstantVelocityWithPush"].truth.command
     assert a.shape == b.shape and not np.array_equal(a, b)
 
 

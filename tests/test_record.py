@@ -237,11 +237,11 @@ def test_closed_loop_each_estimate_is_drawn_against_its_own_vehicle_and_its_refe
     result = run_trial(config, seed=0, duration_s=0.5, filters={"ekf": params, "ukf": params})
     path = write_recording(tmp_path / "closed.rrd", result)
     series = record.read_scalars(path)
-    own = result.truths["ukf"]
+    own = result.flights["ukf"].truth
     for i, state in enumerate(STATE_NAMES):
         np.testing.assert_array_equal(series[f"/flight/ukf/{state}"][1], own.state[:, i])
     assert not np.array_equal(series["/flight/ukf/p_n"][1], series["/truth/p_n"][1])  # /truth: the EKF's vehicle
-    np.testing.assert_array_equal(series["/flight/ukf/measurement/h"][1], result.flight_sensors["ukf"]["position"].z[:, 1])
+    np.testing.assert_array_equal(series["/flight/ukf/measurement/h"][1], result.flights["ukf"].sensors["position"].z[:, 1])
     entities = set(series) | {c.entity_path for c in rr.chunk.RrdReader(str(path)).stream()}
     assert {"/world/flight/ukf/reference/path", "/world/flight/ukf/reference/setpoint"} <= entities
     views = dict(expressions(record.blueprint(filters=("ekf", "ukf"), wind=True, duration_s=0.5,

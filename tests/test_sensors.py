@@ -21,7 +21,7 @@ from quadsim.config import (CONFIG_DIR, SENSOR_BOUNDS, SENSOR_PRESETS, ConfigErr
                             SensorConfig, build, with_sensor_preset)
 from quadsim.loading import load_scenario
 from quadsim.control.open_loop import Schedule
-from quadsim.experiment.trial import fly
+from quadsim.experiment.loop import fly_one
 from quadsim.registry import CONTROLLERS, SENSORS
 from quadsim.seeding import stream
 from quadsim.wind import gust_model
@@ -53,7 +53,7 @@ def carrying(config, *sensors):
 
 
 def hover(config, duration_s, *, seed=0):
-    return fly(config, CONTROLLERS["open_loop"](config), seed=seed, duration_s=duration_s)
+    return fly_one(config, CONTROLLERS["open_loop"](config), seed=seed, duration_s=duration_s)
 
 
 def chi2_interval(dof):
@@ -238,7 +238,7 @@ def test_imu_in_flight_reads_the_command_of_the_step_that_ends_at_its_sample():
     with carrying(HOVER, exact) as config:
         m = config.vehicle.mass_kg
         schedule = Schedule(lambda t, k: np.array([12.0 if k % 2 else 17.0, 0.0]), config.timing.control_step_s)
-        truth, records = fly(config, schedule, duration_s=1.0)
+        truth, records = fly_one(config, schedule, duration_s=1.0)
     imu = records["exact_imu"]
     np.testing.assert_allclose(imu.time_s, np.arange(1, 251) * 0.004, rtol=0, atol=1e-12)
     ends = np.flatnonzero(np.isclose(imu.time_s / 0.01, np.rint(imu.time_s / 0.01), rtol=0, atol=1e-9))
@@ -266,12 +266,12 @@ def test_every_sensor_samples_at_its_own_times():
             config.sensors, names=("imu", "barometer", "gnss", "exact_barometer"), imu=SENSOR_PRESETS["px4_like"]["imu"],
             barometer=SENSOR_PRESETS["px4_like"]["barometer"], gnss=SENSOR_PRESETS["px4_like"]["gnss"]))
         schedule = Schedule(lambda t, k: np.array([14.0 + math.sin(3 * t), 0.02 * math.cos(5 * t)]), 0.01)
-        truth, records = fly(config, schedule, duration_s=2.0)
+        truth, records = fly_one(config, schedule, duration_s=2.0)
         # the same flight on a 1 ms control grid (a zero-order hold of the same commands, so the same physics):
         # the truth at every physics step
         fine = dataclasses.replace(config, timing=dataclasses.replace(config.timing, control_step_s=0.001))
         fine_schedule = Schedule(lambda t, k: schedule.command((k // 10) * 0.01), 0.001)
-        fine_truth, _ = fly(fine, fine_schedule, duration_s=2.0)
+        fine_truth, _ = fly_one(fine, fine_schedule, duration_s=2.0)
     np.testing.assert_array_equal(fine_truth.state[::10], truth.state)
     for name, rate, count in (("imu", 250, 500), ("barometer", 50, 100), ("exact_barometer", 40, 80)):
         rec = records[name]
@@ -306,7 +306,7 @@ class Listener:
 def test_latency_delivers_at_the_first_control_step_ending_at_or_after_it():
     config = with_sensors(HOVER, gnss=dataclasses.replace(SENSOR_PRESETS["px4_like"]["gnss"], latency_s=0.035))
     listener = Listener()
-    _, records = fly(config, CONTROLLERS["open_loop"](config), duration_s=3.0, estimator=listener)
+    _, records = fly_one(config, CONTROLLERS["open_loop"](config), duration_s=3.0, estimator=listener)
     gnss = records["gnss"]
     # sampled at 0.1 s: 0.135 s, so after the step that ends at 0.14 s, step 13
     assert gnss.step[0] == 13 and abs(gnss.time_s[0] - 0.1) < 1e-12
@@ -321,7 +321,7 @@ def test_latency_delivers_at_the_first_control_step_ending_at_or_after_it():
 def test_readings_of_one_step_arrive_oldest_first():
     listener = Listener()
     config = with_sensors(HOVER, preset="px4_like")
-    fly(config, CONTROLLERS["open_loop"](config), duration_s=1.0, estimator=listener)
+    fly_one(config, CONTROLLERS["open_loop"](config), duration_s=1.0, estimator=listener)
     by_step = {}
     for k, _, name, _, sample in listener.seen:
         by_step.setdefault(k, []).append((sample, name))

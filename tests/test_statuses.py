@@ -11,12 +11,13 @@ import numpy as np
 import pytest
 
 from quadsim import run as run_command
-from quadsim.experiment import trial
+from quadsim.experiment import trial, vehicles
 from quadsim import filters
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
 from quadsim.experiment.metrics import LOST_AFTER_S, LOST_ERROR_SIGMAS, FilterStatus, filter_status, finite_or_none
-from quadsim.experiment.trial import ExitStatus, simulate_truth
+from quadsim.experiment.loop import simulate_truth
+from quadsim.experiment.records import ExitStatus
 from tests.conftest import run_command as run_in_process
 
 
@@ -68,7 +69,7 @@ class _HugeForce:
 
 
 def test_unstable_physics_is_a_failed_run_with_files_written(tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(trial, "WindForce", _HugeForce)
+    monkeypatch.setattr(vehicles, "WindForce", _HugeForce)
     out, metrics = tmp_path / "u.rrd", tmp_path / "u.json"
     code = run_command.main(["--filter", "ekf", "--duration", "2", "--out", str(out), "--metrics", str(metrics),
                              "--no-progress"])
@@ -84,8 +85,8 @@ def test_unstable_physics_is_a_failed_run_with_files_written(tmp_path, monkeypat
 
 
 def test_a_non_finite_truth_state_is_its_own_status():
-    status, time_s, detail = trial._truth_check(
-        type("W", (), {"warnings": lambda self: {}})(), np.ones(6), np.array([0, 1, np.nan, 0, 0, 0]), 1.0, 0.01)
+    status, time_s, detail = vehicles._truth_check(
+        type("W", (), {"warnings": lambda self: {}})(), np.ones(6), np.array([0, 1, np.nan, 0, 0, 0]), 1.0, 0.01, 1)
     assert status is ExitStatus.NONFINITE and time_s == pytest.approx(1.01) and "not finite" in detail
     assert status.failed and not ExitStatus.CRASHED.failed
 
@@ -272,8 +273,8 @@ def test_a_non_finite_estimate_in_closed_loop_aborts_that_flight_and_the_others_
     config = load_scenario(SEVERE)
     params = filters.default_filter_params(config)
     both = trial.run_trial(config, seed=0, duration_s=1.0, filters={name: params, "ekf": params})
-    assert both.truths[name].status is ExitStatus.ABORTED and both.truths["ekf"].status is ExitStatus.COMPLETE
-    assert both.statuses["ekf"][0] is FilterStatus.OK and both.truths["ekf"].time_s[-1] == pytest.approx(1.0)
+    assert both.flights[name].truth.status is ExitStatus.ABORTED and both.flights["ekf"].truth.status is ExitStatus.COMPLETE
+    assert both.statuses["ekf"][0] is FilterStatus.OK and both.flights["ekf"].truth.time_s[-1] == pytest.approx(1.0)
 
 
 def test_a_filter_that_raises_in_closed_loop_aborts_its_flight():
@@ -281,7 +282,7 @@ def test_a_filter_that_raises_in_closed_loop_aborts_its_flight():
     config = load_scenario(SEVERE)
     name = f"{BAD}:ExitsInPredict"
     result = trial.run_trial(config, seed=0, duration_s=0.5, filters={name: filters.default_filter_params(config)})
-    truth = result.truths[name]
+    truth = result.flights[name].truth
     assert truth.status is ExitStatus.ABORTED and truth.event_time_s == pytest.approx(0.05)
     assert truth.status_detail == f"the controller had no usable estimate: {name} raised SystemExit(0) at t = 0.05 s"
     assert truth.n_steps == 5 and len(result.filters[name].x) == 5

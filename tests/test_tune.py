@@ -10,7 +10,11 @@ import pytest
 from quadsim.config import CONFIG_DIR, with_sensor_preset
 from quadsim.loading import load_filter_params, load_scenario
 from quadsim.experiment.metrics import cost_j1, cost_j2
-from quadsim.experiment.trial import EstimatorRun, ExitStatus, TruthRecord, fly, fly_population, run_filter, run_trial
+from quadsim.experiment.estimator_run import EstimatorRun
+from quadsim.experiment.loop import EstimatorRuns, fly, fly_one, replay
+from quadsim.experiment.vehicles import population
+from quadsim.experiment.records import ExitStatus, TruthRecord
+from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params, default_params_for
 from quadsim.filters import resolve
 from quadsim.tune import (CRASH_COST, TuningConfig, TuningData, closed_loop_flights, population_costs, tracking_cost,
@@ -48,8 +52,9 @@ def test_batched_costs_equal_one_at_a_time(data, name, cost):
     for params in population:
         total = 0.0
         for trial in data.trials:
-            record = run_filter(name, params, CONFIG, trial.truth, trial.measurement, seed=trial.seed)
-            est = record.x[:, :2]
+            run = EstimatorRun(name, resolve(name), params, CONFIG, trial.seed, trial.truth.n_steps)
+            replay(trial.vehicles[0], [run], CONFIG.timing.control_step_s)
+            est = run.record().x[:, :2]
             total += (cost_j1(est, trial.truth.state[1:, :2]) if cost == "j1" else cost_j2(est, trial.measurement))
         single.append(total / len(data.trials))
     if name == "pf":
@@ -147,25 +152,8 @@ def test_bad_input_exits_2_in_one_line(tmp_path, args, tuning_text, fragment):
 HOLD = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
 
 
-class _EachAlone:
-    """Single ``EstimatorRun``s as the estimator moment of ``fly_population``: vehicle i steered by run i."""
-
-    def __init__(self, runs):
-        self.runs = runs
-
-    def step(self, k, t_s, commands, readings, truths, flying):
-        for i in flying:
-            self.runs[i].step(k, t_s, commands[i], readings[i], truth=truths[i])
-
-    def estimates(self):
-        return [run.estimate for run in self.runs]
-
-    def disturbance_accels(self):
-        return [run.disturbance_accel for run in self.runs]
-
-
 @pytest.mark.parametrize("preset, names", [(None, ["ekf", "ukf", "oracle"]), ("px4_like", ["ukf", "ekf"])])
-def test_fly_population_flies_each_vehicle_as_fly_alone_bit_for_bit(preset, names):
+def test_a_population_flies_each_vehicle_as_it_flies_alone_bit_for_bit(preset, names):
     """The population's world and sensor moments are fly's: with the single filters as its estimators, every
     vehicle's truth, commands and delivered readings equal fly's bit for bit, with the paper's fix and with the
     px4_like sensors (an IMU sampled inside control steps, a GNSS fix delivered late and fused by re-propagation)."""
@@ -175,10 +163,10 @@ def test_fly_population_flies_each_vehicle_as_fly_alone_bit_for_bit(preset, name
     def runs():
         return [EstimatorRun(name, resolve(name), default_params_for(name, config), config, 4, n) for name in names]
 
-    together = fly_population(config, [build_controller(config) for _ in names], seed=4, duration_s=1.0,
-                              estimators=_EachAlone(runs()))
+    together = fly(population(config, 4, n, len(names)), [build_controller(config) for _ in names],
+                   EstimatorRuns(runs(), shared=False), dt_s=config.timing.control_step_s)
     for name, run, (truth, sensors) in zip(names, runs(), together):
-        alone, alone_sensors = fly(config, build_controller(config), seed=4, duration_s=1.0, estimator=run)
+        alone, alone_sensors = fly_one(config, build_controller(config), seed=4, duration_s=1.0, estimator=run)
         for field in ("time_s", "state", "command", "gust", "wind_force"):
             np.testing.assert_array_equal(getattr(truth, field), getattr(alone, field), err_msg=f"{name} {field}")
         assert truth.status is alone.status
@@ -203,13 +191,13 @@ def test_closed_loop_population_equals_the_single_closed_loop_trials(name):
     for i, params in enumerate(population):
         single = run_trial(HOLD, seed=1, duration_s=2.0, filters={name: params})
         truth, flight = flights[i]
-        alone = single.truths[name]
+        alone = single.flights[name].truth
         assert truth.status is alone.status is ExitStatus.COMPLETE
         np.testing.assert_array_equal(truth.time_s, alone.time_s)
         np.testing.assert_array_equal(truth.gust, alone.gust)  # the same wind
         np.testing.assert_allclose(truth.state, alone.state, rtol=0, atol=1e-11)
         np.testing.assert_allclose(truth.command, alone.command, rtol=0, atol=1e-9)
-        expected = single.flights[name]["tracking_rmse_position"]
+        expected = single.flights[name].score["tracking_rmse_position"]
         assert flight["tracking_rmse_position"] == pytest.approx(expected, rel=1e-12)
         assert costs[i] == pytest.approx(expected, rel=1e-12)
     # the candidates really differ: the test would see a population that flew one filter for all
@@ -244,7 +232,7 @@ def test_cli_tunes_a_closed_loop_scenario_on_the_tracking_cost(tmp_path):
     rows = {line[:14].strip(): [float(v) for v in line[14:].split()] for line in lines[header + 1:header + 3]}
     assert list(rows) == ["default", "tuned"] and rows["tuned"][0] <= rows["default"][0]
     tuned = load_filter_params(out).apply(default_filter_params(HOLD))
-    flown = run_trial(HOLD, seed=0, duration_s=0.5, filters={"ekf": tuned}).flights["ekf"]
+    flown = run_trial(HOLD, seed=0, duration_s=0.5, filters={"ekf": tuned}).flights["ekf"].score
     assert rows["tuned"][0] == pytest.approx(flown["tracking_rmse_position"], rel=1e-5)  # 6 digits printed
 
 

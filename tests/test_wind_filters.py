@@ -284,14 +284,14 @@ def test_closed_loop_without_feed_forward_flies_as_without_a_disturbance(monkeyp
     """A closed-loop flight on ukf_wind with control.gains.feed_forward = 0 equals the same flight whose
     controller is never given the disturbance; with the feed-forward on it differs."""
     from quadsim import filters
-    from quadsim.experiment import trial
+    from quadsim.experiment import estimator_run, trial
 
     config = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
     params = {"ukf_wind": filters.default_params_for("ukf_wind", config)}
     off = dataclasses.replace(config, control=dataclasses.replace(config.control, gains={"feed_forward": 0.0}))
     a = trial.run_trial(off, seed=3, duration_s=1.0, filters=params)
     on = trial.run_trial(config, seed=3, duration_s=1.0, filters=params)
-    monkeypatch.setattr(trial.EstimatorRun, "disturbance_accel", property(lambda self: None))
+    monkeypatch.setattr(estimator_run.EstimatorRun, "disturbance_accel", property(lambda self: None))
     b = trial.run_trial(config, seed=3, duration_s=1.0, filters=params)
     np.testing.assert_array_equal(a.truth.state, b.truth.state)
     np.testing.assert_array_equal(a.truth.command, b.truth.command)
@@ -431,7 +431,8 @@ def test_the_wind_filters_fuse_the_newest_imu_reading_of_a_step_with_its_age(mon
     per step, the newest, aged by the time since it (0 or 2 ms, with a 4 ms averaging interval: plus 4/3 ms);
     ``ukf`` fuses the step's gyro readings as one, their mean."""
     from quadsim.config import with_sensor_preset
-    from quadsim.experiment.trial import EstimatorRun, run_trial
+    from quadsim.experiment.estimator_run import EstimatorRun
+    from quadsim.experiment.trial import run_trial
     from quadsim.filters import default_params_for
 
     given = {"ukf_wind": [], "ukf": []}

@@ -11,7 +11,7 @@ from quadsim.config import CONFIG_DIR, InitialState
 from quadsim.loading import load_scenario
 from quadsim.registry import GUST_MODELS
 from quadsim.world.truth import TruthWorld
-from quadsim.experiment.trial import simulate_truth
+from quadsim.experiment.loop import simulate_truth
 from quadsim.filters import model_params
 from quadsim.wind import gust_model
 from quadsim.world.aero import WindForce, drag_force, drag_xz, gust_to_world_wind

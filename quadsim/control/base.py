@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from quadsim.control.contract import Controller, FeedsForwardDisturbance
 from quadsim.control.references import Hold
 
 
@@ -16,7 +17,7 @@ def world_velocity(u: float, w: float, theta: float) -> tuple[float, float]:
     return u * c + w * s, u * s - w * c
 
 
-class ClosedLoop:
+class ClosedLoop(Controller, FeedsForwardDisturbance):
     """Base of the closed-loop controllers: ``open_loop`` is False; ``n_saturated`` counts the control steps whose
     command the rotors could not give as asked (see :meth:`saturate`), ``n_steps`` all commands given, both since
     the last :meth:`reset` (the trial resets the controller at the start of every flight). ``internal`` is the

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 
 from quadsim.config import ConfigError, ControlConfig, InitialState, ReferenceConfig, ScenarioConfig, require
+from quadsim.control.contract import Controller
 from quadsim.control.references import REFERENCES
 from quadsim.registry import CONTROLLERS
 
@@ -57,13 +58,19 @@ def check_controller(control: ControlConfig) -> None:
 
 def tracks_reference(controller: str) -> bool:
     """True for a controller built with gains and a reference (the closed-loop ones)."""
-    return getattr(CONTROLLERS[controller], "Gains", None) is not None
+    return _gains_class(controller) is not None
+
+
+def _gains_class(controller: str):
+    """The gains dataclass a controller class declares (``Controller.Gains``), None for one without gains."""
+    entry = CONTROLLERS[controller]
+    return entry.Gains if isinstance(entry, type) and issubclass(entry, Controller) else None
 
 
 def gains_of(control: ControlConfig, controller: str):
     """The gains dataclass of ``controller`` with the section's ``gains`` applied (None for a controller without
     gains, which then must be given none); ConfigError naming the gain at fault."""
-    cls = getattr(CONTROLLERS[controller], "Gains", None)
+    cls = _gains_class(controller)
     if cls is None:
         if control.gains:
             name, value = next(iter(control.gains.items()))
@@ -89,8 +96,13 @@ def build_controller(config: ScenarioConfig, controller: str | None = None, refe
     name = controller or control.controller
     entry = CONTROLLERS[name]
     if not tracks_reference(name):  # open loop, or a controller of the entry(config) form only
-        return entry(config)
-    gains = gains_of(control, name) if name == control.controller else entry.Gains()
-    ref = control.reference if reference in (None, control.reference.kind) else ReferenceConfig(reference)
-    check_above_ground(ref, config.initial_state, "--reference" if reference is not None else "control.reference")
-    return entry(config, gains=gains, reference=build_reference(ref, config.initial_state))
+        built = entry(config)
+    else:
+        gains = gains_of(control, name) if name == control.controller else entry.Gains()
+        ref = control.reference if reference in (None, control.reference.kind) else ReferenceConfig(reference)
+        check_above_ground(ref, config.initial_state, "--reference" if reference is not None else "control.reference")
+        built = entry(config, gains=gains, reference=build_reference(ref, config.initial_state))
+    if not isinstance(built, Controller):
+        raise ConfigError("control.controller", name, f"builds a {type(built).__name__}, not a "
+                          "quadsim.control.Controller (the contract every controller keeps)", config.source)
+    return built

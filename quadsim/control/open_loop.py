@@ -7,10 +7,11 @@ from typing import Callable
 import numpy as np
 
 from estimators.model import QuadrotorParams
+from quadsim.control.contract import Controller
 from quadsim.registry import CONTROLLERS
 
 
-class Schedule:
+class Schedule(Controller):
     """Commands from a function of time and step, ``fn(t_s, k) -> (2,)``: never from the estimate."""
 
     open_loop = True
@@ -24,7 +25,7 @@ class Schedule:
 
 
 @CONTROLLERS.register("open_loop")
-class OpenLoopHover:
+class OpenLoopHover(Controller):
     """The paper's input: the hover thrust ``F = m g`` and no torque, whatever the vehicle does."""
 
     open_loop = True

@@ -277,10 +277,10 @@ def metrics_dict(result, duration_s: float) -> dict:
             gust = result.truth_of(name).gust[1:len(record.x) + 1]
             out["filters"][name]["wind_rmse"] = {axis: float(np.sqrt(np.mean((extra[axis][0] - gust[:, i]) ** 2)))
                                                  for i, axis in enumerate(("u_g", "w_g"))}
-        if not result.open_loop:  # each filter flew its own vehicle: that flight's status
-            own = result.truth_of(name)
+        flight = result.flights[name]
+        if flight.flown_by == name:  # the filter flew its own vehicle: how that flight went
+            own = flight.truth
             out["filters"][name]["flight"] = {
                 "status": own.status.value, "status_detail": own.status_detail, "simulated_s": float(own.time_s[-1]),
-                "crash_time_s": own.event_time_s if own.status.value == "crashed" else None,
-                **result.flights.get(name, {})}
+                "crash_time_s": own.event_time_s if own.status.value == "crashed" else None, **flight.score}
     return finite_or_none(out)

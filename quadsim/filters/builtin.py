@@ -4,11 +4,13 @@ default parameters)."""
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
 from estimators import (EKF, UKF, FilterParams, ParticleFilter, ParticlePopulation, RegularisedParticleFilter,
                         RegularisedParticlePopulation, default_params)
-from estimators.batched import BatchedEKF, BatchedUKF, run_population
+from estimators.batched import BatchedEKF, BatchedUKF
 from estimators.rbpf import RaoBlackwellisedParticleFilter, RaoBlackwellisedPopulation
 from estimators.strapdown import ImuNoise, StrapdownEKF, StrapdownModel, StrapdownUKF, strapdown_q_diagonal
 from estimators.wind import WindEKF, WindModel, WindParams, WindUKF
@@ -20,9 +22,10 @@ from quadsim.wind import gust_model, turbulence_params
 from quadsim.world.sensors import sensors_of
 
 def _batched(kind: type):
-    def population(candidates, model, commands, measurements, rng):
-        return run_population(kind, candidates, model, commands, measurements, seed=rng)
-    return population
+    """The population form of a batched kind; a particle population draws from a copy of the trial's stream."""
+    if issubclass(kind, ParticlePopulation):
+        return lambda candidates, model, rng: kind(candidates, model, copy.deepcopy(rng))
+    return lambda candidates, model, rng: kind(candidates, model)
 
 
 FILTERS.register("ekf", FilterEntry(

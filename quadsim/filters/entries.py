@@ -90,8 +90,10 @@ class FilterEntry:
 
     build(params, model, rng) -> a filter; ``rng`` is the filter's own random stream (ignored by deterministic
         filters).
-    population(candidates, model, commands, measurements, rng) -> (P, n_steps, n) posterior estimates of a whole
-        GA population on fixed data in one pass, or None (tuning then runs the candidates one at a time).
+    population(candidates, model, rng) -> a population filter: every candidate of a GA population at once
+        (``predict(u)`` with the command, ``update(z)`` with a bare position reading read with each candidate's
+        own R, ``x`` (P, n) after each, ``failed_at`` (P,), -1 or the step a candidate broke down at), or None:
+        tuning then steps the candidates one at a time (``population_filter``).
     tunable : the search space of ``quadsim.tune``.
     colour : RGB of its traces in the recording (None: one is derived from the name). The package's filters use
         Okabe-Ito colours (orange, sky blue, reddish purple, bluish green), told apart on a dark background and
@@ -111,7 +113,7 @@ class FilterEntry:
 
     name: str
     build: Callable[[FilterParams, Any, np.random.Generator], Any]
-    population: Callable[..., np.ndarray] | None = None
+    population: Callable[..., Any] | None = None
     tunable: tuple[Tunable, ...] = NOISE
     colour: tuple[int, int, int] | None = None
     particles: bool = False
@@ -141,30 +143,46 @@ class FilterEntry:
         return cls(name=name, build=build, description=doc, needs_sensor=needs,
                    estimator=not issubclass(declared, ReadsTruth))
 
-    def run_population(self, candidates: Sequence[FilterParams], model: Any, commands: np.ndarray,
-                       measurements: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(P, n_steps, n) posterior estimates of every candidate: the batched pass when the entry has one,
-        otherwise each candidate built and run in turn, from a copy of ``rng`` (common random numbers); a
-        candidate that breaks down is NaN from there on."""
+    def population_filter(self, candidates: Sequence[FilterParams], model: Any, rng: np.random.Generator):
+        """Every candidate at once (the ``population`` form; without one, ``OneAtATime``), each from a copy of
+        ``rng`` (common random numbers)."""
         if self.population is not None:
-            return self.population(candidates, model, commands, measurements, rng)
-        rows = []
-        for params in candidates:
-            f = self.build(params, model, _copy(rng))
-            position = position_measurement(params.R)  # the candidate's own R, as the batched forms read a bare z
-            est = np.full((len(commands), np.asarray(f.x).size), np.nan)
-            with np.errstate(all="ignore"):
-                for k, (u, z) in enumerate(zip(commands, measurements)):
-                    try:
-                        f.predict(u)
-                        f.update(Measurement((k + 1) * model.dt_s, z, position))
-                        est[k] = f.x
-                    except BaseException as err:  # a breakdown ends that candidate (NaN from there), as in a trial
-                        if interrupts.by_user(err):
-                            raise
-                        break
-            rows.append(est)
-        return np.stack(rows)
+            return self.population(candidates, model, rng)
+        return OneAtATime(self.build, candidates, model, rng)
+
+
+class OneAtATime:
+    """A population of single filters of one entry, stepped in turn, as a batched population is: ``predict(u)``,
+    ``update(z)`` with a bare position reading read with each candidate's own R, ``x`` (P, n), ``failed_at``. A
+    candidate that breaks down stops there (its ``x`` row NaN), as a filter in a trial."""
+
+    def __init__(self, build, candidates: Sequence[FilterParams], model: Any, rng: np.random.Generator):
+        self.filters = [build(params, model, _copy(rng)) for params in candidates]
+        self.positions = [position_measurement(params.R) for params in candidates]  # as the batched forms read z
+        self.dt_s = model.dt_s
+        self.failed_at = np.full(len(candidates), -1)
+        self.x = np.full((len(candidates), np.asarray(self.filters[0].x).size), np.nan)
+        self._k, self._u = 0, None
+
+    def predict(self, u: np.ndarray) -> None:
+        self._u = u
+
+    def update(self, z: np.ndarray) -> None:
+        k = self._k
+        self._k += 1
+        with np.errstate(all="ignore"):
+            for i, f in enumerate(self.filters):
+                if self.failed_at[i] >= 0:
+                    continue
+                try:
+                    f.predict(self._u)
+                    f.update(Measurement((k + 1) * self.dt_s, z, self.positions[i]))
+                    self.x[i] = f.x
+                except BaseException as err:  # a breakdown ends that candidate, as in a trial
+                    if interrupts.by_user(err):
+                        raise
+                    self.failed_at[i] = k
+                    self.x[i] = np.nan
 
 
 #: What every filter must have, whatever it is built from (``estimators.base.Filter``; docs/reference.md section 4):

@@ -43,6 +43,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from estimators.measurement import LinearMeasurement, position_measurement
+from quadsim.config import ConfigError
 from quadsim.registry import SENSORS
 
 #: Draws of noise taken from a sensor's stream at a time during a flight (the order of the draws does not depend on
@@ -147,14 +148,27 @@ class NoiseSource:
 
 
 class Sensor:
-    """What every sensor here has: ``rate_hz`` and ``latency_s`` (s), ``dropout_probability`` (each reading lost
-    independently with this probability, from the stream ``sensor/<name>/dropout``, so that the noise draws do not
-    depend on it) and ``outages_s`` (``((start, end), ...)``: every reading sampled in ``[start, end)`` is lost).
-    Subclasses give ``name``, ``size``, ``R``, ``clean``, ``noise_source`` and ``measurement_model``."""
+    """The contract of a sensor, what the loop reads of every one (a plug-in sensor subclasses it; the registry's
+    ``from_config(config)`` builds it). Subclasses give
+
+    * ``name`` (str), ``size`` (m, the length of a reading), ``rate_hz``, ``latency_s`` (s), ``dropout_probability``
+      (each reading lost independently with this probability, from the stream ``sensor/<name>/dropout``, so that
+      the noise draws do not depend on it) and ``outages_s`` (``((start, end), ...)``: every reading sampled in
+      ``[start, end)`` is lost);
+    * ``R`` (m, m), the covariance of the white part of one reading;
+    * ``clean(sample) -> (m,)``, the true value at a ``Sample``, and ``noise_source(rng) -> NoiseSource``, its noise;
+    * ``measurement_model(R=None)``, how a filter sees it (an ``estimators.measurement.MeasurementModel``).
+
+    and may declare, by the class attributes below, that it reads MuJoCo's accelerometer and gyro (``needs_imu``),
+    the air-relative velocity (``needs_air``), a mean over its sample interval (``averaging``), and that its
+    measurement model describes only some components of a reading (``model_rows``). A sensor whose readings can be
+    carried to the end of the control step they were taken in is a ``CarriedToStepEnd``."""
 
     fields: tuple[str, ...] = ()  # what each component of a reading is (recording: /sensor/<name>/<field>)
     needs_imu = False  # it reads MuJoCo's accelerometer and gyro (a forward pass at each of its samples)
     needs_air = False  # it reads the air-relative velocity (the wind at its samples)
+    averaging = False  # with needs_imu: each reading the mean over its sample interval, not the instant's value
+    model_rows: tuple[int, ...] | None = None  # the components of z its measurement model describes (None: all)
     range: np.ndarray | None = None  # (m,) readings are clipped to [-range, range] per axis
 
     def sample_steps(self, n_physics: int, physics_step_s: float) -> np.ndarray:
@@ -192,6 +206,22 @@ class Sensor:
         """One reading ``(m,)``: the true value at ``sample`` plus ``noise``, clipped to the range."""
         z = self.clean(sample) + noise
         return z if self.range is None else np.clip(z, -self.range, self.range)
+
+
+class CarriedToStepEnd:
+    """A sensor capability: readings taken inside a control step can be carried to the step's end, where the filter
+    stands (``at_step_end``), and say how old the air they saw is there (``seen_age_s``); ``rate_steps`` gives the
+    physics steps a reading describes. The loop carries such readings before fusing them (``EstimatorRun``)."""
+
+    def rate_steps(self, sample_step: int, physics_step_s: float) -> tuple[int, int]:
+        raise NotImplementedError
+
+    def seen_age_s(self, sample_s: float, end_s: float) -> float:
+        raise NotImplementedError
+
+    def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
+                    physics_step_s: float) -> np.ndarray:
+        raise NotImplementedError
 
 
 def _config_value(value, default):
@@ -324,7 +354,7 @@ class BarometerSensor(Sensor):
 
 @SENSORS.register("imu")
 @dataclass(frozen=True)
-class ImuSensor(Sensor):
+class ImuSensor(Sensor, CarriedToStepEnd):
     """The planar IMU: ``[f_x, f_z, q]``, the specific force along body x and body z (m/s^2, the paper's body frame,
     z **down**: level hover reads ``f_z = -g``) from MuJoCo's accelerometer, and the pitch rate (rad/s, nose-up
     positive) from its gyro, both at the centre of mass (``TruthWorld.imu``). The accelerometer feels the thrust
@@ -453,10 +483,15 @@ class ImuSensor(Sensor):
         return LinearMeasurement("gyro", [[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]], self.R[2:, 2:] if R is None else R)
 
 
-def sensors_of(config) -> list:
+def sensors_of(config) -> list[Sensor]:
     """The sensors of scenario ``config``, built by their registry entries (the paper's: the position fix at every
-    control step)."""
-    return [SENSORS[name].from_config(config) for name in config.sensors.names]
+    control step); a ConfigError naming ``sensors.names`` for an entry that does not build a ``Sensor``."""
+    built = [SENSORS[name].from_config(config) for name in config.sensors.names]
+    for name, sensor in zip(config.sensors.names, built):
+        if not isinstance(sensor, Sensor):
+            raise ConfigError("sensors.names", name, f"builds a {type(sensor).__name__}, not a "
+                              "quadsim.world.sensors.Sensor (the contract every sensor keeps)", config.source)
+    return built
 
 
 def silent_sensors(config, duration_s: float) -> dict[str, str]:

@@ -96,7 +96,12 @@ class TruthWorld:
     """MuJoCo truth for one vehicle. ``state()`` returns a fresh ``(6,)`` array in the paper's coordinates.
 
     ``model``: the compiled model of another world of the same vehicle, timing and ``imu`` to share (a population
-    of vehicles flown side by side: one ``MjModel``, an ``MjData`` each); None compiles one."""
+    of vehicles flown side by side: one ``MjModel``, an ``MjData`` each); None compiles one.
+
+    ``state_names`` and ``command_names`` are its layout: what the loop stores per step for its truth."""
+
+    state_names = ("p_n", "h", "u", "w", "theta", "q")
+    command_names = ("F", "tau")
 
     def __init__(self, vehicle: VehicleConfig, timing: TimingConfig, *, model_path: Path = MODEL_PATH,
                  imu: bool = True, model: mujoco.MjModel | None = None):

@@ -1,0 +1,212 @@
+"""The world and sensor moments of the loop, one vehicle at a time: a vehicle flown in MuJoCo (``Vehicle``; a
+population of them shares one compiled model and one wind, ``population``) and a flight already flown, played
+back (``RecordedVehicle``). The loop (``quadsim.experiment.loop``) steps either the same way."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+
+from quadsim.config import ScenarioConfig
+from quadsim.experiment.channels import SensorChannel
+from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
+from quadsim.seeding import stream
+from quadsim.wind import gust_model
+from quadsim.world.aero import WindForce, gust_to_world_wind
+from quadsim.world.sensors import Sample, SensorRecord, sensors_of
+from quadsim.world.truth import TruthWorld
+
+
+def gust_record(config: ScenarioConfig, seed: int, n_steps: int) -> np.ndarray | None:
+    """The gusts ``[u_g, w_g]`` (m/s, w_g positive down) at every physics step of an ``n_steps``-step flight in the
+    wind of ``seed`` (``(n_steps * substeps + 1, 2)``), the same for every vehicle of that seed whenever it lands;
+    None in calm air."""
+    w = config.wind
+    if w.model == "none" and w.mean_wind_mps == 0.0:
+        return None
+    return gust_model(w).generate(n_steps * config.timing.substeps + 1, config.timing.physics_step_s,
+                                  stream(seed, "wind"))
+
+
+
+class Vehicle:
+    """One vehicle through one flight, the world and sensor moments of the loop: its MuJoCo world, the wind's
+    force hook, its sensors' channels (each with its own random streams) and the truth flown so far, in the
+    world's layout (``TruthWorld.state_names``, ``command_names``). Vehicles of one ``population`` fly side by
+    side, each exactly as it would fly alone."""
+
+    def __init__(self, config: ScenarioConfig, seed: int, n: int, world: TruthWorld, sensors: list,
+                 gust: np.ndarray | None, wind_xz: np.ndarray | None, hook: WindForce | None):
+        timing = config.timing
+        self.world, self.gust, self.wind_xz, self.hook = world, gust, wind_xz, hook
+        self.substeps, self.h, self.dt = world.substeps, timing.physics_step_s, timing.control_step_s
+        self.channels = [SensorChannel(s, seed, n, self.substeps, self.dt, self.h) for s in sensors]
+        # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)
+        self.inner = sorted({j for c in self.channels for j in c.steps if j % self.substeps})
+        self.next_inner = 0
+        self.states = np.empty((n + 1, len(world.state_names)))
+        self.commands = np.empty((n, len(world.command_names)))
+        self.height = world.state_names.index("h")
+        self.states[0] = world.state()
+        self.status, self.event_time_s, self.detail = ExitStatus.COMPLETE, None, ""
+        self.planned = self.n = n  # control steps to fly; flown, once the flight has ended
+
+    def sample(self, j: int, x: np.ndarray | None = None) -> None:
+        """Every sensor that samples at physics step j reads the world now."""
+        due = [c for c in self.channels if c.next_step == j]
+        if not due:
+            return
+        world, wind_xz, substeps = self.world, self.wind_xz, self.substeps
+        if x is None:
+            x = world.state()
+        imu = None
+        if any(c.needs_imu for c in due):  # the interval's mean (an averaging IMU) or the instant's value
+            imu = world.imu_mean() if world.averaging_imu else world.imu()
+        air = (0.0, 0.0)
+        if any(c.needs_air for c in due):
+            vx, vz = world.world_velocity()
+            air = (vx - wind_xz[j, 0], vz - wind_xz[j, 1]) if wind_xz is not None else (vx, vz)
+        now = Sample(j * self.h if j % substeps else (j // substeps) * self.dt, x, air, imu)
+        for c in due:
+            c.take(now)
+
+    def step(self, k: int, u: np.ndarray) -> ExitStatus:
+        """The world and sensor moments of control step ``k`` under command ``u``; the truth's status after it
+        (a status other than complete ends the flight here)."""
+        self.commands[k] = u
+        end = (k + 1) * self.substeps
+        inner, first = self.inner, self.next_inner
+        while self.next_inner < len(inner) and inner[self.next_inner] < end:
+            self.next_inner += 1
+        # world: physics substeps under the wind's force, stopping where a sensor samples
+        self.world.step(u, self.hook, stops=inner[first:self.next_inner], at=self.sample)
+        self.states[k + 1] = x = self.world.state()
+        self.status, self.event_time_s, self.detail = _truth_check(self.world, self.states[k], x, k * self.dt,
+                                                                   self.dt, self.height)
+        self.sample(end, x)  # sensors: those that sample at the end of this step
+        if self.status is not ExitStatus.COMPLETE:
+            self.n = k + 1
+        return self.status
+
+    def abort(self, k: int, detail: str) -> ExitStatus:
+        """End the flight after control step ``k``: its controller has no usable estimate (``ExitStatus.ABORTED``)."""
+        self.status, self.event_time_s, self.detail = ExitStatus.ABORTED, (k + 1) * self.dt, detail
+        self.n = k + 1
+        return self.status
+
+    def arrivals(self, k: int) -> list:
+        """The readings ``(name, z, sample_time_s)`` delivered after control step ``k``, oldest first (one
+        instant's in the order of the sensors)."""
+        now = [r for c in self.channels for r in c.arrivals(k)]
+        if len(now) > 1:
+            now.sort(key=lambda r: r[2])
+        return now
+
+    def result(self) -> tuple[TruthRecord, dict[str, SensorRecord]]:
+        """The truth flown and each sensor's delivered readings."""
+        n, substeps = self.n, self.substeps
+        time_s = np.arange(n + 1) * self.dt
+        if self.hook is not None:
+            force = self.hook.force_xz[: n * substeps].reshape(n, substeps, 2).mean(axis=1)
+            gust_at_steps = self.gust[::substeps][: n + 1]
+        else:
+            force, gust_at_steps = np.zeros((n, 2)), np.zeros((n + 1, 2))
+        truth = TruthRecord(time_s=time_s, state=self.states[: n + 1], command=self.commands[:n], status=self.status,
+                            gust=gust_at_steps, wind_force=force, event_time_s=self.event_time_s,
+                            status_detail=self.detail, state_names=self.world.state_names,
+                            command_names=self.world.command_names)
+        return truth, {c.sensor.name: c.record() for c in self.channels}
+
+
+def _world(config: ScenarioConfig, sensors: list, model=None) -> TruthWorld:
+    """A vehicle's MuJoCo world for a flight with ``sensors``, at the configured initial state (``model``: the
+    compiled model of another vehicle of the population to share)."""
+    world = TruthWorld(config.vehicle, config.timing, imu=any(s.needs_imu for s in sensors), model=model)
+    world.averaging_imu = any(s.needs_imu and s.averaging for s in sensors)
+    world.reset(config.initial_state.as_array())
+    return world
+
+
+def _wind(config: ScenarioConfig, seed: int, n: int, world: TruthWorld):
+    """``(gust, wind_xz, hook)`` of a flight in the wind of ``seed``: the gusts (``gust_record``), the world-frame
+    wind at each physics step and the drag hook on ``world``; all None in calm air."""
+    gust = gust_record(config, seed, n)
+    if gust is None:  # calm air: no hook, MuJoCo steps a control step at a time
+        return None, None, None
+    w = config.wind
+    wind_xz = gust_to_world_wind(gust, mean_wind_x_mps=w.mean_wind_mps)  # world [x, z] at each physics step
+    hook = WindForce(world, wind_xz, air_density_kgpm3=w.air_density_kgpm3, cda_x_m2=w.cda_x_m2,
+                     cda_z_m2=w.cda_z_m2, cop_offset_m=w.cop_offset_m)
+    return gust, wind_xz, hook
+
+
+def _truth_check(world: TruthWorld, before: np.ndarray, after: np.ndarray, t_s: float, dt_s: float, h: int):
+    """Status after the control step from ``t_s`` (state ``before``) to ``t_s + dt_s`` (``after``)."""
+    warnings = world.warnings()
+    if warnings:
+        counts = ", ".join(f"{name} x{count}" for name, count in warnings.items())
+        return (ExitStatus.UNSTABLE, t_s + dt_s,
+                f"MuJoCo reported an unstable simulation ({counts}) by t = {t_s + dt_s:.3f} s")
+    if not np.isfinite(after).all():
+        return ExitStatus.NONFINITE, t_s + dt_s, f"the truth state is not finite at t = {t_s + dt_s:.3f} s"
+    if after[h] <= 0.0:
+        # touchdown between the two states, linearly interpolated on h
+        t_hit = t_s + dt_s * before[h] / (before[h] - after[h]) if before[h] > 0 else t_s
+        return (ExitStatus.CRASHED, t_hit,
+                f"the vehicle reached the ground (h = 0) at t = {t_hit:.2f} s, descending at "
+                f"{-world.world_velocity()[1]:.1f} m/s")
+    return ExitStatus.COMPLETE, None, ""
+
+
+def population(config: ScenarioConfig, seed: int, n: int, count: int) -> list[Vehicle]:
+    """``count`` vehicles for an ``n``-step flight in the wind of ``seed``: one compiled ``MjModel``, an ``MjData``
+    each, the same gusts and each its own sensors with their own copies of the seed's streams, so that every
+    vehicle flies as it would fly alone."""
+    sensors = [sensors_of(config) for _ in range(count)]
+    first = _world(config, sensors[0])
+    worlds = [first] + [_world(config, own, first.model) for own in sensors[1:]]
+    gust, wind_xz, hook = _wind(config, seed, n, first)
+    vehicles = []
+    for i, world in enumerate(worlds):
+        own = hook
+        if hook is not None and i:  # the siblings share the wind and the model's indices, each its own force
+            own = copy.copy(hook)
+            own.force_xz = np.zeros_like(hook.force_xz)
+        vehicles.append(Vehicle(config, seed, n, world, sensors[i], gust, wind_xz, own))
+    return vehicles
+
+
+class RecordedVehicle:
+    """A flight already flown, played back through the loop: its commands and truth as they were, each sensor's
+    readings delivered after the control step they were delivered after then (one instant's in the order of the
+    sensors). Its command is the recorded one, whatever a controller asks."""
+
+    def __init__(self, flight: FlightRecord):
+        truth = self.truth = flight.truth
+        self.flight = flight
+        self.planned = self.n = truth.n_steps
+        self.states, self.commands = truth.state, truth.command
+        self._arrivals: list[list] = [[] for _ in range(self.n)]
+        for name, rec in flight.sensors.items():
+            for k, z, t in zip(rec.step.tolist(), rec.z, rec.time_s.tolist()):
+                self._arrivals[k].append((name, z, t))
+        for now in self._arrivals:
+            if len(now) > 1:
+                now.sort(key=lambda r: r[2])  # oldest first, as a vehicle delivers them
+        self.status = ExitStatus.COMPLETE
+
+    def step(self, k: int, u: np.ndarray) -> ExitStatus:
+        """The status after step ``k``: the record's own at its last step."""
+        if k + 1 == self.n:
+            self.status = self.truth.status
+        return self.status
+
+    def abort(self, k: int, detail: str) -> ExitStatus:
+        raise RuntimeError("a recorded flight cannot be steered: its commands never read an estimate")
+
+    def arrivals(self, k: int) -> list:
+        return self._arrivals[k]
+
+    def result(self) -> tuple[TruthRecord, dict[str, SensorRecord]]:
+        return self.truth, self.flight.sensors
