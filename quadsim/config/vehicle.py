@@ -1,0 +1,110 @@
+"""The vehicle MuJoCo simulates, the simulation's clock and the initial state."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+from quadsim.config.bounds import _check_bounds
+from quadsim.config.errors import ConfigError, require
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The vehicle MuJoCo simulates (the paper's values, Sec. III-A).
+
+    Checked ranges (:data:`BOUNDS`): mass 0.01 to 50 kg; gravity 1 to 25 m/s^2; arm length 0.01 to 2 m; rotor
+    thrust limit above 0 and at most 1000 N (one too weak to hover is allowed: the vehicle falls); motor time
+    constant 0 to 1 s; pitch inertia 1e-06 to 10 kg m^2 (the MJCF's roll and yaw inertias are scaled with it, so
+    MuJoCo's triangle inequality on the principal inertias holds for every pitch inertia in range).
+    """
+
+    mass_kg: float = 1.5
+    pitch_inertia_kgm2: float = 0.057
+    gravity_mps2: float = 9.81
+    arm_length_m: float = 0.2  # rotor distance from the centre of mass
+    max_rotor_thrust_n: float = 15.0  # each rotor; thrust is clipped to [0, max]
+    motor_time_constant_s: float = 0.0  # first-order rotor lag; 0 = off (a model-mismatch knob)
+
+    def __post_init__(self):
+        _check_bounds(self, "vehicle")
+
+
+def compute_substeps(control_step_s: float, physics_step_s: float) -> int:
+    """Physics steps per control step; ValueError unless the ratio is a whole number (as dm_control's
+    ``compute_n_steps``). The one place this is decided: the config checks it, the truth world steps by it."""
+    ratio = control_step_s / physics_step_s
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ValueError(f"control step {control_step_s} s is not an integer multiple of the physics step "
+                         f"{physics_step_s} s")
+    return n
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """Physics step (MuJoCo RK4) and control/filter step; the second must be an integer multiple of the first.
+
+    Checked ranges (:data:`BOUNDS`): physics step 1e-06 to 0.01 s; control step 1e-05 to 1 s; duration above 0
+    and at most 86400 s.
+    """
+
+    physics_step_s: float = 0.001
+    control_step_s: float = 0.01
+    duration_s: float = 60.0
+
+    def __post_init__(self):
+        _check_bounds(self, "timing")
+        try:
+            compute_substeps(self.control_step_s, self.physics_step_s)
+        except ValueError:
+            raise ConfigError("control_step_s", self.control_step_s,
+                              f"must be an integer multiple of physics_step_s = {self.physics_step_s}") from None
+        self.check_duration(self.duration_s, "duration_s")
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return compute_substeps(self.control_step_s, self.physics_step_s)
+
+    def n_control_steps(self, duration_s: float | None = None) -> int:
+        return int(round((self.duration_s if duration_s is None else duration_s) / self.control_step_s))
+
+    def check_duration(self, duration_s: float, key: str = "--duration", source: str | None = None) -> int:
+        """The control steps in ``duration_s``; a ConfigError naming ``key`` unless it is a whole number of them
+        (at least one). One rule whatever the size: a duration is refused rather than rounded, so that no run
+        silently simulates a time other than the one asked for."""
+        ratio = duration_s / self.control_step_s
+        n = int(round(ratio))
+        if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+            near = max(n, 1) * self.control_step_s
+            raise ConfigError(key, duration_s, f"must be a whole number of control steps of {self.control_step_s:g} s "
+                              f"(timing.control_step_s; e.g. {near:.10g} s)", source)
+        return n
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial state in the paper's coordinates (m, m, m/s, m/s, rad, rad/s); w is positive down. All finite.
+
+    Checked ranges (:data:`BOUNDS`): u and w -120 to 120 m/s; q -100 to 100 rad/s.
+    """
+
+    p_n: float = 0.0
+    h: float = 10.0
+    u: float = 0.0
+    w: float = 0.0
+    theta: float = 0.0
+    q: float = 0.0
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            require(math.isfinite(value), f.name, value, "must be a finite number")
+        _check_bounds(self, "initial_state")
+
+    def as_array(self):
+        import numpy as np
+
+        return np.array([self.p_n, self.h, self.u, self.w, self.theta, self.q])
