@@ -32,9 +32,21 @@ from quadsim.config.filter_params import MAX_PARTICLES, FilterParamsFile
 from quadsim.config.paths import CONFIG_DIR, MODEL_PATH, ROOT
 from quadsim.config.reading import MAX_FILE_BYTES, ConfigLoader, load, load_yaml
 from quadsim.config.scenario import ScenarioConfig, with_sensor_preset
-from quadsim.config.sensors import (SENSOR_PRESETS, SENSOR_SECTIONS, BarometerConfig, GnssConfig, ImuConfig,
-                                    PositionConfig, SensorConfig)
-from quadsim.config.vehicle import InitialState, TimingConfig, VehicleConfig, compute_substeps
+from quadsim.config.sensors import (
+    SENSOR_PRESETS,
+    SENSOR_SECTIONS,
+    BarometerConfig,
+    GnssConfig,
+    ImuConfig,
+    PositionConfig,
+    SensorConfig,
+)
+from quadsim.config.vehicle import (
+    InitialState,
+    TimingConfig,
+    VehicleConfig,
+    compute_substeps,
+)
 from quadsim.config.wind import WindConfig
 
 __all__ = ["BOUNDS", "CONFIG_DIR", "MAX_FILE_BYTES", "MAX_PARTICLES", "MODEL_PATH", "ROOT", "SENSOR_BOUNDS",
