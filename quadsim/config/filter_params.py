@@ -60,7 +60,7 @@ class FilterParamsFile:
                 WindModel().with_settings(self.model)
             except ValueError as err:
                 raise ConfigError("model", dict(self.model), str(err)) from None
-        # Check now, before any work, rather than when a run applies the file to its defaults.
+        # Checked when the file is read, before any work, rather than when a run applies the file to its defaults.
         self.apply(FilterParams(Q=[[1.0 if i == j else 0.0 for j in range(6)] for i in range(6)],
                                 R=[[1.0, 0.0], [0.0, 1.0]]))
 

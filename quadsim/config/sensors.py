@@ -91,8 +91,8 @@ class ImuConfig:
     gives no bias random walk: 1e-4 m/s^3/sqrt(Hz) and 1e-5 rad/s^2/sqrt(Hz) are of the order consumer MEMS IMUs show
     in an Allan deviation. ``averaging`` (default true): each reading is the mean over its sample interval, what the
     device's anti-aliasing filter and a flight stack's delta-velocity integration give; false, the value at the
-    sample instant, which aliases the gusts' drag (at Category 5 the mean of a control step's point samples misses
-    the step's mean specific force by 0.17 and 0.33 m/s^2 RMS along x and z). Biases start at ``N(0, std^2)`` (0: calibrated at the start) and drift as random walks
+    sample instant, which aliases the gusts' drag (the mean of a control step's point samples misses the step's
+    mean specific force). Biases start at ``N(0, std^2)`` (0: calibrated at the start) and drift as random walks
     (with ``bias_time_constant_s``, first-order Gauss-Markov). Latency and dropouts as ``sensors.position``.
     Checked ranges (:data:`SENSOR_BOUNDS`): noise densities above 0 and at most 1 m/s^2/sqrt(Hz) and
     0.1 rad/s/sqrt(Hz); bias walks 0 to 1 m/s^3/sqrt(Hz) and 0 to 0.1 rad/s^2/sqrt(Hz); starting biases' std 0 to

@@ -26,8 +26,7 @@ from quadsim.registry import CONTROLLERS
 class CascadeGains:
     """Gains of each loop, fastest innermost (each loop 2-3x faster than the one around it). The inner loops are
     no faster than they need be: a position-only filter's pitch and pitch-rate estimates are noisy, and a stiffer
-    rate loop turns that noise into torque saturation (rate_p = 40 saturated 14% of the steps at MIL severe on the
-    EKF's estimate, 20 with pitch_p = 8 none, for the same tracking)."""
+    rate loop turns that noise into torque saturation without tracking any better."""
 
     position_p: float = 1.5  # 1/s: velocity setpoint per m of position error
     max_velocity_mps: float = 5.0  # the velocity setpoint's bound on each axis

@@ -64,12 +64,12 @@ def wind_model(config):
 #: The wind filters' vehicle Q: the 6-state default's unmodelled acceleration scaled by this fraction. Their model
 #: carries the drag, so what is left is the mismatch of the gust model (a Gauss-Markov process against the truth's
 #: Von Karman spectrum), the drag's variation within a step and, for the EKF, its linearisation of |v_air| v_air
-#: (over-confident where the air speed crosses zero). Chosen on seeds 0-3 of the paper's scenario (20 s) for a
-#: vehicle NEES near 6: the UKF's 0.1 gives 5.2 (0.3: 4.2), the EKF's 0.5 gives 7.8 (0.3: 15, 0.1: 46).
+#: (over-confident where the air speed crosses zero). Each fraction is chosen, in the paper's scenario, for a
+#: vehicle NEES near 6, its expected value for a consistent filter of six states.
 WIND_RESIDUAL_FRACTION = {"ekf_wind": 0.5, "ukf_wind": 0.1}
 #: ... and the noise (m/s^2) with which each fuses an accelerometer through its drag model (``drag_noise_mps2``):
 #: the UKF sees the gusts best at 0.05 (at Category 5 and MIL severe, px4_like); the EKF, linearising the quadratic
-#: drag, loses the gusts at Category 5 below about 0.3 (at 0.05, u_g RMSE 0.51 of sigma and a median NEES of 62)
+#: drag, loses the gusts at Category 5 below about 0.3 (its gust estimate goes astray and over-confident)
 WIND_DRAG_NOISE = {"ekf_wind": 0.3, "ukf_wind": 0.05}
 
 
@@ -150,7 +150,7 @@ FILTERS.register("ukf_strapdown", FilterEntry(
 
 # Rao-Blackwellised PF (estimators.rbpf): particles on the pitch pair, a Kalman filter per particle on the rest
 #: The RBPF's default particle count: each particle carries a Kalman filter (about ten bootstrap particles' cost),
-#: and a few hundred keep it consistent (measured at 200 and 1000: median mean NEES 3.2 at Category 5).
+#: and a few hundred keep it consistent at Category 5.
 RBPF_PARTICLES = 500
 
 

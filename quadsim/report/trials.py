@@ -13,13 +13,13 @@ from quadsim.registry import FILTERS
 #: Truth statuses of a trial, "error" for a trial that raised; filter statuses. Table columns in this order.
 TRUTH_STATUSES = ("complete", "unstable", "crashed", "nonfinite", "aborted", "error")
 FILTER_STATUSES = ("ok", "lost", "collapsed")
-#: Status names of older stores, read as today's.
+#: Status names a store may hold in another spelling, each read as its name in ``TRUTH_STATUSES``.
 _LEGACY_STATUS = {"non-finite state": "nonfinite"}
 LEFT_OUT_TITLE = "Trials left out"
 
 
 def normalised(frame):
-    """The table with the status columns every report needs, also for stores written before they existed:
+    """The table with the status columns every report needs, also for a store that lacks some of them:
     ``filter_status`` "ok" for a trial that ran (none for an error), ``status_detail``, ``crash_time_s`` and
     ``error`` empty when absent."""
     frame = frame.copy()

@@ -27,8 +27,8 @@ def code_check(frame) -> list[str]:
 
 def earlier_scenario_versions(trials_dir: Path, current: dict[str, str], known: set[str] = frozenset()) -> dict:
     """{scenario: how many trials in ``trials_dir`` were computed with another version of it}: trials of a
-    scenario named in ``current`` (name -> its ``config_hash`` now) whose ``config_hash`` differs, i.e. computed
-    before its file was edited. ``known`` are trial ids already accounted for (not read). Only files whose name
+    scenario named in ``current`` (name -> the ``config_hash`` of its file as it stands) whose ``config_hash``
+    differs, i.e. computed from another version of its file. ``known`` are trial ids already accounted for (not read). Only files whose name
     starts with a current scenario's name are read."""
     import json
     import re

@@ -243,7 +243,7 @@ class PositionSensor(Sensor):
         return sample.state[:2]
 
     def noise_source(self, rng: np.random.Generator) -> NoiseSource:
-        # ``std * N(0, 1)`` per axis, in the order the paper's sensor always drew them: its readings stay bit for bit
+        # white noise only, ``std * N(0, 1)`` per axis in the order ``[p_n, h]``, one pair per reading: the paper's fix
         return NoiseSource(rng, self.std)
 
     def measurement_model(self, R: np.ndarray | None = None):
