@@ -83,7 +83,7 @@ def runs_on(name: str, config, seed: int) -> bool:
 def time_loop(name: str, config, seed: int, result) -> np.ndarray:
     """``EstimatorRun.step_time_s`` (s) of one replay of the flight."""
     run = EstimatorRun(name, resolve(name), default_params_for(name, config), config, seed, result.truth.n_steps)
-    replay(run, result.truth, result.sensors)
+    replay(result.vehicles[0], [run], config.timing.control_step_s)
     if run.error:
         raise RuntimeError(f"{name} on {config.name}: {run.error}")
     return run.step_time_s

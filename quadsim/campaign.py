@@ -258,7 +258,7 @@ _LEGACY_STATUS = {"non-finite state": "nonfinite"}
 
 
 #: Modules that never change a trial's numbers: editing them does not mark trials as computed by other code.
-_NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/experiment/statistics.py", "quadsim/tune.py",
+_NOT_IN_TRIALS = {"quadsim/report/", "quadsim/experiment/statistics.py", "quadsim/tune.py",
                   "quadsim/experiment/record.py",
                   "estimators/batched.py"}
 
@@ -266,9 +266,12 @@ _NOT_IN_TRIALS = {"quadsim/report.py", "quadsim/experiment/statistics.py", "quad
 def digest_of_code(root: Path, model_path: Path, *, packages=("quadsim", "estimators"),
                    excluded=frozenset(_NOT_IN_TRIALS)) -> str:
     """Hash of every ``.py`` file of ``packages`` under ``root`` (subpackages included) but ``excluded``
-    (paths relative to ``root``), and of the model file."""
-    files = sorted(p for package in packages for p in (root / package).rglob("*.py")
-                   if p.relative_to(root).as_posix() not in excluded)
+    (paths relative to ``root``; one ending in ``/`` a whole folder), and of the model file."""
+    def kept(path: Path) -> bool:
+        name = path.relative_to(root).as_posix()
+        return not any(name == e or e.endswith("/") and name.startswith(e) for e in excluded)
+
+    files = sorted(p for package in packages for p in (root / package).rglob("*.py") if kept(p))
     digest = hashlib.sha256()
     for path in [*files, model_path]:
         digest.update(path.relative_to(root).as_posix().encode() + b"\0" + path.read_bytes())

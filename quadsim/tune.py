@@ -29,6 +29,7 @@ Examples::
 from __future__ import annotations
 
 import quadsim.cli  # noqa: F401  (first: an interrupt during the slower imports below is one line)
+import argparse
 import csv
 import dataclasses
 import sys
@@ -44,7 +45,7 @@ from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.cli import (EXIT_FAILED_RUN, EXIT_INTERRUPTED, EXIT_TERMINATED, MAX_SEED, ArgumentParser, Terminated,
                          check_outputs, duration_option, fail, handled_signals, path_option, progress_bar,
-                         reported_errors, seed_option, written_together)
+                         filter_list_option, reported_errors, seed_option, written_together)
 from quadsim.config import (CONFIG_DIR, SENSOR_PRESETS, ConfigError, FilterParamsFile, ScenarioConfig, load, require,
                             with_sensor_preset)
 from quadsim.loading import load_filter_params, load_scenario
@@ -498,6 +499,18 @@ def tunable_filter_option(value: str) -> str:
     return value
 
 
+def tunable_filter_list_option(value: str) -> tuple[str, ...]:
+    """argparse type of tune's ``--filter``: a comma-separated list (one name is a list of one), as run and campaign
+    take it, each filter with a search space (``tunable_filter_option``); tuned one after another."""
+    import argparse
+
+    choice = filter_list_option(value)
+    if isinstance(choice, str):  # all or none: tuning takes names
+        raise argparse.ArgumentTypeError(f"tuning takes filter names, not {choice!r}: tunable: "
+                                         f"{', '.join(tunable_names())} or module:attribute")
+    return tuple(tunable_filter_option(name) for name in choice)
+
+
 def parse_args(argv):
     p = ArgumentParser(prog=PROG, description="Tune a filter's Q and R (and the UKF's alpha, beta, kappa, the "
                        "regularised PF's bandwidth_scale) with a genetic algorithm on fixed trajectories (open loop) or "
@@ -506,8 +519,9 @@ def parse_args(argv):
                        "files together, at the end. A Ctrl-C or SIGTERM during the search writes the best so far, "
                        "marked interrupted, and exits 130 / 143. A tuned filter that ends lost or collapsed on the "
                        "held-out seeds is still written, with a warning line.")
-    p.add_argument("--filter", required=True, type=tunable_filter_option, metavar="NAME",
-                   help=f"filter to tune (required): {', '.join(tunable_names())} or module:attribute")
+    p.add_argument("--filter", required=True, type=tunable_filter_list_option, metavar="NAME[,NAME...]",
+                   help=f"filters to tune, comma-separated, one after another (required): "
+                        f"{', '.join(tunable_names())} or module:attribute")
     p.add_argument("--cost", default=None, help="j1 (squared position error, needs truth) or j2 (the paper's "
                    "smoothness cost, no truth) for an open-loop scenario (default j1); tracking (each candidate "
                    "flies its own vehicle: RMSE of its truth against the reference, a crash ranked by its time) "
@@ -529,7 +543,8 @@ def parse_args(argv):
     p.add_argument("--particles", type=int, default=None, help="particle count of a particle filter, fixed during "
                    "tuning (default: the preset's, else the filter's default); refused for a filter without particles")
     p.add_argument("--out", type=path_option, default=None, metavar="PATH.yaml",
-                   help="params file to write (default: runs/tuned_<filter>_<cost>.yaml); the trace goes beside it")
+                   help="params file to write (default: runs/tuned_<filter>_<cost>.yaml, one per filter); the trace "
+                        "goes beside it; with several filters each takes the default")
     p.add_argument("--sensors", default=None, choices=tuple(SENSOR_PRESETS), metavar="PRESET",
                    help=f"the sensors the vehicle carries, a preset: {', '.join(SENSOR_PRESETS)} (default: the "
                         "scenario's sensors: section, else paper, the position fix every control step); tuning "
@@ -543,8 +558,12 @@ def parse_args(argv):
         value = getattr(args, name)
         if value is not None and value < 1:
             p.error(f"--{name} must be at least 1, got {value}")
-    if args.particles is not None and not resolve(args.filter).particles:
-        p.error(f"--particles {args.particles}: --filter {args.filter} has no particles")
+    for name in args.filter:
+        if args.particles is not None and not resolve(name).particles:
+            p.error(f"--particles {args.particles}: --filter {name} has no particles")
+    if args.out is not None and len(args.filter) > 1:
+        p.error(f"--out {args.out} names one params file, and --filter {','.join(args.filter)} tunes "
+                f"{len(args.filter)} filters: leave --out out (each goes to runs/tuned_<filter>_<cost>.yaml)")
     if args.seed + args.seeds - 1 > MAX_SEED:
         p.error(f"--seed {args.seed} --seeds {args.seeds} reach seed {args.seed + args.seeds - 1}, beyond 2^63-1 = "
                 f"{MAX_SEED}")
@@ -556,7 +575,12 @@ def parse_args(argv):
 def main(argv=None) -> int:
     args = parse_args(argv)
     with handled_signals(PROG):
-        return _main(args)
+        status = 0
+        for name in args.filter:  # one after another, each with the options given
+            status = max(status, _main(argparse.Namespace(**(vars(args) | {"filter": name}))))
+            if status in (EXIT_INTERRUPTED, EXIT_TERMINATED):  # the user stopped the command: no next filter
+                break
+        return status
 
 
 def trace_paths(out: Path) -> tuple[Path, Path]:

@@ -279,17 +279,19 @@ def test_a_closed_loop_campaign_reports_its_flight_envelope(tmp_path):
 
 def test_code_digest_covers_subpackages_and_skips_the_excluded_modules(tmp_path):
     for rel in ("quadsim/__init__.py", "quadsim/sim.py", "quadsim/report.py", "quadsim/world/terrain.py",
-                "estimators/ekf.py", "model/quad.xml"):
+                "quadsim/pages/plots.py", "estimators/ekf.py", "model/quad.xml"):
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_text(f"# {rel}\n")
     model = tmp_path / "model/quad.xml"
 
     def digest():
-        return digest_of_code(tmp_path, model, excluded={"quadsim/report.py"})
+        return digest_of_code(tmp_path, model, excluded={"quadsim/report.py", "quadsim/pages/"})
 
     first = digest()
     (tmp_path / "quadsim/report.py").write_text("# edited\n")
     assert digest() == first  # an excluded module
+    (tmp_path / "quadsim/pages/plots.py").write_text("# edited\n")
+    assert digest() == first  # a module of an excluded folder
     (tmp_path / "quadsim/world/terrain.py").write_text("# edited\n")
     assert digest() != first  # a subpackage's module counts
     second = digest()

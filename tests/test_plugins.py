@@ -1,17 +1,19 @@
 """Adding a plug-in is one file plus one registration: a controller, a filter, a sensor (the gust model's case is in
 tests/test_wind_force.py). Each plug-in below is defined in this file only and registered once."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from quadsim.config import CONFIG_DIR
+from quadsim.config import CONFIG_DIR, ConfigError
 from quadsim.loading import load_scenario
 from quadsim.control.contract import Controller
 from quadsim.registry import CONTROLLERS, FILTERS, UnknownName
 from quadsim.world.sensors import NoiseSource, Sensor
 from quadsim.experiment.trial import run_trial
 from quadsim.filters import default_filter_params
-from tests.conftest import run_command
+from tests.conftest import one_line_error, run_command
 
 HURRICANE = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
 
@@ -375,3 +377,46 @@ def test_every_registered_filter_keeps_the_contract(name):
     assert "p_n" in names and "h" in names
     assert entry.needs_sensor == (f.input_sensor if isinstance(f, PredictsWithSensor) else None)
     assert entry.estimator is not isinstance(f, ReadsTruth)
+
+
+class NotAController:
+    """Commands without the contract: no ``Controller`` base, so the loop could only guess what it has."""
+
+    open_loop = False
+
+    def __init__(self, config):
+        pass
+
+    def command(self, t_s, estimate):
+        return np.zeros(2)
+
+
+class NotASensor:
+    name, size = "test_not_a_sensor", 1
+
+    @classmethod
+    def from_config(cls, config):
+        return cls()
+
+
+def test_a_plug_in_without_the_contract_is_refused_in_one_line():
+    """A controller or a sensor is what subclasses its contract (``quadsim.control.Controller``,
+    ``quadsim.world.sensors.Sensor``): the loop asks those declarations, so an object that only looks like one is
+    refused before any work, naming the key, the plug-in and what it is missing."""
+    from quadsim.registry import SENSORS
+
+    CONTROLLERS.register("test_not_a_controller", NotAController)
+    try:
+        result = run_command("quadsim.run", "--filter", "ekf", "--controller", "test_not_a_controller",
+                             "--duration", "0.1")
+    finally:
+        del CONTROLLERS._entries["test_not_a_controller"]
+    one_line_error(result, "control.controller", "test_not_a_controller", "not a quadsim.control.Controller")
+    SENSORS.register("test_not_a_sensor", NotASensor)
+    try:
+        config = dataclasses.replace(HURRICANE, sensors=dataclasses.replace(
+            HURRICANE.sensors, names=("position", "test_not_a_sensor")))
+        with pytest.raises(ConfigError, match="sensors.names.*test_not_a_sensor.*not a quadsim.world.sensors.Sensor"):
+            run_trial(config, duration_s=0.1, filters={"ekf": default_filter_params(HURRICANE)})
+    finally:
+        del SENSORS._entries["test_not_a_sensor"]

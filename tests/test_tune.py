@@ -3,6 +3,7 @@ its own vehicle, against the single closed-loop trials), the result reproduces a
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -345,7 +346,7 @@ def test_help_offers_only_filters_it_tunes_and_names_every_default():
     with contextlib.redirect_stdout(text), pytest.raises(SystemExit):
         tune_main(["--help"])
     helptext = " ".join(text.getvalue().split())
-    filters = helptext.split("filter to tune (required):")[1].split("--cost")[0]
+    filters = helptext.split("one after another (required):")[1].split("--cost")[0]
     assert "ekf" in filters and "oracle" not in filters and "strapdown" not in filters
     sections = helptext.split("options:")[1]
     for option in ("--config", "--tuning", "--generations", "--population", "--duration", "--seeds", "--seed",
@@ -401,3 +402,17 @@ def test_an_interrupt_before_any_generation_keeps_the_earlier_outputs(tmp_path, 
                      "--out", out)
     assert result.returncode == 130 and result.stderr.strip().endswith("nothing half-written was kept")
     assert {p: p.read_bytes() for p in earlier} == earlier and len(list(tmp_path.iterdir())) == 3
+
+
+def test_filter_takes_a_list_and_tunes_each_in_turn_to_its_own_file():
+    """``--filter ekf,ukf`` as run and campaign take it: each tuned as it would be alone, each its default file."""
+    options = ("--duration", "0.5", "--generations", "1", "--population", "4")
+    both = run_cli("--filter", "ekf,ukf", *options)
+    assert both.returncode == 0, both.stderr
+    written = {name: load_filter_params(Path("runs") / f"tuned_{name}_j1.yaml") for name in ("ekf", "ukf")}
+    assert {name: params.filter for name, params in written.items()} == {"ekf": "ekf", "ukf": "ukf"}
+    alone = run_cli("--filter", "ukf", *options, "--out", "alone.yaml")
+    assert alone.returncode == 0, alone.stderr
+    assert load_filter_params(Path("alone.yaml")) == written["ukf"]
+    refused = run_cli("--filter", "ekf,ukf", *options, "--out", "one.yaml")
+    assert refused.returncode == 2 and "--out one.yaml names one params file" in refused.stderr

@@ -5,7 +5,7 @@ step ``round(i / (rate_hz * physics_step_s))`` (``sample_steps``; a rate that do
 rounded to the nearest physics step), the first one period after the start, as the paper's position fix (its first
 reading is at the end of the first control step). A reading describes the vehicle at its sample time ``t`` and is
 delivered to the estimator ``latency_s`` later: at the first control step whose end is at or after
-``t + latency_s`` (``quadsim.experiment.trial.fly``). A dropped reading (``dropped``) is never delivered.
+``t + latency_s`` (``quadsim.experiment.loop.fly``). A dropped reading (``dropped``) is never delivered.
 
 A reading is ``clean(sample) + noise``, clipped where the sensor has a range: ``clean`` is the true value of what
 it measures at one ``Sample`` of the truth, and the noise comes from its own random stream through
