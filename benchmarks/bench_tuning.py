@@ -28,7 +28,7 @@ import estimators.batched as batched
 import estimators.resampling as resampling
 from estimators import EKF, UKF, ParticleFilter
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
-from estimators.pf import ParticlePopulation
+from estimators.particle import ParticlePopulation
 
 KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}
 from quadsim.config import CONFIG_DIR

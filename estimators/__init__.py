@@ -33,7 +33,7 @@ from .base import RESAMPLING_SCHEMES, Filter, FilterParams, ProcessModel
 from .defaults import default_params, default_q_diagonal
 from .ekf import EKF
 from .measurement import LinearMeasurement, Measurement, MeasurementModel, position_measurement
-from .pf import ParticleFilter, ParticlePopulation, RegularisedParticleFilter, RegularisedParticlePopulation
+from .particle import ParticleFilter, ParticlePopulation, RegularisedParticleFilter, RegularisedParticlePopulation
 from .ukf import UKF
 from .wind import WindEKF, WindModel, WindParams, WindUKF
 

@@ -128,7 +128,7 @@ class FilterParams:
     resample_threshold : the PF resamples when ESS < resample_threshold * n_particles; 1.0 resamples at
         every step (the classic bootstrap filter), 0.0 never. Default 0.5.
     bandwidth_scale : the regularised PF's kernel bandwidth as a multiple of the optimal bandwidth h_opt for a
-        Gaussian density (``estimators.pf``); 0 jitters nothing (the bootstrap filter). Default 1.0; the
+        Gaussian density (``estimators.particle``); 0 jitters nothing (the bootstrap filter). Default 1.0; the
         bootstrap PF ignores it.
     model_settings : name -> value settings of the process model the filter is built on (a number, a list of
         numbers or a name); the filter applies them with the model's ``with_settings`` (the wind model's gust

@@ -20,7 +20,7 @@ Each batched filter does the single filter's arithmetic with a leading candidate
   2-D ``dot`` at the last bit, and the filter carries such differences as it would carry a 1e-16 change of x0
   (over 3000 steps ~1e-13 of each state's range for the EKF, up to ~1e-10 for a UKF with alpha < 1, whose
   negative centre weight amplifies rounding).
-* the particle filter is batch-first already: ``estimators.pf.ParticlePopulation`` (also named ``BatchedPF``
+* the particle filter is batch-first already: ``estimators.particle.ParticlePopulation`` (also named ``BatchedPF``
   here), of which ``ParticleFilter`` is the population of one. Common random numbers (one process-noise draw
   per step shared by every candidate, each candidate's own copy of the resampling stream), and candidate i
   equals, bit for bit, ``ParticleFilter(population[i], model, np.random.default_rng(seed))``. Only the
@@ -41,7 +41,8 @@ from filterpy.kalman import MerweScaledSigmaPoints
 
 from .base import FilterLayout, FilterParams, ProcessModel, check_population, position_measurement
 from .measurement import Measurement
-from .pf import ParticlePopulation, _stack
+from .particle import ParticlePopulation
+from .particle.arrays import stack
 
 def run_population(kind: type, population: Sequence[FilterParams], model: ProcessModel, commands: np.ndarray,
                    measurements: np.ndarray, *,
@@ -117,9 +118,9 @@ class _BatchedKalman(FilterLayout):
         self.default_measurements = [position_measurement(p.R) for p in population]
         self.model = model
         self.population = population
-        self._x0, self._P0 = _stack(population, "x0"), _stack(population, "P0")
+        self._x0, self._P0 = stack(population, "x0"), stack(population, "P0")
         self.x, self.P = self._x0.copy(), self._P0.copy()
-        self.Q, self.R = _stack(population, "Q"), _stack(population, "R")
+        self.Q, self.R = stack(population, "Q"), stack(population, "R")
         self.n_candidates, self.n_x = self.x.shape
         #: step (0-based) at which each candidate's filter broke down, -1 while it has not
         self.failed_at = np.full(self.n_candidates, -1)
@@ -276,5 +277,5 @@ class BatchedUKF(_BatchedKalman):
         self.P = self.P - K @ (S @ _mT(K))
 
 
-#: The particle filter's population form is the particle filter itself (``estimators.pf``).
+#: The particle filter's population form is the particle filter itself (``estimators.particle``).
 BatchedPF = ParticlePopulation

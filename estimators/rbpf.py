@@ -34,7 +34,7 @@ Per step, for every particle i:
   ``m^i <- m^i + K^i (z - z_hat^i)``, ``Sigma^i <- Sigma^i - K^i S^i K^i^T``. A sensor whose ``h`` is not
   linear is linearised at each particle's mean by central differences in the linear states (the EKF's
   approximation, per particle); the position sensor is linear, and exact.
-* then the bootstrap filter's own normalisation, ESS and resampling (``estimators.pf``): a resampled
+* then the bootstrap filter's own normalisation, ESS and resampling (``estimators.particle``): a resampled
   particle takes its whole Kalman filter along.
 * estimate: the mixture's moments, ``x = sum w^i x^i`` with ``x^i = [xi^i, m^i]``, and
   ``P = sum w^i ((x^i - x)(x^i - x)^T + Sigma^i)`` (``Sigma^i`` in the linear states' block); the innovation
@@ -44,7 +44,7 @@ Per step, for every particle i:
 Initial state: ``xi^i ~ N(x0_N, P0_NN)``, each Kalman filter conditioned on its draw:
 ``m^i = x0_L + P0_LN P0_NN^-1 (xi^i - x0_N)``, ``Sigma^i = P0_LL - P0_LN P0_NN^-1 P0_NL``.
 
-Randomness as in ``estimators.pf``: the initial draw of the sampled states from ``rng``, their process noise
+Randomness as in ``estimators.particle``: the initial draw of the sampled states from ``rng``, their process noise
 (one ``(2, N)`` draw per step, shared by every candidate) from the noise stream ``kernels.noise_stream(rng)``,
 resampling from ``resampling_stream(rng)``; candidate i of a population equals the single filter built from a
 generator in the same state. The cloud keeps its spread without a regularising kernel (each particle's
@@ -63,7 +63,8 @@ import numpy as np
 from . import kernels
 from .base import FilterParams, ProcessModel
 from .model import STATE_NAMES, QuadrotorModel
-from .pf import ParticleFilter, ParticlePopulation, _stack
+from .particle import ParticleFilter, ParticlePopulation
+from .particle.arrays import stack
 
 #: the sampled states, by name; every other state of the filter's layout is linear
 SAMPLED = ("theta", "q")
@@ -131,7 +132,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
             if np.any(p.Q[np.ix_(self._nl, self._lin)] != 0.0):
                 raise ValueError(f"candidate {i}: Q must not correlate the noise on {SAMPLED} with the other "
                                  f"states' (the Rao-Blackwellised PF needs Q block-diagonal between them)")
-        Q = _stack(population, "Q")
+        Q = stack(population, "Q")
         self._q_chol_nl = np.linalg.cholesky(Q[:, self._nl][:, :, self._nl])  # (P, a, a)
         self._q_lin = np.ascontiguousarray(Q[:, self._lin][:, :, self._lin].transpose(1, 2, 0))[..., None]
         self._logdet_R = np.linalg.slogdet(self._R)[1]  # (P,)
@@ -145,7 +146,7 @@ class RaoBlackwellisedPopulation(ParticlePopulation):
         self._compiled_update = kernels.AVAILABLE and compiled is not False  # linear sensors, any model
         if self._compiled:
             self._t1, self._te = np.empty((Pn, N)), np.empty((Pn, N))
-        x0, P0 = _stack(population, "x0"), _stack(population, "P0")
+        x0, P0 = stack(population, "x0"), stack(population, "P0")
         P0_nn = P0[:, self._nl][:, :, self._nl]
         P0_ln = P0[:, self._lin][:, :, self._nl]
         gain = np.linalg.solve(P0_nn, np.swapaxes(P0_ln, 1, 2)).transpose(0, 2, 1)  # P0_LN P0_NN^-1 (P, b, a)

@@ -13,7 +13,7 @@ systematic one ``rng.random()``; stratified and multinomial one ``rng.random(N)`
 ``rng.random(R)`` with R = N - sum(floor(N w)).
 
 ``resample_rows(scheme, weights, rngs)`` resamples k rows of weights ``(k, N)`` at once, row j with its own
-generator ``rngs[j]`` (a population of particle filters, ``estimators.pf``). Systematic and stratified are
+generator ``rngs[j]`` (a population of particle filters, ``estimators.particle``). Systematic and stratified are
 written once, for rows: the single-row functions are the one-row case. Residual and multinomial are written
 for one row and applied row by row.
 """

@@ -16,7 +16,7 @@ from tests.conftest import paper_params
 from estimators import EKF, UKF, ParticleFilter
 from estimators.batched import BatchedEKF, BatchedUKF, run_population
 from estimators.measurement import LinearMeasurement, Measurement
-from estimators.pf import ParticlePopulation
+from estimators.particle import ParticlePopulation
 from estimators.model import QuadrotorModel
 
 KINDS = {"ekf": BatchedEKF, "ukf": BatchedUKF, "pf": ParticlePopulation}

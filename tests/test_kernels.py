@@ -15,7 +15,7 @@ from estimators import ParticleFilter, RegularisedParticleFilter
 from estimators import kernels
 from estimators.batched import run_population
 from estimators.model import QuadrotorModel
-from estimators.pf import ParticlePopulation
+from estimators.particle import ParticlePopulation
 from estimators.rbpf import RaoBlackwellisedParticleFilter
 
 pytestmark = pytest.mark.skipif(not kernels.AVAILABLE, reason="no compiled kernels: numba is not installed, or "

@@ -12,7 +12,7 @@ from estimators import ParticleFilter, RegularisedParticleFilter, RegularisedPar
 from estimators.batched import run_population
 from estimators.measurement import LinearMeasurement, Measurement
 from estimators.model import QuadrotorModel
-from estimators.pf import optimal_bandwidth
+from estimators.particle import optimal_bandwidth
 
 MODEL = QuadrotorModel(dt_s=0.01)
 U_HOVER = MODEL.params.hover_input()
