@@ -29,6 +29,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import kernels
+from .kernels import rk4
 
 N_X = 6
 N_Z = 2
@@ -115,44 +116,21 @@ def jacobian(x: np.ndarray, params: QuadrotorParams) -> np.ndarray:
 # bit-identical.
 
 
-def _sincos(x):
-    """(sin x, cos x) from t = tan(x/2), the same operations as the ``sincos`` inside ``_rk4_step_rows``."""
-    t = float(np.tan(0.5 * x))
-    t2 = t * t
-    inv = 1.0 / (1.0 + t2)
-    return (t + t) * inv, (1.0 - t2) * inv
+def _half_tan(x):
+    """tan(x/2) as a Python float, the operation of the ``sincos`` inside ``_rk4_step_rows``."""
+    return float(np.tan(0.5 * x))
 
 
 def _rk4_step(pn, hh, vu, vw, th, q, thrust, torque, h, params):
-    """One RK4 step for one state given as Python floats; returns the new state as a tuple."""
-    g = params.gravity_mps2
+    """One RK4 step for one state given as Python floats; returns the new state as a tuple. The stages are
+    ``estimators.kernels.rk4``'s (the compiled kernels' own arithmetic, here on Python floats)."""
     a = torque / params.pitch_inertia_kgm2
     fm = thrust / params.mass_kg
     h2 = 0.5 * h
-    q2 = q + h2 * a  # = q_3
-    q4 = q + h * a
-    e = q2 * h2
+    e = (q + h2 * a) * h2
     c = 0.25 * h * h * a  # theta_3 - theta_2
-    s1, c1 = _sincos(th)
-    se, ce = _sincos(e)
-    s3 = s1 * ce + c1 * se
-    c3 = c1 * ce - s1 * se
-    s4 = s3 * ce + c3 * se
-    c4 = c3 * ce - s3 * se
-    sc, cc = float(np.sin(c)), float(np.cos(c))
-    s2 = s3 * cc - c3 * sc
-    c2 = c3 * cc + s3 * sc
-    k = []  # per stage: (k_pn, k_h, -k_u, k_w)
-    u_s, w_s = vu, vw
-    for q_s, s_s, c_s, step in ((q, s1, c1, h2), (q2, s2, c2, h2), (q2, s3, c3, h), (q4, s4, c4, 0.0)):
-        nk_u = q_s * w_s + s_s * g
-        k_w = (q_s * u_s + c_s * g) - fm
-        k.append((u_s * c_s + w_s * s_s, u_s * s_s - w_s * c_s, nk_u, k_w))
-        u_s = vu - nk_u * step
-        w_s = vw + k_w * step
-    h6 = h / 6.0
-    pn_, hh_, nu_, vw_ = (((k1 + 2.0 * (k2 + k3)) + k4) * h6 for k1, k2, k3, k4 in zip(*k))
-    return (pn + pn_, hh + hh_, vu - nu_, vw + vw_, th + ((q + 4.0 * q2) + q4) * h6, q + h * a)
+    stage = rk4.stages(q, _half_tan(th), _half_tan(e), a, h, float(np.sin(c)), float(np.cos(c)))
+    return rk4.step(pn, hh, vu, vw, th, stage, h, params.gravity_mps2, fm) + (q + h * a,)
 
 
 _N_WORK = 27

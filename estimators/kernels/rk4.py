@@ -6,7 +6,8 @@ The operations are those of ``estimators.model._rk4_step_rows``, in its order: t
 closed form, the four stage angles' sines and cosines from two half-angle tangents by angle addition, the
 u-derivative carried negated. The two tangents per particle come from numpy's vectorised ``tan``
 (``half_angle_tangents``: ``t1 = tan(theta / 2)``, ``te = tan(e / 2)``), so the results equal the numpy path bit
-for bit. The helpers are inlined into each kernel (``inline="always"``), so a kernel's loop compiles as one body.
+for bit. The stage helpers are plain Python functions, inlined into each kernel that calls them (a kernel's loop
+compiles as one body) and called as they are by the one-state step ``estimators.model._rk4_step``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,9 @@ from __future__ import annotations
 import numpy as np
 
 from .compiler import AVAILABLE, numba
+
+if AVAILABLE:
+    import numba.extending
 
 
 def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: float, inertia: float, t1: np.ndarray,
@@ -30,60 +34,71 @@ def half_angle_tangents(theta: np.ndarray, q: np.ndarray, torque: float, h: floa
     np.tan(te, out=te)
 
 
+def _jitable(fn):
+    """``fn`` as it is for Python callers (``estimators.model._rk4_step``), and inlined into the kernels that call
+    it (numba's ``register_jitable``)."""
+    return numba.extending.register_jitable(inline="always")(fn) if AVAILABLE else fn
+
+
+@_jitable
+def _sincos(t):
+    """(sin x, cos x) from t = tan(x / 2)."""
+    t2 = t * t
+    inv = 1.0 / (1.0 + t2)
+    return (t + t) * inv, (1.0 - t2) * inv
+
+
+@_jitable
+def stages(q, t1, te, a, h, sc, cc):
+    """The four RK4 stages' pitch rate, pitch sine and cosine, ``((q_s, sin theta_s, cos theta_s), ...)``,
+    from the pitch rate q, t1 = tan(theta / 2), te = tan(e / 2), a = tau / J_y and sc, cc = sin, cos of
+    h^2 a / 4: q_2 = q_3 = q + h a / 2, q_4 = q + h a; theta_3 = theta + e and theta_4 = theta + 2 e by
+    angle addition, theta_2 = theta_3 - h^2 a / 4."""
+    q2 = q + (0.5 * h) * a
+    q4 = q + h * a
+    s1, c1 = _sincos(t1)
+    se, ce = _sincos(te)
+    s3 = s1 * ce + c1 * se
+    c3 = c1 * ce - s1 * se
+    s4 = s3 * ce + c3 * se
+    c4 = c3 * ce - s3 * se
+    s2 = s3 * cc - c3 * sc
+    c2 = c3 * cc + s3 * sc
+    return (q, s1, c1), (q2, s2, c2), (q2, s3, c3), (q4, s4, c4)
+
+
+@_jitable
+def _derivative(vu, vw, stage, g, fm):
+    """The model's derivative of ``[p_n, h, u, w]`` at one stage, ``(p_n', h', -u', w')``, for the stage's
+    velocities and ``stage = (q_s, sin theta_s, cos theta_s)``; fm = F / m."""
+    q_s, s_s, c_s = stage
+    return vu * c_s + vw * s_s, vu * s_s - vw * c_s, q_s * vw + s_s * g, (q_s * vu + c_s * g) - fm
+
+
+@_jitable
+def _combine(k1, k2, k3, k4, h6):
+    """RK4's weighted sum of the stage derivatives, ``(k1 + 2 k2 + 2 k3 + k4) h / 6`` (h6 = h / 6)."""
+    return (((k2 + k3) * 2.0 + k1) + k4) * h6
+
+
+@_jitable
+def step(pn, hh, vu, vw, th, stage, h, g, fm):
+    """One RK4 step of ``[p_n, h, u, w, theta]`` for the ``stages`` of its pitch (the pitch rate's own step,
+    ``q + h a``, is the caller's)."""
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    st1, st2, st3, st4 = stage
+    kp1, kh1, nku1, kw1 = _derivative(vu, vw, st1, g, fm)
+    kp2, kh2, nku2, kw2 = _derivative(vu - nku1 * h2, vw + kw1 * h2, st2, g, fm)
+    kp3, kh3, nku3, kw3 = _derivative(vu - nku2 * h2, vw + kw2 * h2, st3, g, fm)
+    kp4, kh4, nku4, kw4 = _derivative(vu - nku3 * h, vw + kw3 * h, st4, g, fm)
+    q, q2, q4 = st1[0], st2[0], st4[0]
+    return (pn + _combine(kp1, kp2, kp3, kp4, h6), hh + _combine(kh1, kh2, kh3, kh4, h6),
+            vu - _combine(nku1, nku2, nku3, nku4, h6), vw + _combine(kw1, kw2, kw3, kw4, h6),
+            th + ((q2 * 4.0 + q) + q4) * h6)
+
+
 if AVAILABLE:
-    @numba.njit(cache=True, inline="always")
-    def _sincos(t):
-        """(sin x, cos x) from t = tan(x / 2)."""
-        t2 = t * t
-        inv = 1.0 / (1.0 + t2)
-        return (t + t) * inv, (1.0 - t2) * inv
-
-    @numba.njit(cache=True, inline="always")
-    def stages(q, t1, te, a, h, sc, cc):
-        """The four RK4 stages' pitch rate, pitch sine and cosine, ``((q_s, sin theta_s, cos theta_s), ...)``,
-        from the pitch rate q, t1 = tan(theta / 2), te = tan(e / 2), a = tau / J_y and sc, cc = sin, cos of
-        h^2 a / 4: q_2 = q_3 = q + h a / 2, q_4 = q + h a; theta_3 = theta + e and theta_4 = theta + 2 e by
-        angle addition, theta_2 = theta_3 - h^2 a / 4."""
-        q2 = q + (0.5 * h) * a
-        q4 = q + h * a
-        s1, c1 = _sincos(t1)
-        se, ce = _sincos(te)
-        s3 = s1 * ce + c1 * se
-        c3 = c1 * ce - s1 * se
-        s4 = s3 * ce + c3 * se
-        c4 = c3 * ce - s3 * se
-        s2 = s3 * cc - c3 * sc
-        c2 = c3 * cc + s3 * sc
-        return (q, s1, c1), (q2, s2, c2), (q2, s3, c3), (q4, s4, c4)
-
-    @numba.njit(cache=True, inline="always")
-    def _derivative(vu, vw, stage, g, fm):
-        """The model's derivative of ``[p_n, h, u, w]`` at one stage, ``(p_n', h', -u', w')``, for the stage's
-        velocities and ``stage = (q_s, sin theta_s, cos theta_s)``; fm = F / m."""
-        q_s, s_s, c_s = stage
-        return vu * c_s + vw * s_s, vu * s_s - vw * c_s, q_s * vw + s_s * g, (q_s * vu + c_s * g) - fm
-
-    @numba.njit(cache=True, inline="always")
-    def _combine(k1, k2, k3, k4, h6):
-        """RK4's weighted sum of the stage derivatives, ``(k1 + 2 k2 + 2 k3 + k4) h / 6`` (h6 = h / 6)."""
-        return (((k2 + k3) * 2.0 + k1) + k4) * h6
-
-    @numba.njit(cache=True, inline="always")
-    def step(pn, hh, vu, vw, th, stage, h, g, fm):
-        """One RK4 step of ``[p_n, h, u, w, theta]`` for the ``stages`` of its pitch (the pitch rate's own step,
-        ``q + h a``, is the caller's)."""
-        h2 = 0.5 * h
-        h6 = h / 6.0
-        st1, st2, st3, st4 = stage
-        kp1, kh1, nku1, kw1 = _derivative(vu, vw, st1, g, fm)
-        kp2, kh2, nku2, kw2 = _derivative(vu - nku1 * h2, vw + kw1 * h2, st2, g, fm)
-        kp3, kh3, nku3, kw3 = _derivative(vu - nku2 * h2, vw + kw2 * h2, st3, g, fm)
-        kp4, kh4, nku4, kw4 = _derivative(vu - nku3 * h, vw + kw3 * h, st4, g, fm)
-        q, q2, q4 = st1[0], st2[0], st4[0]
-        return (pn + _combine(kp1, kp2, kp3, kp4, h6), hh + _combine(kh1, kh2, kh3, kh4, h6),
-                vu - _combine(nku1, nku2, nku3, nku4, h6), vw + _combine(kw1, kw2, kw3, kw4, h6),
-                th + ((q2 * 4.0 + q) + q4) * h6)
-
     @numba.njit(cache=True, error_model="numpy")
     def quadrotor_step(X, t1, te, noise, q_std, out, thrust, torque, h, g, mass, inertia, sc, cc):
         """One RK4 step of every particle X (6, P, N) into out (6, P, N), plus noise (6, N) * q_std (6, P);
@@ -104,4 +119,4 @@ if AVAILABLE:
                 out[4, p, i] = th + noise[4, i] * s4
                 out[5, p, i] = (q + h * a) + noise[5, i] * s5
 else:
-    stages = step = quadrotor_step = None
+    quadrotor_step = None
