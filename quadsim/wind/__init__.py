@@ -22,7 +22,6 @@ from quadsim.wind.mil8785c import (
     von_karman_psd,
 )
 from quadsim.wind.shaping import (
-    MODELS,
     S0_PI,
     GustModel,
     GustSampler,

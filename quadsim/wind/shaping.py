@@ -24,7 +24,8 @@ With ``S0 = pi`` (the default, :data:`S0_PI`) ``|H(j omega)|^2`` *is* the one-si
 MIL-F-8785C filters are written: ``|H_u|^2 ~ Phi_u(omega)`` with ``sigma^2 = integral_0^inf Phi d omega``
 (:mod:`quadsim.wind.mil8785c`).
 
-This module depends on numpy and scipy only.
+The exact discretisation and the stationary covariance are :mod:`estimators.wind.shaping`'s, the one copy the wind
+filters' gust states use too.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ from typing import TYPE_CHECKING, NamedTuple, Protocol, Sequence
 import numpy as np
 import scipy.linalg
 
+from estimators.wind.shaping import stationary_covariance, van_loan
 from quadsim.registry import GUST_MODELS
 from quadsim.wind.mil8785c import TurbulenceParams, WindParameterError, turbulence_params
 
@@ -44,7 +46,6 @@ if TYPE_CHECKING:
 __all__ = [
     "GustModel",
     "GustSampler",
-    "MODELS",
     "S0_PI",
     "ShapingFilter",
     "Turbulence",
@@ -58,10 +59,6 @@ __all__ = [
 
 #: Two-sided white-noise intensity that makes ``|H|^2`` the one-sided spectrum per rad/s (see module docstring).
 S0_PI = math.pi
-
-#: Filter pairs :class:`Turbulence` builds ("none": zero wind).
-MODELS = ("von_karman", "dryden", "paper", "none")
-
 
 class GustModel(Protocol):
     """What the simulation asks of a gust model (what a :data:`~quadsim.registry.GUST_MODELS` entry returns)."""
@@ -155,18 +152,15 @@ class ShapingFilter:
 
     def stationary_covariance(self) -> np.ndarray:
         """P, (n, n): the solution of ``A P + P A^T + B S0 B^T = 0``."""
-        q = self.noise_intensity * (self.B @ self.B.T)
-        p = scipy.linalg.solve_continuous_lyapunov(self.A, -q)
-        return 0.5 * (p + p.T)
+        return stationary_covariance(self.A, self.noise_intensity * (self.B @ self.B.T))
 
     def stationary_variance(self) -> float:
         """``C P C^T``, the output's stationary variance, (m/s)^2 for a gust filter."""
         return float((self.C @ self.stationary_covariance() @ self.C.T)[0, 0])
 
     def discretise(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact zero-order discretisation of the stochastic system at step ``dt_s`` (Van Loan 1978).
-
-        ``M = [[-A, B S0 B^T], [0, A^T]] dt``, ``E = expm(M)``, ``Phi = E22^T``, ``Qd = Phi E12``, so that
+        """Exact zero-order discretisation of the stochastic system at step ``dt_s`` (Van Loan 1978,
+        ``estimators.wind.shaping.van_loan`` with ``Qc = B S0 B^T``), so that
         ``x_{k+1} = Phi x_k + w_k`` with ``w_k ~ N(0, Qd)``, ``Qd = integral_0^dt e^{A s} B S0 B^T e^{A^T s} ds``.
 
         Returns
@@ -176,15 +170,7 @@ class ShapingFilter:
         """
         if not (math.isfinite(dt_s) and dt_s > 0.0):
             raise ValueError(f"dt_s must be > 0, got {dt_s!r}")
-        n = self.order
-        m = np.zeros((2 * n, 2 * n))
-        m[:n, :n] = -self.A
-        m[:n, n:] = self.noise_intensity * (self.B @ self.B.T)
-        m[n:, n:] = self.A.T
-        e = scipy.linalg.expm(m * dt_s)
-        phi = e[n:, n:].T
-        qd = phi @ e[:n, n:]
-        return phi, 0.5 * (qd + qd.T)
+        return van_loan(self.A, self.noise_intensity * (self.B @ self.B.T), dt_s)
 
     def sampler(self, dt_s: float) -> "GustSampler":
         """A sampler of the output at step ``dt_s`` that is exact in distribution (no Euler error).
@@ -441,6 +427,16 @@ def _propagate(
 # ----------------------------------------------------------------------------------------------------------------------
 
 
+#: The filter pairs :class:`Turbulence` builds, by model name, from (params, paper_zeta, paper_wn_radps); "none"
+#: builds none (zero wind).
+_FILTER_PAIRS = {
+    "von_karman": lambda params, zeta, wn_radps: von_karman_filters(params),
+    "dryden": lambda params, zeta, wn_radps: dryden_filters(params),
+    "paper": lambda params, zeta, wn_radps: paper_filters(params, zeta=zeta, wn_radps=wn_radps),
+    "none": lambda params, zeta, wn_radps: None,
+}
+
+
 class Turbulence:
     """A pair of gust shaping filters, u_g (along +p_n) and w_g (vertical, positive **down**), and a generator.
 
@@ -470,8 +466,8 @@ class Turbulence:
         paper_zeta: float = 1.0 / math.sqrt(2.0),
         paper_wn_radps: tuple[float, float] | None = None,
     ) -> None:
-        if model not in MODELS:
-            raise ValueError(f"model must be one of {MODELS}, got {model!r}")
+        if model not in _FILTER_PAIRS:
+            raise ValueError(f"model must be one of {tuple(_FILTER_PAIRS)}, got {model!r}")
         if params is None:
             if model != "none":
                 raise ValueError(f"model {model!r} needs params (TurbulenceParams)")
@@ -479,14 +475,7 @@ class Turbulence:
             raise TypeError(f"params must be a TurbulenceParams, got {type(params).__name__}")
         self.model = model
         self.params = params
-        if model == "von_karman":
-            self.filters = von_karman_filters(params)
-        elif model == "dryden":
-            self.filters = dryden_filters(params)
-        elif model == "paper":
-            self.filters = paper_filters(params, zeta=paper_zeta, wn_radps=paper_wn_radps)
-        else:
-            self.filters = None
+        self.filters = _FILTER_PAIRS[model](params, paper_zeta, paper_wn_radps)
         self._samplers: dict[float, tuple[GustSampler, ...]] = {}
 
     def stationary_std(self) -> np.ndarray:

@@ -1,0 +1,57 @@
+"""The EKF and UKF on the wind-augmented model (``WindEKF``, ``WindUKF``): gust states, drag in the dynamics,
+the accelerometer fused through the drag model, and the drag of their estimate as the disturbance."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..base import FilterParams
+from ..capabilities import EstimatesDisturbance, ModelsItsSensors
+from ..ekf import EKF
+from ..ukf import UKF
+from .accelerometer import IMU_FIELDS, DragAccelerometer
+from .model import WindModel
+
+
+class _DisturbanceEstimate(ModelsItsSensors, EstimatesDisturbance):
+    """What the wind filters add to the EKF and UKF: the model must be a ``WindModel``, and
+    ``disturbance_accel`` is the drag acceleration of the current estimate."""
+
+    def _check_model(self, model) -> None:
+        if not hasattr(model, "drag_accel"):
+            raise ValueError(f"{self.name} needs a wind-augmented process model (estimators.wind.WindModel), got "
+                             f"{type(model).__name__}")
+
+    @property
+    def disturbance_accel(self) -> np.ndarray:
+        """World drag acceleration ``[a_x, a_z]`` (north, up; m/s^2) at the current estimate x: what the air does
+        to the vehicle beyond gravity and thrust, for a controller's feed-forward."""
+        return self.model.drag_accel(self.x)
+
+    def measurement_model_for(self, fields: tuple[str, ...], R: np.ndarray):
+        """This filter's own view of a sensor whose readings have these ``fields``, or None to take the sensor's: an
+        IMU (``IMU_FIELDS``) as ``DragAccelerometer``, its reading less the commanded thrust."""
+        if tuple(fields) != IMU_FIELDS:
+            return None
+        drag = self.model.params.drag_noise_mps2**2
+        return DragAccelerometer(self.model, np.asarray(R, dtype=float) + np.diag([drag, drag, 0.0]))
+
+
+class WindEKF(_DisturbanceEstimate, EKF):
+    """The EKF on the wind-augmented model (``WindModel``): gust states, drag in the dynamics."""
+
+    name = "ekf_wind"
+
+    def __init__(self, params: FilterParams, model: WindModel):
+        self._check_model(model)
+        super().__init__(params, model)
+
+
+class WindUKF(_DisturbanceEstimate, UKF):
+    """The UKF on the wind-augmented model (``WindModel``): gust states, drag in the dynamics."""
+
+    name = "ukf_wind"
+
+    def __init__(self, params: FilterParams, model: WindModel):
+        self._check_model(model)
+        super().__init__(params, model)
