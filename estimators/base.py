@@ -61,7 +61,7 @@ class Filter(Protocol):
     update ``y`` is zero and ``S`` is the default measurement's innovation covariance at ``x0``, ``P0``.
 
     ``update`` takes an ``estimators.measurement.Measurement`` and fuses it with its own model (h, jacobian,
-    R), of any size m; or, as before measurement models existed, a bare ``z`` ``(m,)``, meaning
+    R), of any size m; or a bare ``z`` ``(m,)``, meaning
     ``Measurement(t, z, default_measurement)``, with ``default_measurement = position_measurement(params.R)``.
     Measurement models act on the vehicle sub-state ``x[..., vehicle_index]``.
 

@@ -17,9 +17,8 @@ Each batched filter does the single filter's arithmetic with a leading candidate
   the unscented transform plus Q; the update re-draws sigma points from the prior, as filterpy does.
   Its weights are those of filterpy's ``MerweScaledSigmaPoints``, the object the single UKF uses.
   These two agree with the single filters to rounding: the batched products round differently from filterpy's
-  2-D ``dot`` at the last bit, and the filter carries such differences as it would carry a 1e-16 change of x0
-  (over 3000 steps ~1e-13 of each state's range for the EKF, up to ~1e-10 for a UKF with alpha < 1, whose
-  negative centre weight amplifies rounding).
+  2-D ``dot`` at the last bit, and the filter carries such differences as it would carry a change of x0 in its
+  last bit (a UKF with alpha < 1 amplifies them most: its negative centre weight amplifies rounding).
 * the particle filter is batch-first already: ``estimators.particle.ParticlePopulation`` (also named ``BatchedPF``
   here), of which ``ParticleFilter`` is the population of one. Common random numbers (one process-noise draw
   per step shared by every candidate, each candidate's own copy of the resampling stream), and candidate i

@@ -108,10 +108,10 @@ def jacobian(x: np.ndarray, params: QuadrotorParams) -> np.ndarray:
 # * the four stage angles then need the sine and cosine of two angles only: theta and e give theta_3 and
 #   theta_4 by angle addition, and theta_2 = theta_3 - h^2 a/4 (one angle per input);
 # * sin and cos come from one tangent of the half angle, t = tan(x/2): sin x = 2t/(1+t^2),
-#   cos x = (1-t^2)/(1+t^2) (numpy's tan is vectorised, its sin and cos are not: 5x cheaper here);
+#   cos x = (1-t^2)/(1+t^2) (numpy's tan is vectorised, its sin and cos are not);
 # * the u-derivative is carried negated, nk_u = q w + g sin(theta) = -u' (negation is exact).
-# Results equal textbook RK4 of ``f`` to rounding (a few 1e-16 relative). ``_rk4_step`` (one state, Python
-# floats) and ``_rk4_step_rows`` (arrays, ``out=`` everywhere) perform the same floating-point operations in
+# Results equal textbook RK4 of ``f`` to rounding. ``_rk4_step`` (one state, Python floats, the stages of
+# ``estimators.kernels.rk4``) and ``_rk4_step_rows`` (arrays, ``out=`` everywhere) perform the same floating-point operations in
 # the same order with the same numpy transcendental functions, so batched and single results are
 # bit-identical.
 
@@ -139,8 +139,8 @@ _workspace = threading.local()
 
 
 def _work(shape: tuple) -> np.ndarray:
-    """Per-thread scratch ``(_N_WORK,) + shape``, kept between calls: fresh 40 kB temporaries on every step
-    cost page faults that made the batched step several times slower than its arithmetic."""
+    """Per-thread scratch ``(_N_WORK,) + shape``, kept between calls: fresh temporaries on every step
+    would cost page faults out of proportion to the step's arithmetic."""
     cache = getattr(_workspace, "arrays", None)
     if cache is None:
         cache = _workspace.arrays = {}
@@ -170,7 +170,7 @@ def _rk4_step_rows(X, thrust, torque, h, params, out):
     np.multiply(q2, h2, out=e)
     c = 0.25 * h * h * a
 
-    def sincos(x, s_out, c_out):  # _sincos; t2 ends up holding 1/(1 + t^2)
+    def sincos(x, s_out, c_out):  # kernels.rk4's _sincos of _half_tan(x); t2 ends up holding 1/(1 + t^2)
         np.multiply(x, 0.5, out=t)
         np.tan(t, out=t)
         np.multiply(t, t, out=c_out)

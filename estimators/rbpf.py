@@ -50,7 +50,7 @@ resampling from ``resampling_stream(rng)``; candidate i of a population equals t
 generator in the same state. The cloud keeps its spread without a regularising kernel (each particle's
 likelihood holds its own Kalman covariance, so no particle explains a reading far better than the rest).
 
-Particle count: the Kalman filters make each particle ~10 times the work of a bootstrap particle; a few
+Particle count: the Kalman filters make each particle many times the work of a bootstrap particle; a few
 hundred cover a two-dimensional pitch pair.
 """
 

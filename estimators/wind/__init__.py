@@ -31,9 +31,8 @@ filters fuse an IMU through it (``measurement_model_for``), on their whole state
 A barometer whose bias drifts (``WindParams.baro_bias_walk_m_per_rts`` or ``baro_bias_std_m`` above 0; a trial
 sets them from the scenario's barometer) adds a last state ``b_baro``, a random walk, which the barometer's reading
 ``h + b_baro`` reads (its ``bias_state``). Without it a filter that fuses a 50 Hz barometer averages the drift
-away as if it were noise, and its altitude covariance shrinks below the drift: ``ukf_wind``'s median NEES at MIL
-severe with px4_like was 29 for this reason (30 seeds; on seeds 3, 5 and 7 45 to 67, and 2.3 to 3.0 with the drift
-switched off), and is 3.7 with the state.
+away as if it were noise, and its altitude covariance shrinks below the drift, so that its NEES grows far above
+the state count; the bias state keeps the drift in the covariance.
 
 ``WindModel.full_params`` turns ``FilterParams`` of the vehicle's six states into the filter's own: the gust block
 of Q is the exact discrete noise, of P0 the stationary covariance, of x0 zero (the gusts have zero mean); the

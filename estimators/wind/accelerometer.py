@@ -29,8 +29,8 @@ class DragAccelerometer:
     ``age_s``: how long before the filter's state the reading saw the gusts (0: at the same instant; a trial sets
     it per reading, ``ImuSensor.seen_age_s``). In that time the gusts moved on, by
     ``WindModel.gust_change_covariance(age_s)``, and ``R_at(x)`` adds that, through the drag's sensitivity to the
-    gusts at x: at Category 5 the vertical gust moves by 0.26 of its sigma in 2 ms, far more than the IMU's noise
-    (``benchmarks/gust_floor.py``)."""
+    gusts at x: in severe turbulence the vertical gust moves within a few milliseconds by far more than the IMU's
+    noise (``benchmarks/gust_floor.py``)."""
 
     model: "WindModel"
     R: np.ndarray
