@@ -1,0 +1,2 @@
+filter: pf
+n_particles: 1000

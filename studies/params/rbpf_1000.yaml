@@ -1,0 +1,2 @@
+filter: rbpf
+n_particles: 1000

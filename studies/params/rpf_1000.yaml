@@ -1,0 +1,2 @@
+filter: rpf
+n_particles: 1000
