@@ -309,8 +309,8 @@ def test_every_accepted_pitch_inertia_compiles_in_mujoco():
 
 
 def test_ranges_are_documented_where_users_read():
-    readme = (ROOT / "README.md").read_text()
-    rows = {line for line in readme.splitlines() if line.startswith("| `")}
+    guide = (ROOT / "docs" / "guide.md").read_text()  # the README links it, "Configuration"
+    rows = {line for line in guide.splitlines() if line.startswith("| `")}
     for key, bound in BOUNDS.items():
         (row,) = [r for r in rows if f"`{key}`" in r]
         assert f"{bound.low:g}" in row and f"{bound.high:g}" in row and bound.unit in row, key
