@@ -4,7 +4,7 @@ about: >
   filters; the figure-8 over more seeds; the wind UKF's disturbance feed-forward.
 guide: README "Closed loop".
 size: >
-  Single runs as in the README (seeds 0-2, 60 s). The figure-8 campaign was 20 seeds x 60 s in the README, here 10
+  Single runs as in the README (seeds 0-2, 60 s). The figure-8 campaign was 20 seeds x 60 s in the README, here 5
   seeds x 60 s. The feed-forward benchmark as in the README (10 seeds x 30 s).
 parts:
   - name: hold_cascade
@@ -21,7 +21,7 @@ parts:
     campaign:
       config: [configs/figure8_mil_moderate.yaml]
       filter: [oracle, ekf, ukf, ukf_wind]
-      seeds: 10
+      seeds: 5
       duration: 60
   - name: feed_forward
     benchmark: {script: benchmarks/bench_feed_forward.py, args: [--seeds, 10, --duration, 30]}

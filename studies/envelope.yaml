@@ -4,7 +4,9 @@ about: >
   true state), the EKF and the UKF at their default tuning: survival with Wilson 95% intervals, time aloft, the
   survivors' tracking RMSE with bootstrap intervals, each filter paired per seed against the oracle.
 guide: README "Closed loop".
-size: As the README's figures were measured, 10 seeds x 60 s per level (240 trials).
+size: >
+  The README's figures were measured with 10 seeds x 60 s per level (240 trials). Here 5 seeds x 60 s (120
+  trials), so that the study runs in about 15 minutes on a shared 2-core machine; the intervals are wider.
 parts:
   - name: envelope
     campaign:
@@ -12,5 +14,5 @@ parts:
                configs/hold_cat1.yaml, configs/hold_cat2.yaml, configs/hold_cat3.yaml, configs/hold_cat4.yaml,
                configs/hold_cat5.yaml]
       filter: [oracle, ekf, ukf]
-      seeds: 10
+      seeds: 5
       duration: 60
