@@ -4,16 +4,16 @@ about: >
   at 1000 particles (RBPF also 200), beside the UKF: position RMSE and consistency (mean NEES).
 guide: README "Filters" (RPF, RBPF).
 size: >
-  The README's RPF figures were measured with 10 seeds x 30 s, its RBPF figures with 30 seeds x 30 s. Here 6
+  The README's RPF figures were measured with 10 seeds x 30 s, its RBPF figures with 30 seeds x 30 s. Here 4
   seeds x 30 s for all, so that the study runs in about 10 minutes on a shared 2-core machine.
 parts:
   - name: pf_rpf
     campaign:
       filter: [ukf, pf, rpf]
       params: [pf=studies/params/pf_1000.yaml, rpf=studies/params/rpf_1000.yaml]
-      seeds: 6
+      seeds: 4
       duration: 30
   - name: rbpf_200
-    campaign: {filter: [rbpf], params: [rbpf=studies/params/rbpf_200.yaml], seeds: 6, duration: 30}
+    campaign: {filter: [rbpf], params: [rbpf=studies/params/rbpf_200.yaml], seeds: 4, duration: 30}
   - name: rbpf_1000
-    campaign: {filter: [rbpf], params: [rbpf=studies/params/rbpf_1000.yaml], seeds: 6, duration: 30}
+    campaign: {filter: [rbpf], params: [rbpf=studies/params/rbpf_1000.yaml], seeds: 4, duration: 30}

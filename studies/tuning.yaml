@@ -4,7 +4,7 @@ about: >
   seeds against the oracle and the default EKF, and a short closed-loop tuning of the UKF.
 guide: README "Tuning" and "Closed loop".
 size: >
-  The README's held-out comparison used seeds 20-39 x 30 s; here seeds 20-29 x 30 s. The UKF tuning as in the README (5 generations of
+  The README's held-out comparison used seeds 20-39 x 30 s; here seeds 20-25 x 30 s. The UKF tuning as in the README (5 generations of
   12, seed 0, 20 s, held out on seeds 1-2).
 parts:
   - name: tuned_ekf
@@ -12,14 +12,14 @@ parts:
       config: [configs/hold_mil_severe.yaml]
       filter: [oracle, ekf]
       params: [ekf=configs/filters/hold_mil_severe_ekf.yaml]
-      seeds: 10
+      seeds: 6
       seed: 20
       duration: 30
   - name: default_ekf
     campaign:
       config: [configs/hold_mil_severe.yaml]
       filter: [ekf]
-      seeds: 10
+      seeds: 6
       seed: 20
       duration: 30
   - name: tune_ukf
