@@ -450,8 +450,49 @@ def _run_seeds(part: Part, out_dir: Path, quiet: list[str]):
         commands.append(command)
         metrics.append(json.loads(json_path.read_text()))
     lines = run_table(metrics)
+    plot = plot_runs(metrics, out_dir / "runs.png")
+    study_name = out_dir.parent.name
+    lines += [f"![{part.name}: position RMSE per seed and filter]({study_name}/{part.name}_runs.png)", ""]
     lines += ["What the command printed:", "", "```", "\n\n".join(printed), "```", ""]
-    return commands, lines, {}
+    return commands, lines, {f"{part.name}_runs.png": plot}
+
+
+def plot_runs(metrics: list[dict], path: Path) -> Path:
+    """Bars of each filter's position RMSE per seed beside the raw measurements' (and, closed loop, the tracking
+    RMSE of each filter's vehicle)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from quadsim.report import filter_colour
+
+    names = list(dict.fromkeys(n for m in metrics for n in m["filters"]))
+    closed = any("flight" in f for m in metrics for f in m["filters"].values())
+    panels = [("position RMSE (m)", lambda f: f.get("rmse_position"))]
+    if closed:
+        panels.append(("tracking RMSE (m)", lambda f: (f.get("flight") or {}).get("tracking_rmse_position")))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels) + 1.5, 3.4), squeeze=False)
+    width = 0.8 / max(len(names), 1)
+    x = np.arange(len(metrics))
+    for ax, (label, value) in zip(axes[0], panels):
+        for i, name in enumerate(names):
+            heights = [value(m["filters"][name]) if name in m["filters"] else None for m in metrics]
+            ax.bar(x + (i - (len(names) - 1) / 2) * width, [np.nan if h is None else h for h in heights], width,
+                   label=name, color=filter_colour(name))
+        if label.startswith("position"):
+            raw = [float(np.hypot(m["measurement_rmse"]["p_n"], m["measurement_rmse"]["h"])) for m in metrics]
+            ax.scatter(x, raw, marker="_", s=400, color="black", label="measurements", zorder=3)
+        ax.set_xticks(x, [f"seed {m['seed']}\n{m['status']}" for m in metrics])
+        ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.0, 0.5))
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _run_benchmark(part: Part, out_dir: Path, outputs: dict[str, Path]):
