@@ -418,7 +418,7 @@ def run_part(study: Study, part: Part, work: Path, outputs: dict[str, Path], pro
         lines = ["What the command printed:", "", "```", printed.rstrip(), "```", "", "The tuned parameters:", "",
                  "```yaml", tuned.rstrip(), "```", ""]
         plots = {}
-        trace = out_dir / "tuned.yaml.trace.png"
+        trace = out_dir / "tuned.trace.png"  # the params file's name with .trace.png for .yaml
         if trace.is_file():
             plots[f"{part.name}_trace.png"] = trace
             lines += [f"![{part.name}: best and mean cost per generation]({study.name}/{part.name}_trace.png)", ""]
