@@ -479,11 +479,19 @@ def plot_runs(metrics: list[dict], path: Path) -> Path:
     for ax, (label, value) in zip(axes[0], panels):
         for i, name in enumerate(names):
             heights = [value(m["filters"][name]) if name in m["filters"] else None for m in metrics]
-            ax.bar(x + (i - (len(names) - 1) / 2) * width, [np.nan if h is None else h for h in heights], width,
-                   label=name, color=filter_colour(name))
+            offsets = x + (i - (len(names) - 1) / 2) * width
+            ax.bar(offsets, [np.nan if h is None else h for h in heights], width, label=name,
+                   color=filter_colour(name))
+            for at, m, h in zip(offsets, metrics, heights):  # a filter that is not ok says so on its bar
+                status = m["filters"].get(name, {}).get("status", "ok")
+                if status != "ok" and h is not None:
+                    ax.annotate(status, (at, h), ha="center", va="bottom", fontsize=7)
         if label.startswith("position"):
             raw = [float(np.hypot(m["measurement_rmse"]["p_n"], m["measurement_rmse"]["h"])) for m in metrics]
             ax.scatter(x, raw, marker="_", s=400, color="black", label="measurements", zorder=3)
+        shown = [v for m in metrics for f in m["filters"].values() if (v := value(f)) is not None and v > 0]
+        if shown and max(shown) > 30 * min(shown):  # a lost filter's error would flatten the others' bars
+            ax.set_yscale("log")
         ax.set_xticks(x, [f"seed {m['seed']}\n{m['status']}" for m in metrics])
         ax.set_ylabel(label)
         ax.grid(axis="y", alpha=0.3)
