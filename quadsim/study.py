@@ -490,6 +490,8 @@ def plot_runs(metrics: list[dict], path: Path) -> Path:
             raw = [float(np.hypot(m["measurement_rmse"]["p_n"], m["measurement_rmse"]["h"])) for m in metrics]
             ax.scatter(x, raw, marker="_", s=400, color="black", label="measurements", zorder=3)
         shown = [v for m in metrics for f in m["filters"].values() if (v := value(f)) is not None and v > 0]
+        if label.startswith("position"):
+            shown += raw
         if shown and max(shown) > 30 * min(shown):  # a lost filter's error would flatten the others' bars
             ax.set_yscale("log")
         ax.set_xticks(x, [f"seed {m['seed']}\n{m['status']}" for m in metrics])
