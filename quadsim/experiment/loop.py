@@ -101,19 +101,22 @@ def fly(vehicles: Sequence, controllers: Sequence[Controller], estimators: Estim
     estimates = [None] * count
     flying = list(range(count))
     for k in range(n):
-        # fresh each step: an estimator may keep a step's command (EstimatorRun's history for late readings)
-        commands, truths = np.zeros((count, n_u)), np.zeros((count, n_x))
-        readings: list[list] = [[] for _ in range(count)]
         ended = []
+        readings: list[list] = [[]] * count
         for i in flying:
             vehicle = vehicles[i]
             u = controllers[i].command(k * dt_s, estimates[i])  # controller: the command of this step
             if vehicle.step(k, u) is not ExitStatus.COMPLETE:  # world and sensors
                 ended.append(i)
             readings[i] = vehicle.arrivals(k)
-            commands[i], truths[i] = vehicle.commands[k], vehicle.states[k + 1]
         if estimators is not None:  # estimator: predict with the applied commands, update with what arrived
             t_s = (k + 1) * dt_s
+            if count == 1:  # the vehicle's own records, never written again: views do
+                commands, truths = vehicles[0].commands[k:k + 1], vehicles[0].states[k + 1:k + 2]
+            else:  # fresh each step: an estimator may keep a step's command
+                commands, truths = np.zeros((count, n_u)), np.zeros((count, n_x))
+                for i in flying:
+                    commands[i], truths[i] = vehicles[i].commands[k], vehicles[i].states[k + 1]
             estimators.step(k, t_s, commands, readings, truths, flying)
             estimates = estimators.estimates()
             # the estimate the next step is flown on (none after the last step; a truth that ended keeps its status)

@@ -19,7 +19,7 @@ from quadsim.config import ScenarioConfig
 from quadsim.control.build import build_controller
 from quadsim.control.contract import Controller
 from quadsim.experiment.estimator_run import EstimatorRun
-from quadsim.experiment.loop import EstimatorRuns, Progress, fly
+from quadsim.experiment.loop import EstimatorRuns, Progress, fly, replay
 from quadsim.experiment.metrics import FilterStatus, filter_status, score
 from quadsim.experiment.records import FlightRecord, TrialResult, TruthRecord
 from quadsim.experiment.vehicles import population
@@ -102,20 +102,22 @@ def run_trial(config: ScenarioConfig, *, seed: int = 0, duration_s: float | None
     n = config.timing.n_control_steps(duration_s)
     runs = [EstimatorRun(name, resolve(name), params, config, seed, n) for name, params in filters.items()]
     shared = first.open_loop or not runs
-    controllers = [first] if shared else [first] + [make(config) for _ in runs[1:]]
-    flown = fly(population(config, seed, n, len(controllers)), controllers,
-                EstimatorRuns(runs, shared=shared) if runs else None, dt_s=config.timing.control_step_s,
-                progress=progress, stage="truth" if shared else "flights")
-    if shared:
-        vehicles = (FlightRecord(*flown[0]),)
+    dt = config.timing.control_step_s
+    if shared:  # one flight, then each filter over it: every filter sees identical data
+        vehicles = (FlightRecord(*fly(population(config, seed, n, 1), [first], dt_s=dt, progress=progress,
+                                      stage="truth")[0]),)
+        for run in runs:
+            replay(vehicles[0], [run], dt, progress, stage=run.name)
         flights = {run.name: vehicles[0] for run in runs}
     else:
+        controllers = [first] + [make(config) for _ in runs[1:]]
+        flown = fly(population(config, seed, n, len(controllers)), controllers, EstimatorRuns(runs, shared=False),
+                    dt_s=dt, progress=progress, stage="flights")
         vehicles = tuple(_scored_flight(run.name, truth, sensors, flyer, config)
                          for run, (truth, sensors), flyer in zip(runs, flown, controllers))
         flights = {run.name: flight for run, flight in zip(runs, vehicles)}
     records, scores, statuses = {}, {}, {}
     fix = config.sensors.position_fix
-    dt = config.timing.control_step_s
     for run in runs:
         name, flight = run.name, flights[run.name]
         own_truth = flight.truth
