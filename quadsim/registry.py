@@ -123,5 +123,5 @@ FILTERS: Registry = Registry("filter", builtins=("quadsim.filters.builtin", "qua
                               entry_point_group="quadsim.filters")
 CONTROLLERS: Registry = Registry("controller", builtins=("quadsim.control.open_loop", "quadsim.control.cascade",
                                                          "quadsim.control.lqr"))
-GUST_MODELS: Registry = Registry("gust model", builtins=("quadsim.wind.shaping",))
+GUST_MODELS: Registry = Registry("gust model", builtins=("quadsim.wind.turbulence",))
 SENSORS: Registry = Registry("sensor", builtins=("quadsim.world.sensors",))

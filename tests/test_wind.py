@@ -26,7 +26,7 @@ from quadsim import wind
 from quadsim.config import CONFIG_DIR, WindConfig
 from quadsim.loading import load_scenario
 from quadsim import registry
-from quadsim.wind import shaping
+from quadsim.wind import turbulence
 
 DT_S = 1e-3  # the physics step
 FS_HZ = 1.0 / DT_S
@@ -323,7 +323,7 @@ def test_block_recursion_matches_plain_loop(model):
         for m in (1, 2, 3, 17, 100, 1001):  # squares, non-squares, m not a multiple of the block length
             x0 = rng.standard_normal((3, smp.phi.shape[0]))
             xi = rng.standard_normal((3, m, smp.g.shape[1]))
-            y, x_end = shaping._propagate(smp.phi, smp.g, smp.c, x0, xi)
+            y, x_end = turbulence._propagate(smp.phi, smp.g, smp.c, x0, xi)
             y_ref, x_ref = plain_loop(smp, x0, xi)
             scale = np.abs(y_ref).max()
             np.testing.assert_allclose(y, y_ref, rtol=0, atol=1e-12 * scale)
@@ -333,9 +333,9 @@ def test_block_recursion_matches_plain_loop(model):
 def test_generate_matches_plain_loop_across_chunks(monkeypatch):
     # Shrink the chunk so that the record spans several chunks, then rebuild it from the documented draw order
     # with the plain loop.
-    monkeypatch.setattr(shaping, "_CHUNK_SAMPLES", 200)
+    monkeypatch.setattr(turbulence, "_CHUNK_SAMPLES", 200)
     n_rec, n_steps = 2, 333
-    chunk = shaping._chunk_len(n_rec)
+    chunk = turbulence._chunk_len(n_rec)
     assert chunk < n_steps
     turb = wind.Turbulence("von_karman", PAPER)
     got = turb.generate(n_steps, DT_S, np.random.default_rng(5), n_records=n_rec)

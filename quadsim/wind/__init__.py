@@ -3,15 +3,16 @@
 * :mod:`quadsim.wind.mil8785c`: the low-altitude parameters (sigma, L, V) and the true Von Karman and Dryden
   spectra.
 * :mod:`quadsim.wind.shaping`: the shaping filters (rational Von Karman, Dryden, the paper's corrected second-order
-  form), their exact (Van Loan) discretisation, stationary (Lyapunov) start and sampling of one record or a batch;
-  the gust models of :data:`quadsim.registry.GUST_MODELS` (``von_karman``, ``dryden``, ``paper``, ``none``) and
-  :func:`gust_model`, which builds the one a scenario's wind configuration names.
+  form), their exact (Van Loan) discretisation and stationary (Lyapunov) start;
+* :mod:`quadsim.wind.turbulence`: the generator of one record or a batch from a pair of them, the gust models of
+  :data:`quadsim.registry.GUST_MODELS` (``von_karman``, ``dryden``, ``paper``, ``none``) and :func:`gust_model`,
+  which builds the one a scenario's wind configuration names.
 
 Gusts are ``[u_g, w_g]``: u_g along +p_n (world x, north), w_g positive **down** (like the body velocity w).
 How they push the vehicle (drag, world frame) is :mod:`quadsim.world.aero`.
 """
 
-from quadsim.wind import mil8785c, shaping
+from quadsim.wind import mil8785c, shaping, turbulence
 from quadsim.wind.mil8785c import (
     FT_PER_M,
     TurbulenceParams,
@@ -23,16 +24,13 @@ from quadsim.wind.mil8785c import (
 )
 from quadsim.wind.shaping import (
     S0_PI,
-    GustModel,
     GustSampler,
     ShapingFilter,
-    Turbulence,
-    check_config,
     dryden_filters,
-    gust_model,
     paper_default_wn_radps,
     paper_filters,
     von_karman_filters,
 )
+from quadsim.wind.turbulence import GustModel, Turbulence, check_config, gust_model
 
-__all__ = mil8785c.__all__ + shaping.__all__
+__all__ = mil8785c.__all__ + shaping.__all__ + turbulence.__all__
