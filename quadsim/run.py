@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from estimators.model import STATE_NAMES
-from quadsim.experiment import record
+from quadsim.experiment import record, views
 from quadsim.world.sensors import warn_silent_sensors
 from quadsim.world.truth import mix
 from quadsim.cli import (EXIT_FAILED_RUN, ArgumentParser, check_outputs, duration_option, fail, filter_list_option,
@@ -121,7 +121,7 @@ def write_recording(path: Path, result: TrialResult) -> Path:
         flights = tuple(f.flown_by for f in flown)
         # the paper's position fix is the estimation tab's measurement; any other sensor has a tab of its own
         shown = fields if set(fields) != {"position"} else None
-        return rec.close(record.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
+        return rec.close(views.blueprint(filters=result.filters, wind=has_wind, duration_s=float(t[-1]),
                                           flights=flights, sensors=shown))
     except BaseException:
         rec.abandon()

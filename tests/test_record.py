@@ -11,7 +11,7 @@ import rerun.blueprint as rrb
 from scipy import stats
 
 from estimators.model import STATE_NAMES
-from quadsim.experiment import record
+from quadsim.experiment import record, views
 from quadsim.registry import FILTERS
 
 BUILT_IN = ("ekf", "ukf", "pf")
@@ -40,7 +40,7 @@ def write(path, filters=BUILT_IN):
     record.write_measurements(rec, t[1:], measurement)
     for name in filters:
         record.write_estimate(rec, name, t[1:], x, P, truth[1:], nees, nis)
-    rec.close(record.blueprint(filters=filters, wind=False, duration_s=float(t[-1])))
+    rec.close(views.blueprint(filters=filters, wind=False, duration_s=float(t[-1])))
     return t, truth, x, std, nees, nis, measurement
 
 
@@ -154,15 +154,15 @@ def test_every_view_of_the_blueprint_shows_data_of_the_recording(tmp_path):
     names = BUILT_IN + PLUG_INS[:1]
     write(path, filters=names)
     entities = set(record.read_scalars(path)) | {c.entity_path for c in rr.chunk.RrdReader(str(path)).stream()}
-    views = dict(expressions(record.blueprint(filters=names, wind=False, duration_s=0.6).root_container))
-    titles = {view.name for view in views}
+    shown = dict(expressions(views.blueprint(filters=names, wind=False, duration_s=0.6).root_container))
+    titles = {view.name for view in shown}
     for promised in ("p_n (m), 4 s window", "h (m), 4 s window", "log10 NEES, 95% χ² band", "log10 NIS, 95% χ² band",
                      "p_n error (m), 4 s window", "h error (m), 4 s window", "u (m/s)", "q (rad/s)"):
         assert promised in titles
-    for view, contents in views.items():
+    for view, contents in shown.items():
         for expression in contents:
             assert any(matches(expression, e) for e in entities), (view.name, expression)
-    consistency = next(c for v, c in views.items() if v.name.startswith("log10 NEES"))
+    consistency = next(c for v, c in shown.items() if v.name.startswith("log10 NEES"))
     assert "/chi2_band/log10_nees/**" in consistency
     assert {f"/consistency/{record.entity_part(n)}/log10_nees" for n in names} <= set(consistency)
 
@@ -172,30 +172,30 @@ def arrow(batch):
 
 
 def test_the_3d_view_looks_along_y_level_with_the_vehicle_and_follows_it():
-    views = dict(expressions(record.blueprint(filters=BUILT_IN, wind=True, duration_s=20.0).root_container))
-    (view,) = [v for v in views if isinstance(v, rrb.Spatial3DView)]
+    shown = dict(expressions(views.blueprint(filters=BUILT_IN, wind=True, duration_s=20.0).root_container))
+    (view,) = [v for v in shown if isinstance(v, rrb.Spatial3DView)]
     eye = view.properties["EyeControls3D"]
     (position,), (target,), (up,) = arrow(eye.position), arrow(eye.look_target), arrow(eye.eye_up)
     offset = np.subtract(position, target)
     assert offset[0] == 0 and offset[2] == 0 and offset[1] < 0  # from -y: north (+x) to the right, z up
     assert up == [0.0, 0.0, 1.0]
-    assert arrow(eye.tracking_entity) == [record.TRACKED_ENTITY]
-    assert record.TRACKED_ENTITY.startswith("/world/truth/body/")  # an entity with geometry, moved by the body
+    assert arrow(eye.tracking_entity) == [views.TRACKED_ENTITY]
+    assert views.TRACKED_ENTITY.startswith("/world/truth/body/")  # an entity with geometry, moved by the body
 
 
 def test_position_plots_follow_the_cursor_with_room_for_their_legend():
-    views = dict(expressions(record.blueprint(filters=BUILT_IN, wind=True, duration_s=20.0).root_container))
-    p_n = next(v for v in views if v.name.startswith("p_n (m)"))
+    shown = dict(expressions(views.blueprint(filters=BUILT_IN, wind=True, duration_s=20.0).root_container))
+    p_n = next(v for v in shown if v.name.startswith("p_n (m)"))
     (window,) = arrow(p_n.properties["VisibleTimeRanges"].ranges)
     assert window["timeline"] == record.TIMELINE
     assert window["range"] == {"start": -3_000_000_000, "end": 1_000_000_000}
     (axis,) = arrow(p_n.properties["TimeAxis"].view_range)
     assert axis["end"] == 1_000_000_000
-    assert (-3e9 - axis["start"]) / (1e9 - axis["start"]) == pytest.approx(record.LEGEND_STRIP, abs=1e-6)
+    assert (-3e9 - axis["start"]) / (1e9 - axis["start"]) == pytest.approx(views.LEGEND_STRIP, abs=1e-6)
     legend = p_n.properties["PlotLegend"]
     assert arrow(legend.visible) == [True]
     assert arrow(legend.corner) == arrow(rrb.components.Corner2DBatch("LeftTop"))
-    nees = next(v for v in views if v.name.startswith("log10 NEES"))
+    nees = next(v for v in shown if v.name.startswith("log10 NEES"))
     (axis,) = arrow(nees.properties["TimeAxis"].view_range)
     assert axis["start"] < 0 and axis["end"] > 20e9  # the legend's strip before t = 0, the last label after 20 s
 
@@ -244,17 +244,17 @@ def test_closed_loop_each_estimate_is_drawn_against_its_own_vehicle_and_its_refe
     np.testing.assert_array_equal(series["/flight/ukf/measurement/h"][1], result.flights["ukf"].sensors["position"].z[:, 1])
     entities = set(series) | {c.entity_path for c in rr.chunk.RrdReader(str(path)).stream()}
     assert {"/world/flight/ukf/reference/path", "/world/flight/ukf/reference/setpoint"} <= entities
-    views = dict(expressions(record.blueprint(filters=("ekf", "ukf"), wind=True, duration_s=0.5,
+    layout = dict(expressions(views.blueprint(filters=("ekf", "ukf"), wind=True, duration_s=0.5,
                                               flights=("ekf", "ukf")).root_container))
-    for view, contents in views.items():
+    for view, contents in layout.items():
         for expression in contents:
             if not expression.startswith("- "):
                 assert any(matches(expression, e) for e in entities), (view.name, expression)
     for state, title in (("p_n", "p_n (m), 4 s window"), ("theta", "theta (rad)")):
-        shown = next(c for v, c in views.items() if v.name == title)
+        shown = next(c for v, c in layout.items() if v.name == title)
         assert f"/truth/{state}" not in shown and {f"/flight/ekf/{state}", f"/flight/ukf/{state}"} <= set(shown)
-    p_n = next(c for v, c in views.items() if v.name == "p_n (m), 4 s window")
+    p_n = next(c for v, c in layout.items() if v.name == "p_n (m), 4 s window")
     assert "/flight/ukf/measurement/p_n" in p_n and "/measurement/p_n" not in p_n
-    (scene,) = [v for v in views if isinstance(v, rrb.Spatial3DView)]
-    assert "- /world/truth/**" in views[scene]  # the first vehicle once, as its flight
+    (scene,) = [v for v in layout if isinstance(v, rrb.Spatial3DView)]
+    assert "- /world/truth/**" in layout[scene]  # the first vehicle once, as its flight
     assert arrow(scene.properties["EyeControls3D"].tracking_entity) == ["/world/flight/ekf/body/frame"]

@@ -492,7 +492,7 @@ def test_the_commands_take_a_preset_and_refuse_a_bad_sensor_file(tmp_path, capsy
 def test_every_sensor_is_recorded_at_its_own_times_and_its_tab_shows_it(tmp_path):
     import rerun as rr
 
-    from quadsim.experiment import record
+    from quadsim.experiment import record, views
     from quadsim.experiment.trial import run_trial
     from quadsim.filters import sensors_of
     from quadsim.run import write_recording
@@ -507,13 +507,13 @@ def test_every_sensor_is_recorded_at_its_own_times_and_its_tab_shows_it(tmp_path
             np.testing.assert_allclose(t, result.sensors[name].time_s, rtol=0, atol=1e-9)
             np.testing.assert_array_equal(v, result.sensors[name].z[:, i])
     fields = {s.name: s.fields for s in sensors_of(config)}
-    tab = record.sensors_tab(fields, 1.0)
+    tab = views.sensors_tab(fields, 1.0)
     entities = set(series)
     shown = [c for view in tab.contents for c in ([view.contents] if isinstance(view.contents, str)
                                                   else list(view.contents))]
     # 6 sensor series, and the truth beside each that measures a state (q, h, p_n, h)
     assert len(shown) == 10 and all(c in entities for c in shown), sorted(set(shown) - entities)
-    tabs = record.blueprint(wind=False, duration_s=1.0, sensors=fields).root_container
+    tabs = views.blueprint(wind=False, duration_s=1.0, sensors=fields).root_container
     assert isinstance(tabs, rr.blueprint.Tabs) and [c.name for c in tabs.contents] == ["estimation", "sensors"]
 
 
