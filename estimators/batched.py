@@ -87,7 +87,7 @@ def run_population(kind: type, population: Sequence[FilterParams], model: Proces
         f.predict(commands[k])
         f.update(measurements[k])
         out[:, k] = f.x
-    for i in np.flatnonzero(getattr(f, "failed_at", np.full(f.n_candidates, -1)) >= 0):
+    for i in np.flatnonzero(f.failed_at >= 0):
         out[i, f.failed_at[i]:] = np.nan
     return out
 

@@ -132,6 +132,9 @@ class ParticlePopulation(LikelihoodUpdate, Resampling, FilterLayout):
         self._init_layout(model, n)
         self.model, self.population, self.rng = model, population, rng
         self.n_candidates, self.n_x, self.n_particles = Pn, n, N
+        #: the step each candidate broke down at, -1 for none: a particle filter never does (an update no particle
+        #: explains keeps its prior, counted in ``n_degenerate_updates``), as the Kalman populations' may
+        self.failed_at = np.full(Pn, -1)
         self.covariance = bool(covariance)
         #: what a bare z is a reading of, per candidate: the position with that candidate's R
         self.default_measurements = [position_measurement(p.R) for p in population]
