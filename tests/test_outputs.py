@@ -257,14 +257,14 @@ def test_run_a_full_disk_in_the_recording_is_one_line_naming_it(tmp_path, monkey
 
 
 def test_tune_a_full_disk_at_its_last_output_keeps_all_three_earlier_ones(tmp_path, monkeypatch):
-    import quadsim.tune
+    import quadsim.tune.outputs
 
     out = tmp_path / "x.yaml"
     earlier = {p: f"earlier {p.name}".encode() for p in (out, out.with_suffix(".trace.csv"),
                                                         out.with_suffix(".trace.png"))}
     for path, content in earlier.items():
         path.write_bytes(content)
-    monkeypatch.setattr(quadsim.tune, "plot_trace", full_disk)  # the YAML and the CSV partials are written first
+    monkeypatch.setattr(quadsim.tune.outputs, "plot_trace", full_disk)  # the YAML and CSV partials are written first
     result = run_cli("--filter", "ekf", "--duration", "0.3", "--tuning", DATA / "tuning" / "one_generation.yaml",
                      "--out", out, module="quadsim.tune")
     assert result.returncode == 4, result.stderr

@@ -358,9 +358,9 @@ def test_help_offers_only_filters_it_tunes_and_names_every_default():
 def interrupt_on_call(monkeypatch, n: int, exception):
     """population_costs raises ``exception`` on its n-th call (the first scores the starts, then one per
     generation)."""
-    import quadsim.tune
+    import quadsim.tune.search
 
-    real, calls = quadsim.tune.population_costs, [0]
+    real, calls = quadsim.tune.search.population_costs, [0]
 
     def costs(*args, **kwargs):
         calls[0] += 1
@@ -368,7 +368,7 @@ def interrupt_on_call(monkeypatch, n: int, exception):
             raise exception()
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(quadsim.tune, "population_costs", costs)
+    monkeypatch.setattr(quadsim.tune.search, "population_costs", costs)
 
 
 @pytest.mark.parametrize("exception, code", [("KeyboardInterrupt", 130), ("Terminated", 143)])
