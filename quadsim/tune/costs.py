@@ -80,9 +80,8 @@ class RecordedEstimates(Estimators):
             self.x = np.empty((len(f.x), self.n_steps, f.x.shape[1]))
         self.x[:, k] = f.x
         if k + 1 == self.n_steps:
-            failed_at = getattr(f, "failed_at", None)
-            for i in [] if failed_at is None else np.flatnonzero(failed_at >= 0):
-                self.x[i, failed_at[i]:] = np.nan
+            for i in np.flatnonzero(f.failed_at >= 0):
+                self.x[i, f.failed_at[i]:] = np.nan
 
     def estimates(self) -> list:
         return [None]
