@@ -20,11 +20,28 @@ from contextlib import contextmanager
 from pathlib import Path
 
 
+def _command_path() -> Path | None:
+    """The file of the ``python -m quadsim.X`` this process runs, ``quadsim/X.py`` or, for a command that is a
+    package, ``quadsim/X/__main__.py``; None when ``argv[0]`` names none. While ``python -m`` imports a package,
+    before its ``__main__`` runs, ``argv[0]`` is still ``-m`` and the module is read from ``sys.orig_argv``."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    if argv0 == "-m":
+        argv = getattr(sys, "orig_argv", [])
+        module = argv[argv.index("-m") + 1] if "-m" in argv[:-1] else ""
+        return Path(*module.split("."), "__main__.py") if module else None
+    return Path(argv0) if argv0 else None
+
+
+def _command_name(path: Path) -> str:
+    return path.parent.name if path.name == "__main__.py" else path.stem
+
+
 def _quiet_interrupts(kind, value, traceback, _default=sys.excepthook):
     """An interrupt that escapes a command before its ``handled_signals`` (during its imports, say) is one line
     too; Python still exits by the signal (status 130 in a shell)."""
     if issubclass(kind, KeyboardInterrupt):
-        command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
+        path = _command_path()
+        command = _command_name(path) if path else "python"
         print(f"\npython -m quadsim.{command}: interrupted", file=sys.stderr)
         return
     _default(kind, value, traceback)
@@ -36,7 +53,8 @@ if sys.excepthook is sys.__excepthook__:
 
 def _terminated_while_loading(signum, frame):
     """SIGTERM before a command's ``handled_signals``: nothing is written yet, so one line and 143 at once."""
-    command = Path(sys.argv[0]).stem if sys.argv and sys.argv[0] else "python"
+    path = _command_path()
+    command = _command_name(path) if path else "python"
     try:
         sys.stderr.write(f"\npython -m quadsim.{command}: terminated\n")
         sys.stderr.flush()
@@ -45,9 +63,11 @@ def _terminated_while_loading(signum, frame):
 
 
 # Python's default for SIGTERM is to die silently. Only a command (``python -m quadsim.X``, whose argv[0] is then
-# quadsim/X.py) gets this handler; a program that imports the package keeps its own.
-if (signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and sys.argv and sys.argv[0]
-        and Path(sys.argv[0]).parent.name == "quadsim"):
+# quadsim/X.py, or quadsim/X/__main__.py for a package) gets this handler; a program that imports the package keeps
+# its own.
+_COMMAND = _command_path()
+if (signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and _COMMAND is not None
+        and (_COMMAND.parent.parent if _COMMAND.name == "__main__.py" else _COMMAND.parent).name == "quadsim"):
     try:
         signal.signal(signal.SIGTERM, _terminated_while_loading)
     except ValueError:  # imported outside the main thread: signals are not ours to handle there
