@@ -65,8 +65,8 @@ _LEGACY_STATUS = {"non-finite state": "nonfinite"}
 
 
 #: Modules that never change a trial's numbers: editing them does not mark trials as computed by other code.
-_NOT_IN_TRIALS = {"quadsim/report/", "quadsim/experiment/statistics.py", "quadsim/tune.py",
-                  "quadsim/experiment/record.py",
+_NOT_IN_TRIALS = {"quadsim/report/", "quadsim/experiment/statistics.py", "quadsim/tune/", "quadsim/study/",
+                  "quadsim/experiment/record.py", "quadsim/experiment/views.py",
                   "estimators/batched.py"}
 
 
