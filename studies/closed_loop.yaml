@@ -4,7 +4,7 @@ about: >
   filters; the figure-8 over more seeds; the wind UKF's disturbance feed-forward.
 guide: README "Closed loop".
 size: >
-  Smaller than the README's figures, so that the study runs in about 10 minutes on a heavily shared 2-core
+  Smaller than the README's figures, so that the study runs in about 10 minutes on a 2-core
   machine: single runs at seeds 0-1 (the README: 0-2; Category 5 seed 0 alone), 60 s; the figure-8 campaign 3
   seeds x 60 s (the README: 20); the feed-forward benchmark 4 seeds x 30 s (the README: 10).
 parts:

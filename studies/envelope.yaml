@@ -6,7 +6,7 @@ about: >
 guide: README "Closed loop".
 size: >
   The README's figures were measured with 10 seeds x 60 s per level (240 trials). Here 3 seeds x 60 s (72
-  trials), so that the study runs in about 15 minutes on a heavily shared 2-core machine; the intervals are wider.
+  trials), so that the study runs in about 15 minutes on a 2-core machine; the intervals are wider.
 parts:
   - name: envelope
     campaign:

@@ -6,7 +6,7 @@ about: >
 guide: README "Running and comparing filters" and "Campaigns"; docs/reference.md section 4, "What the filters do in the paper's scenario".
 size: >
   The README's figures were measured with 30 seeds x 30 s (360 trials). Here 4 seeds x 30 s (48 trials), so that
-  the study runs in about 10 minutes on a heavily shared 2-core machine; the intervals are wider.
+  the study runs in about 10 minutes on a 2-core machine; the intervals are wider.
 parts:
   - name: wind_levels
     campaign:

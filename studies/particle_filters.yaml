@@ -5,7 +5,7 @@ about: >
 guide: README "Filters" (RPF, RBPF).
 size: >
   The README's RPF figures were measured with 10 seeds x 30 s, its RBPF figures with 30 seeds x 30 s. Here 4
-  seeds x 30 s for all, so that the study runs in about 10 minutes on a shared 2-core machine.
+  seeds x 30 s for all, so that the study runs in about 10 minutes on a 2-core machine.
 parts:
   - name: pf_rpf
     campaign:

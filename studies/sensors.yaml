@@ -6,7 +6,7 @@ about: >
 guide: README "Sensors".
 size: >
   The README's figures were measured with 40 seeds x 30 s (open loop) and 20 seeds x 30 s (hold). Here 3 seeds x
-  30 s each, so that the study runs in about 10 minutes on a heavily shared 2-core machine; the intervals are wider.
+  30 s each, so that the study runs in about 10 minutes on a 2-core machine; the intervals are wider.
 parts:
   - name: paper
     campaign: {filter: [ekf, ukf, ukf_wind], seeds: 3, duration: 30}

@@ -8,7 +8,7 @@ about: >
 guide: README "Filters" (wind-aware filters) and "Closed loop" (feed-forward).
 size: >
   The README's figures were measured with 30 seeds x 30 s per scenario. Here 3 seeds x 30 s, so that the study
-  runs in about 12 minutes on a shared 2-core machine; the intervals are wider. The gust floor over 3 seeds x 60 s
+  runs in about 12 minutes on a 2-core machine; the intervals are wider. The gust floor over 3 seeds x 60 s
   (the script's default and the README's: 10 seeds).
 parts:
   - name: paper_sensors
