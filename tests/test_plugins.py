@@ -327,18 +327,22 @@ def test_a_filter_that_predicts_with_the_imu_runs_from_outside_the_package(tmp_p
 
 
 def test_a_declared_capability_works_through_tune_and_campaign(tmp_path):
-    """The disturbance filter is tuned (open loop: closed-loop tuning flies batched populations, which only the
-    EKF and UKF have); tune replays commands and the position fix only, so it refuses a filter that predicts with
-    the IMU in one line, as it refuses the strapdown filters; the campaign flies both."""
+    """Both declared filters are tuned (open loop: closed-loop tuning flies batched populations, which only the EKF
+    and UKF have), each candidate as a trial runs it, the IMU-driven one predicting with the IMU; on the paper's
+    sensors, without an IMU, tune refuses that one in one line naming it; the campaign flies both."""
     imu, push = f"{DECLARED}:ConstantVelocityOnImu", f"{DECLARED}:ConstantVelocityWithPush"
-    tuned = run_command("quadsim.tune", "--filter", push, "--generations", "1", "--population", "4", "--duration", "1", "--out", tmp_path / "t.yaml",
-                        "--no-progress")
-    assert tuned.returncode == 0, tuned.stderr
-    assert (tmp_path / "t.yaml").is_file()
-    refused = run_command("quadsim.tune", "--filter", imu, "--sensors", "px4_like", "--out", tmp_path / "u.yaml",
-                          "--no-progress")
+    with_imu = Path(__file__).parent / "data" / "tuning" / "hurricane_with_imu.yaml"
+    for name, config, out in ((push, CONFIG_DIR / "hurricane_cat5.yaml", "t.yaml"), (imu, with_imu, "u.yaml")):
+        tuned = run_command("quadsim.tune", "--filter", name, "--config", config, "--generations", "1",
+                            "--population", "4", "--duration", "1", "--out", tmp_path / out, "--no-progress")
+        assert tuned.returncode == 0, tuned.stderr
+        assert (tmp_path / out).is_file()
+        rows = {line.split()[0]: float(line.split()[1]) for line in tuned.stdout.splitlines()
+                if line.split() and line.split()[0] in ("default", "tuned")}
+        assert 0 < rows["tuned"] <= rows["default"] < float("inf")  # finite costs: every candidate ran
+    refused = run_command("quadsim.tune", "--filter", imu, "--out", tmp_path / "v.yaml", "--no-progress")
     assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
-    assert "ConstantVelocityOnImu" in refused.stderr
+    assert "VelocityOnImu" in refused.stderr and "imu" in refused.stderr  # the name, shortened to fit the line
     out = tmp_path / "campaign"
     done = run_command("quadsim.campaign", "--filter", f"{imu},{push}", "--sensors", "px4_like", "--seeds", "1",
                        "--duration", "1", "--workers", "1", "--out", out, "--no-progress")

@@ -329,7 +329,7 @@ def test_a_tuned_filter_that_ends_lost_is_written_with_a_warning(tmp_path):
 @pytest.mark.parametrize("args, fragment", [
     (["--filter", "ekf", "--particles", "100"], "--particles"),
     (["--filter", "oracle"], "nothing to tune"),
-    (["--filter", "ekf_strapdown"], "imu"),
+    (["--filter", "ekf_strapdown"], "imu"),  # on the paper's sensors: no IMU to predict with
 ])
 def test_options_that_do_not_apply_are_refused(tmp_path, args, fragment):
     result = run_cli(*args, "--duration", "0.3", "--out", tmp_path / "x.yaml")
@@ -347,7 +347,7 @@ def test_help_offers_only_filters_it_tunes_and_names_every_default():
         tune_main(["--help"])
     helptext = " ".join(text.getvalue().split())
     filters = helptext.split("one after another (required):")[1].split("--cost")[0]
-    assert "ekf" in filters and "oracle" not in filters and "strapdown" not in filters
+    assert "ekf" in filters and "ekf_strapdown" in filters and "oracle" not in filters
     sections = helptext.split("options:")[1]
     for option in ("--config", "--tuning", "--generations", "--population", "--duration", "--seeds", "--seed",
                    "--particles", "--out", "--sensors", "--no-progress"):

@@ -222,7 +222,7 @@ class EstimatorRun:
             self._commands.append((t_s - self.dt_s, np.array(command[:2], dtype=float)))
         current, late = {}, []
         for sensor, z, sample_s in readings:
-            if sensor == self.input_sensor:
+            if sensor == self.input_sensor or sensor not in self.models:  # its input, or a sensor it was not given
                 continue
             target = k if sample_s > t_s - self.dt_s * (1 + 1e-9) else self._step_of(sample_s)
             if target == k:

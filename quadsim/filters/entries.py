@@ -16,16 +16,16 @@ from __future__ import annotations
 import argparse
 import inspect
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
-from estimators import FilterParams, Measurement, position_measurement
+from estimators import FilterParams
 from estimators.capabilities import PredictsWithSensor, ReadsTruth
 from estimators.model import STATE_NAMES
 from estimators.wind import WindParams
-from quadsim import interrupts
 from quadsim.registry import FILTERS
+
 
 @dataclass(frozen=True)
 class Tunable:
@@ -93,7 +93,7 @@ class FilterEntry:
     population(candidates, model, rng) -> a population filter: every candidate of a GA population at once
         (``predict(u)`` with the command, ``update(z)`` with a bare position reading read with each candidate's
         own R, ``x`` (P, n) after each, ``failed_at`` (P,), -1 or the step a candidate broke down at), or None:
-        tuning then steps the candidates one at a time (``population_filter``).
+        tuning then runs the candidates one at a time, each as a trial runs it.
     tunable : the search space of ``quadsim.tune``.
     colour : RGB of its traces in the recording (None: one is derived from the name). The package's filters use
         Okabe-Ito colours (orange, sky blue, reddish purple, bluish green), told apart on a dark background and
@@ -142,47 +142,6 @@ class FilterEntry:
         needs = obj.input_sensor if issubclass(declared, PredictsWithSensor) else None
         return cls(name=name, build=build, description=doc, needs_sensor=needs,
                    estimator=not issubclass(declared, ReadsTruth))
-
-    def population_filter(self, candidates: Sequence[FilterParams], model: Any, rng: np.random.Generator):
-        """Every candidate at once (the ``population`` form; without one, ``OneAtATime``), each from a copy of
-        ``rng`` (common random numbers)."""
-        if self.population is not None:
-            return self.population(candidates, model, rng)
-        return OneAtATime(self.build, candidates, model, rng)
-
-
-class OneAtATime:
-    """A population of single filters of one entry, stepped in turn, as a batched population is: ``predict(u)``,
-    ``update(z)`` with a bare position reading read with each candidate's own R, ``x`` (P, n), ``failed_at``. A
-    candidate that breaks down stops there (its ``x`` row NaN), as a filter in a trial."""
-
-    def __init__(self, build, candidates: Sequence[FilterParams], model: Any, rng: np.random.Generator):
-        self.filters = [build(params, model, _copy(rng)) for params in candidates]
-        self.positions = [position_measurement(params.R) for params in candidates]  # as the batched forms read z
-        self.dt_s = model.dt_s
-        self.failed_at = np.full(len(candidates), -1)
-        self.x = np.full((len(candidates), np.asarray(self.filters[0].x).size), np.nan)
-        self._k, self._u = 0, None
-
-    def predict(self, u: np.ndarray) -> None:
-        self._u = u
-
-    def update(self, z: np.ndarray) -> None:
-        k = self._k
-        self._k += 1
-        with np.errstate(all="ignore"):
-            for i, f in enumerate(self.filters):
-                if self.failed_at[i] >= 0:
-                    continue
-                try:
-                    f.predict(self._u)
-                    f.update(Measurement((k + 1) * self.dt_s, z, self.positions[i]))
-                    self.x[i] = f.x
-                except BaseException as err:  # a breakdown ends that candidate, as in a trial
-                    if interrupts.by_user(err):
-                        raise
-                    self.failed_at[i] = k
-                    self.x[i] = np.nan
 
 
 #: What every filter must have, whatever it is built from (``estimators.base.Filter``; docs/reference.md section 4):

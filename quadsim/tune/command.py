@@ -23,7 +23,7 @@ from quadsim.experiment.estimator_run import check_filter
 from quadsim.experiment.memory import check_memory
 from quadsim.filters import default_params_for
 from quadsim.control.build import build_controller
-from quadsim.tune.costs import CLOSED_LOOP_KINDS, holdout_warnings, population_costs
+from quadsim.tune.costs import CLOSED_LOOP_KINDS, holdout_warnings, population_costs, tuned_sensors
 from quadsim.tune.data import TuningData, check_closed_loop_sensors, check_fix_every_step
 from quadsim.tune.outputs import PROG, interrupted, params_file_key, trace_paths, write_outputs
 from quadsim.tune.search import tune
@@ -35,9 +35,8 @@ COSTS = ("j1", "j2", "tracking")
 
 
 def tunable_names() -> list[str]:
-    """The registered filters that tune can tune: not the oracle (given the true state, it has nothing to tune),
-    nor a filter that predicts with a sensor (tuning replays the commands and the position fix only)."""
-    return [name for name in FILTERS.names() if resolve(name).tunable and resolve(name).needs_sensor is None]
+    """The registered filters that tune can tune: not the oracle (given the true state, it has nothing to tune)."""
+    return [name for name in FILTERS.names() if resolve(name).tunable]
 
 
 def tunable_filter_option(value: str) -> str:
@@ -49,9 +48,6 @@ def tunable_filter_option(value: str) -> str:
     if not entry.tunable:
         raise argparse.ArgumentTypeError(f"{value} has nothing to tune ({entry.description}); tunable: "
                                          f"{', '.join(tunable_names())} or module:attribute")
-    if entry.needs_sensor is not None:
-        raise argparse.ArgumentTypeError(f"{value} predicts with the {entry.needs_sensor}, and tuning replays the "
-                                         "commands and the position fix only")
     return value
 
 
@@ -216,7 +212,8 @@ def _main(args) -> int:
             print(f"{PROG}: warning: the search bounds{f' of {args.tuning}' if args.tuning else ''} exclude the "
                   f"{name}'s {', '.join(outside)}; it is scored clipped to them, as {label!r}", file=sys.stderr)
             starts = {(label if k == name else k): (space.clipped(v) if k == name else v) for k, v in starts.items()}
-    extra = [s for s in config.sensors.names if s != config.sensors.position_fix]
+    given = {s.name for s in tuned_sensors(entry, config)}
+    extra = [s for s in config.sensors.names if s not in given]
     if open_loop and extra:
         print(f"{PROG}: warning: tuning scores the position fix ({config.sensors.position_fix}) only; the "
               f"scenario's {', '.join(extra)} {'is' if len(extra) == 1 else 'are'} not used", file=sys.stderr)

@@ -13,13 +13,15 @@ from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.build import build_controller
 from quadsim.control.open_loop import Schedule
-from quadsim.experiment.loop import Estimators, fly
+from quadsim.experiment.estimator_run import EstimatorRun
+from quadsim.experiment.loop import Estimators, fly, replay
 from quadsim.experiment.metrics import FilterStatus, cost_j1, cost_j2
 from quadsim.experiment.records import ExitStatus, TruthRecord
 from quadsim.experiment.trial import flight_score, run_trial
 from quadsim.experiment.vehicles import RecordedVehicle, population
 from quadsim.filters import model_of, resolve
 from quadsim.seeding import stream
+from quadsim.world.sensors import sensors_of
 from quadsim.tune.data import TuningData, check_closed_loop_sensors
 
 #: Closed loop: a crashed flight costs this (m) plus the seconds it lost before the end of its trial, so that any
@@ -62,7 +64,7 @@ class PopulationEstimates(Estimators):
 
 
 class RecordedEstimates(Estimators):
-    """A population filter (``FilterEntry.population_filter``) as the estimator moment of the loop over one flown
+    """A population filter (``FilterEntry.population``) as the estimator moment of the loop over one flown
     flight (open loop): every candidate predicts with the flight's command and updates with its position fix,
     one reading every control step (``check_fix_every_step``). ``x`` (P, n_steps, n) holds every candidate's
     estimate after each step, NaN from the step a candidate broke down at."""
@@ -117,6 +119,13 @@ def closed_loop_flights(filter_name: str, candidates: Sequence[FilterParams], co
             for (truth, _), controller in zip(flights, controllers)]
 
 
+def tuned_sensors(entry, config: ScenarioConfig) -> list:
+    """The sensors a tuned filter is given: the position fix, which the cost scores, and the sensor it predicts
+    with, if it has one (a strapdown filter's IMU)."""
+    wanted = {config.sensors.position_fix, entry.needs_sensor}
+    return [s for s in sensors_of(config) if s.name in wanted]
+
+
 def population_costs(filter_name: str, candidates: Sequence[FilterParams], data: TuningData, cost: str) -> np.ndarray:
     """Cost of every candidate averaged over the trajectories, ``(P,)``. Open loop (J1 or J2): one batched pass per
     trajectory; the particle filter of trajectory seed s draws from the same stream as ``quadsim.run --seed s``
@@ -133,13 +142,19 @@ def population_costs(filter_name: str, candidates: Sequence[FilterParams], data:
     entry = resolve(filter_name)
     model = model_of(entry, data.config)
     total = np.zeros(len(candidates))
+    dt = data.config.timing.control_step_s
     for trial in data.trials:
-        estimates = RecordedEstimates(entry.population_filter(candidates, model, stream(trial.seed, filter_name)),
-                                      trial.truth.n_steps, data.config.sensors.position_fix)
-        fly([RecordedVehicle(trial.vehicles[0])], [Schedule(lambda t_s, k, u=trial.truth.command: u[k],
-                                                             data.config.timing.control_step_s)],
-            estimates, dt_s=data.config.timing.control_step_s)
-        est = estimates.x[..., :2]
+        if entry.population is not None:  # every candidate at once
+            estimates = RecordedEstimates(entry.population(candidates, model, stream(trial.seed, filter_name)),
+                                          trial.truth.n_steps, data.config.sensors.position_fix)
+            fly([RecordedVehicle(trial.vehicles[0])], [Schedule(lambda t_s, k, u=trial.truth.command: u[k], dt)],
+                estimates, dt_s=dt)
+            est = estimates.x[..., :2]
+        else:  # one at a time, each as a trial runs it: the position fix, and the sensor it predicts with
+            runs = [EstimatorRun(filter_name, entry, params, data.config, trial.seed, trial.truth.n_steps,
+                                 sensors=tuned_sensors(entry, data.config)) for params in candidates]
+            replay(trial.vehicles[0], runs, dt)
+            est = np.stack([run.record().x[:, :2] for run in runs])
         if cost == "j1":
             total += cost_j1(est, trial.truth.state[1:, :2])
         else:
