@@ -5,8 +5,7 @@ about: >
   survivors' tracking RMSE with bootstrap intervals, each filter paired per seed against the oracle.
 guide: README "Closed loop".
 size: >
-  The README's figures were measured with 10 seeds x 60 s per level (240 trials). Here 3 seeds x 60 s (72
-  trials), so that the study runs in about 15 minutes on a 2-core machine; the intervals are wider.
+  10 seeds x 60 s per level (240 trials), the size the README's figures were measured with.
 parts:
   - name: envelope
     campaign:
@@ -14,5 +13,5 @@ parts:
                configs/hold_cat1.yaml, configs/hold_cat2.yaml, configs/hold_cat3.yaml, configs/hold_cat4.yaml,
                configs/hold_cat5.yaml]
       filter: [oracle, ekf, ukf]
-      seeds: 3
+      seeds: 10
       duration: 60

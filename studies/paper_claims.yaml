@@ -5,12 +5,11 @@ about: >
   the ground, position RMSE, mean NEES, step times, and the paper's four claims judged from paired ratios per seed.
 guide: README "Running and comparing filters" and "Campaigns"; docs/reference.md section 4, "What the filters do in the paper's scenario".
 size: >
-  The README's figures were measured with 30 seeds x 30 s (360 trials). Here 4 seeds x 30 s (48 trials), so that
-  the study runs in about 10 minutes on a 2-core machine; the intervals are wider.
+  30 seeds x 30 s (360 trials), the size the README's figures were measured with.
 parts:
   - name: wind_levels
     campaign:
       config: [configs/mil_light.yaml, configs/mil_moderate.yaml, configs/mil_severe.yaml, configs/hurricane_cat5.yaml]
       filter: [ekf, ukf, pf]
-      seeds: 4
+      seeds: 30
       duration: 30
