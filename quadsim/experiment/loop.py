@@ -149,12 +149,14 @@ def fly_one(config: ScenarioConfig, controller: Controller, *, seed: int = 0, du
                progress=progress, stage=stage)[0]
 
 
-def replay(flight: FlightRecord, runs: Sequence[EstimatorRun], dt_s: float, progress: Progress | None = None,
-           stage: str = "replay") -> None:
-    """Every run of ``runs`` over a flown flight's commands and readings, as they were flown (``RecordedVehicle``)."""
-    recorded = RecordedVehicle(flight)
+def replay(flight: FlightRecord, estimators: Estimators | Sequence[EstimatorRun], dt_s: float,
+           progress: Progress | None = None, stage: str = "replay") -> None:
+    """The estimator moment alone over a flown flight's commands and readings, as they were flown
+    (``RecordedVehicle``): ``estimators`` for the one vehicle, or single filters, all estimating it."""
+    if not isinstance(estimators, Estimators):
+        estimators = EstimatorRuns(estimators, shared=True)
     commands = flight.truth.command
-    fly([recorded], [Schedule(lambda t_s, k: commands[k], dt_s)], EstimatorRuns(runs, shared=True), dt_s=dt_s,
+    fly([RecordedVehicle(flight)], [Schedule(lambda t_s, k: commands[k], dt_s)], estimators, dt_s=dt_s,
         progress=progress, stage=stage)
 
 

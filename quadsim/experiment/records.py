@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import enum
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +108,20 @@ class FlightRecord:
     flown_by: str | None = None
     score: dict = field(default_factory=dict)
     reference_path: np.ndarray | None = None
+
+    @functools.cached_property
+    def arrivals(self) -> list[list]:
+        """Per control step k, the readings ``(name, z, sample_time_s)`` delivered after it, oldest first (one
+        instant's in the order of the sensors), as the vehicle delivered them: what a replay hands its filters
+        (formed once, however often the flight is replayed)."""
+        out: list[list] = [[] for _ in range(self.truth.n_steps)]
+        for name, rec in self.sensors.items():
+            for k, z, t in zip(rec.step.tolist(), rec.z, rec.time_s.tolist()):
+                out[k].append((name, z, t))
+        for now in out:
+            if len(now) > 1:
+                now.sort(key=lambda r: r[2])
+        return out
 
     @property
     def label(self) -> str:

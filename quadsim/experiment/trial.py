@@ -77,12 +77,8 @@ def _controllers(controller, config: ScenarioConfig):
     if controller is None or isinstance(controller, str):
         return lambda config, name=controller: build_controller(config, name)
     if isinstance(controller, Controller):
-        made = []
-
-        def make(config, given=controller):
-            made.append(None)
-            return given if len(made) == 1 else copy.deepcopy(given)
-        return make
+        unused = [controller]
+        return lambda config: unused.pop() if unused else copy.deepcopy(controller)
     return controller
 
 

@@ -179,21 +179,15 @@ def population(config: ScenarioConfig, seed: int, n: int, count: int) -> list[Ve
 
 class RecordedVehicle:
     """A flight already flown, played back through the loop: its commands and truth as they were, each sensor's
-    readings delivered after the control step they were delivered after then (one instant's in the order of the
-    sensors). Its command is the recorded one, whatever a controller asks."""
+    readings delivered after the control step they were delivered after then (``FlightRecord.arrivals``). Its
+    command is the recorded one, whatever a controller asks."""
 
     def __init__(self, flight: FlightRecord):
         truth = self.truth = flight.truth
         self.flight = flight
         self.planned = self.n = truth.n_steps
         self.states, self.commands = truth.state, truth.command
-        self._arrivals: list[list] = [[] for _ in range(self.n)]
-        for name, rec in flight.sensors.items():
-            for k, z, t in zip(rec.step.tolist(), rec.z, rec.time_s.tolist()):
-                self._arrivals[k].append((name, z, t))
-        for now in self._arrivals:
-            if len(now) > 1:
-                now.sort(key=lambda r: r[2])  # oldest first, as a vehicle delivers them
+        self._arrivals = flight.arrivals
         self.status = ExitStatus.COMPLETE
 
     def step(self, k: int, u: np.ndarray) -> ExitStatus:

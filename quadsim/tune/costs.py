@@ -12,13 +12,12 @@ from estimators import FilterParams
 from estimators.batched import BatchedEKF, BatchedUKF
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.control.build import build_controller
-from quadsim.control.open_loop import Schedule
 from quadsim.experiment.estimator_run import EstimatorRun
 from quadsim.experiment.loop import Estimators, fly, replay
 from quadsim.experiment.metrics import FilterStatus, cost_j1, cost_j2
 from quadsim.experiment.records import ExitStatus, TruthRecord
 from quadsim.experiment.trial import flight_score, run_trial
-from quadsim.experiment.vehicles import RecordedVehicle, population
+from quadsim.experiment.vehicles import population
 from quadsim.filters import model_of, resolve
 from quadsim.seeding import stream
 from quadsim.world.sensors import sensors_of
@@ -147,8 +146,7 @@ def population_costs(filter_name: str, candidates: Sequence[FilterParams], data:
         if entry.population is not None:  # every candidate at once
             estimates = RecordedEstimates(entry.population(candidates, model, stream(trial.seed, filter_name)),
                                           trial.truth.n_steps, data.config.sensors.position_fix)
-            fly([RecordedVehicle(trial.vehicles[0])], [Schedule(lambda t_s, k, u=trial.truth.command: u[k], dt)],
-                estimates, dt_s=dt)
+            replay(trial.vehicles[0], estimates, dt)
             est = estimates.x[..., :2]
         else:  # one at a time, each as a trial runs it: the position fix, and the sensor it predicts with
             runs = [EstimatorRun(filter_name, entry, params, data.config, trial.seed, trial.truth.n_steps,
