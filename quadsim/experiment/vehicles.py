@@ -58,7 +58,8 @@ class Vehicle:
                  air: StreamedAir | None = None):
         timing = config.timing
         self.world, self.gust, self.wind_xz, self.hook, self.air = world, gust, wind_xz, hook, air
-        self.rotors = getattr(hook, "rotors", None)  # the rotors' effects, whose vortex-ring count the truth reports
+        # the rotors' effects, whose vortex-ring count the truth reports
+        self.rotors = None if hook is None else hook.rotors
         self.substeps, self.h, self.dt = world.substeps, timing.physics_step_s, timing.control_step_s
         self.channels = [SensorChannel(s, seed, n, self.substeps, self.dt, self.h) for s in sensors]
         # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)
@@ -207,7 +208,7 @@ def population(config: ScenarioConfig, seed: int, n: int, count: int) -> list[Ve
     for i, world in enumerate(worlds):
         own = hook
         if hook is not None and i:  # the siblings share the wind and the model's indices, each its own force
-            own = hook.sibling()
+            own = hook.sibling(world)
         vehicles.append(Vehicle(config, seed, n, world, sensors[i], gust, wind_xz, own, air))
     return vehicles
 

@@ -15,6 +15,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from quadsim.world import substeps
+from quadsim.world.substeps import FliesSpans
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -106,7 +109,7 @@ def drag_xz(
     return (_quadratic_drag(vx - wind_x, 0.5 * rho * cda_x), _quadratic_drag(vz - wind_z, 0.5 * rho * cda_z))
 
 
-class WindForce:
+class WindForce(FliesSpans):
     """Physics hook: drag of the air-relative velocity (:func:`drag_xz`), written into ``xfrc_applied`` before
     each physics step.
 
@@ -118,6 +121,9 @@ class WindForce:
     (:meth:`control_step_forces`), chunk by chunk. With a centre-of-pressure offset ``cop_offset_m`` along the body
     z axis the drag also pitches the vehicle. ``rotors`` (:class:`quadsim.world.rotors.RotorAero`, None when its
     effects are off) adds the rotors' wrench in the wind of the step.
+
+    Without the rotors' effects it flies a run of physics steps itself (``fly_span``), compiled
+    (``quadsim.world.substeps``): the same numbers as being called before each step.
     """
 
     def __init__(self, world: "TruthWorld", wind, *, air_density_kgpm3: float, cda_x_m2: float,
@@ -126,10 +132,12 @@ class WindForce:
         if self._air is None:  # the whole flight's wind: one chunk from step 0
             self._wind_x = wind[:, 0].tolist()  # plain floats: this runs once per millisecond of simulated time
             self._wind_z = wind[:, 1].tolist()
+            self._wind_arrays = None  # the same as arrays, for the compiled steps, formed when first flown
             self.force_xz = np.zeros((len(wind), 2))
             self._force = self.force_xz
         else:  # a chunk at a time, from the first step's
             self._wind_x = self._wind_z = ()
+            self._wind_arrays = None
             self._force = np.zeros((0, 2))
             self._means: list[np.ndarray] = []  # each finished chunk's control steps' mean force
         self._first, self._count = 0, len(self._wind_x)
@@ -166,6 +174,31 @@ class WindForce:
             wrench[2] += rz
             wrench[4] = (wrench[4] if self._cop else 0.0) + rm
 
+    def fly_span(self, world: "TruthWorld", start: int, stop: int) -> int:
+        """Physics steps ``start`` to ``stop - 1`` of ``world`` (this hook's) in the compiled loop
+        (``quadsim.world.substeps.fly_drag_span``), chunk by chunk; without numba, or with the rotors' effects on,
+        none (the step reached is ``start``)."""
+        if not substeps.AVAILABLE or self.rotors is not None or world.data is not self._data:
+            return start  # (a hook flies its own world: ``sibling`` gives another world one)
+        imu = world.imu_accumulation()
+        sensordata, accel, gyro, imu_sum = imu if imu is not None else (self._no_imu, -1, -1, self._no_imu)
+        data, model = world.data, world.model
+        k = start
+        while k < stop:
+            i = k - self._first
+            if i >= self._count:
+                i = self._reach(k)
+            if self._wind_arrays is None:
+                self._wind_arrays = (np.array(self._wind_x), np.array(self._wind_z))
+            count = min(stop - k, self._count - i)
+            substeps.fly_drag_span(model._address, data._address, data.qvel, data.qpos, self._wrench,
+                                   *self._wind_arrays, self._force, i, count, *self._half_rho_cda, float(self._cop),
+                                   self._vx, self._vz, self._pitch, sensordata, accel, gyro, imu_sum)
+            k += count
+        return k
+
+    _no_imu = np.zeros(3)  # the IMU arguments of a world that does not average its IMU (unread)
+
     def _reach(self, step: int) -> int:
         """Move on to the chunk of the wind that holds ``step`` (steps come in order); its index there."""
         if self._air is None:
@@ -173,6 +206,7 @@ class WindForce:
         if self._count:  # every step of the chunk before has been flown
             self._means.append(_step_means(self._force, self._air.substeps))
         self._first, self._wind_x, self._wind_z = self._air.chunk_at(step)
+        self._wind_arrays = None
         self._count = len(self._wind_x)
         self._force = np.zeros((self._count, 2))
         return step - self._first
@@ -185,16 +219,17 @@ class WindForce:
         done = self._means + ([_step_means(self._force[:flown], substeps)] if flown > 0 else [])
         return np.concatenate(done)[:n] if done else np.zeros((0, 2))
 
-    def sibling(self) -> WindForce:
-        """The same hook for another vehicle of the population, which shares the wind and the model's indices
-        and keeps its own force and rotors; taken before any step."""
+    def sibling(self, world: "TruthWorld") -> WindForce:
+        """The same hook for ``world``, another vehicle of the population, which shares the wind and the model's
+        indices and keeps its own force and rotors; taken before any step."""
         own = copy.copy(self)
+        own._data, own._wrench = world.data, world.data.xfrc_applied[self._body]
         if self._air is None:
             own.force_xz = own._force = np.zeros_like(self.force_xz)
         else:
             own._means, own._force = [], np.zeros((0, 2))
         if self.rotors is not None:
-            own.rotors = self.rotors.sibling()
+            own.rotors = self.rotors.sibling(world)
         return own
 
 

@@ -213,8 +213,9 @@ class RotorAero:
         """Itself: the rotors' part of a hook (``WindForce.rotors`` for a hook with wind)."""
         return self
 
-    def sibling(self) -> RotorAero:
-        """The same rotors for another vehicle of the population (its own command and count)."""
+    def sibling(self, world=None) -> RotorAero:
+        """The same rotors for another vehicle of the population, ``world`` (its own command and count; the
+        rotors read the world they are applied to)."""
         own = copy.copy(self)
         own._command, own.vortex_ring_steps = (0.0, 0.0), 0
         return own

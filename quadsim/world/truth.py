@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from quadsim.config import MODEL_PATH, TimingConfig, VehicleConfig, compute_substeps
+from quadsim.world.substeps import FliesSpans
 
 BODY = "quadrotor"
 ROTORS = ("front_rotor", "rear_rotor")
@@ -193,6 +194,14 @@ class TruthWorld:
         self._imu_sum, self._imu_count = np.zeros(3), 0
         return mean
 
+    def imu_accumulation(self):
+        """What a hook that flies physics steps itself (``FliesSpans``) adds the averaging IMU's readings to after
+        each step: ``(sensordata, accelerometer address, gyro address, sum (3,))``; None without
+        ``averaging_imu`` (the world counts the steps)."""
+        if not self.averaging_imu:
+            return None
+        return self.data.sensordata, self._accelerometer, self._gyro, self._imu_sum
+
     def _accumulate_imu(self) -> None:
         data, a = self.data.sensordata, self._accelerometer
         self._imu_sum += (data[a], data[a + 2], data[self._gyro + 1])
@@ -230,12 +239,22 @@ class TruthWorld:
         stops = iter(stops)
         stop = next(stops, None)
         accumulate = self._accumulate_imu if self.averaging_imu else None
-        for k in range(start, end):
-            hook(data, k)
-            mj_step(model, data)
-            if accumulate is not None:  # mj_step's forward pass computed the sensors at this step's start
-                accumulate()
-            if k + 1 == stop:
+        fly_span = hook.fly_span if isinstance(hook, FliesSpans) else None
+        k = start
+        while k < end:
+            until = end if stop is None else stop
+            if fly_span is not None:  # as many steps as the hook can fly itself, then the rest one by one
+                reached = fly_span(self, k, until)
+                if accumulate is not None:
+                    self._imu_count += reached - k
+                k = reached
+            while k < until:
+                hook(data, k)
+                mj_step(model, data)
+                if accumulate is not None:  # mj_step's forward pass computed the sensors at this step's start
+                    accumulate()
+                k += 1
+            if k == stop:
                 self.physics_step = stop
                 at(stop)
                 stop = next(stops, None)
