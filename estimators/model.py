@@ -246,7 +246,8 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
     of that array with the state axis last: correct values, but not C-contiguous (copy it if you need that).
     Passing ``x`` as such a view (e.g. ``X.T`` of a C-contiguous ``(6, N)`` array) avoids a transpose copy.
     A batch under one input (the UKF's sigma points, a population's states under one command) goes through the
-    particle filter's compiled step when numba is there (``estimators.kernels``). Every path performs the same
+    particle filter's compiled step when numba is there (``estimators.kernels``), and so does a batch of states
+    under inputs of their own (a population of flights). Every path performs the same
     floating-point operations: batched, compiled and one-at-a-time results are identical.
     """
     if substeps < 1:
@@ -265,6 +266,9 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
         # one input for every state (the UKF's sigma points, a population's under one command): the compiled kernel,
         # the same operations (``estimators.kernels``), far cheaper than ~130 array operations on a few hundred states
         return _compiled_steps(np.broadcast_to(x, shape), u, h, params, substeps)
+    if kernels.AVAILABLE and x.ndim == 2 and u.shape == x.shape[:1] + (2,):
+        # states under inputs of their own (a population of flights, one command each): one compiled pass
+        return _compiled_steps_each(x, u, h, params, substeps)
     if math.prod(shape[:-1]) <= _SMALL_BATCH:
         # a few states: per-call overhead of ~130 array operations dominates, so one Python-float step per state
         xs = np.broadcast_to(x, shape).reshape(-1, N_X)
@@ -299,6 +303,28 @@ def _compiled_steps(x: np.ndarray, u: np.ndarray, h: float, params: QuadrotorPar
                                params.mass_kg, inertia, sc, cc)
         X = out
     return X[:, 0, :].T.reshape(x.shape)
+
+
+def _compiled_steps_each(x: np.ndarray, u: np.ndarray, h: float, params: QuadrotorParams,
+                         substeps: int) -> np.ndarray:
+    """``substeps`` RK4 steps of ``h`` of the states ``x`` (n, 6), state i under ``u[i]``, by
+    ``kernels.quadrotor_step_each``: ``_rk4_step``'s operations (numpy's tan, sin and cos of each state's angles),
+    so each state's numbers are its own single step's bit for bit."""
+    X = np.ascontiguousarray(x.T)
+    thrust, torque = np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1])
+    inertia = params.pitch_inertia_kgm2
+    a = torque / inertia
+    h2 = 0.5 * h
+    c = 0.25 * h * h * a
+    sc, cc = np.sin(c), np.cos(c)  # as _rk4_step's float(np.sin(c)), per state
+    for _ in range(substeps):
+        t1 = np.tan(0.5 * X[4])
+        te = np.tan(0.5 * ((X[5] + h2 * a) * h2))
+        out = np.empty_like(X)
+        kernels.quadrotor_step_each(X, t1, te, thrust, torque, out, h, params.gravity_mps2, params.mass_kg,
+                                    inertia, sc, cc)
+        X = out
+    return X.T
 
 
 def transition_matrix(x: np.ndarray, dt_s: float, params: QuadrotorParams) -> np.ndarray:

@@ -43,16 +43,19 @@ def test_equals_textbook_rk4(n, per_state_input, dt, substeps):
 
 
 @pytest.mark.parametrize("n", [7, 40, 1000])
-def test_batched_is_bit_identical_to_one_at_a_time(n):
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_batched_is_bit_identical_to_one_at_a_time(n, substeps):
     rng = np.random.default_rng(1)
     x = states(n, rng)
     us = np.column_stack([rng.uniform(0, 30, n), rng.normal(scale=0.3, size=n)])
     for u in (us, us[0]):
-        batched = model.propagate(x, u, 0.01, PARAMS)
-        single = np.array([model.propagate(xi, ui, 0.01, PARAMS) for xi, ui in zip(x, np.broadcast_to(u, (n, 2)))])
+        batched = model.propagate(x, u, 0.01, PARAMS, substeps=substeps)
+        single = np.array([model.propagate(xi, ui, 0.01, PARAMS, substeps=substeps)
+                           for xi, ui in zip(x, np.broadcast_to(u, (n, 2)))])
         np.testing.assert_array_equal(batched, single)
         # the particle filter's layout: an (N, 6) view of a C-contiguous (6, N) array
-        np.testing.assert_array_equal(model.propagate(np.ascontiguousarray(x.T).T, u, 0.01, PARAMS), batched)
+        np.testing.assert_array_equal(model.propagate(np.ascontiguousarray(x.T).T, u, 0.01, PARAMS,
+                                                      substeps=substeps), batched)
 
 
 def test_broadcasting_and_input_untouched():

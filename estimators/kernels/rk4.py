@@ -118,5 +118,17 @@ if AVAILABLE:
                 out[3, p, i] = vw + noise[3, i] * s3
                 out[4, p, i] = th + noise[4, i] * s4
                 out[5, p, i] = (q + h * a) + noise[5, i] * s5
+
+    @numba.njit(cache=True, error_model="numpy")
+    def quadrotor_step_each(X, t1, te, thrust, torque, out, h, g, mass, inertia, sc, cc):
+        """One RK4 step of states X (6, N) into out (6, N), state i under its own input ``(thrust[i],
+        torque[i])``; t1 = tan(theta / 2), te = tan(e / 2) and sc, cc = sin, cos of h^2 a / 4, per state."""
+        for i in range(X.shape[1]):
+            a = torque[i] / inertia
+            fm = thrust[i] / mass
+            q = X[5, i]
+            pn, hh, vu, vw, th = step(X[0, i], X[1, i], X[2, i], X[3, i], X[4, i],
+                                      stages(q, t1[i], te[i], a, h, sc[i], cc[i]), h, g, fm)
+            out[0, i], out[1, i], out[2, i], out[3, i], out[4, i], out[5, i] = pn, hh, vu, vw, th, q + h * a
 else:
-    quadrotor_step = None
+    quadrotor_step = quadrotor_step_each = None
