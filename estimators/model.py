@@ -266,9 +266,12 @@ def propagate(x: np.ndarray, u: np.ndarray, dt_s: float, params: QuadrotorParams
         # one input for every state (the UKF's sigma points, a population's under one command): the compiled kernel,
         # the same operations (``estimators.kernels``), far cheaper than ~130 array operations on a few hundred states
         return _compiled_steps(np.broadcast_to(x, shape), u, h, params, substeps)
-    if kernels.AVAILABLE and x.ndim >= 2 and u.shape[:-1] == x.shape[:-1]:
-        # states under inputs of their own (a population of flights, one command each): one compiled pass
-        return _compiled_steps_each(x.reshape(-1, N_X), u.reshape(-1, 2), h, params, substeps).reshape(x.shape)
+    if kernels.AVAILABLE and len(shape) >= 2 and u.ndim >= 2:
+        # states under inputs of their own (a population of flights, one command each, or its sigma points under
+        # their member's command): one compiled pass
+        xs = np.broadcast_to(x, shape).reshape(-1, N_X)
+        us = np.broadcast_to(u, shape[:-1] + (2,)).reshape(-1, 2)
+        return _compiled_steps_each(xs, us, h, params, substeps).reshape(shape)
     if math.prod(shape[:-1]) <= _SMALL_BATCH:
         # a few states: per-call overhead of ~130 array operations dominates, so one Python-float step per state
         xs = np.broadcast_to(x, shape).reshape(-1, N_X)
