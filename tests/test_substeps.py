@@ -44,3 +44,30 @@ def test_compiled_substeps_fly_the_python_loops_flight(source, tmp_path, monkeyp
     for name in r0:
         np.testing.assert_array_equal(r1[name].z, r0[name].z)
         np.testing.assert_array_equal(r1[name].time_s, r0[name].time_s)
+
+
+def test_the_constraint_pipeline_is_skipped_only_where_it_finds_nothing(tmp_path, monkeypatch):
+    """The shipped vehicle has nothing to constrain, so its model skips the constraint pipeline; flown with the
+    pipeline on, the flight is the same bit for bit (the ground is the h = 0 check, never a contact)."""
+    import mujoco
+
+    from quadsim.world import truth
+
+    config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
+    model = truth.build_model(config.vehicle, config.timing.physics_step_s)
+    assert truth.constraint_free(model) and model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    fast = fly_one(config, CONTROLLERS["open_loop"](config), seed=2, duration_s=2.0)[0]
+    built = truth.build_model
+
+    def with_constraints(*args, **kwargs):
+        model = built(*args, **kwargs)
+        model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+        return model
+
+    monkeypatch.setattr(truth, "build_model", with_constraints)
+    full = fly_one(config, CONTROLLERS["open_loop"](config), seed=2, duration_s=2.0)[0]
+    np.testing.assert_array_equal(fast.state, full.state)
+    # a geom that can collide brings the pipeline back
+    spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom type='plane' size='1 1 1'/><body pos='0 0 1'>"
+                                     "<freejoint/><geom size='0.1'/></body></worldbody></mujoco>")
+    assert not truth.constraint_free(spec.compile())

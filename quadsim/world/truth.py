@@ -95,7 +95,22 @@ def build_model(vehicle: VehicleConfig, physics_step_s: float, *, model_path: Pa
             # one-step factor to the stages' averaged derivative, which lengthens the lag by about h / (2 T).
             actuator.dyntype = mujoco.mjtDyn.mjDYN_FILTER
             actuator.dynprm[0] = vehicle.motor_time_constant_s
-    return spec.compile()
+    model = spec.compile()
+    if constraint_free(model):
+        # Nothing can collide (the MJCF's geometry is visual only: the ground is where h = 0 is checked) and no joint,
+        # tendon or equality constrains anything: the constraint pipeline would find nothing at every stage of every
+        # step, so it is skipped (the same numbers, a cheaper step).
+        model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
+    return model
+
+
+def constraint_free(model: mujoco.MjModel) -> bool:
+    """Whether no constraint can ever be active in ``model``: no geom can touch another (every contype or every
+    conaffinity is 0) and there are no explicit contact pairs, equality constraints, limited joints or tendons,
+    friction loss or flexes."""
+    no_contacts = not (model.geom_contype.any() and model.geom_conaffinity.any()) and model.npair == 0
+    return bool(no_contacts and model.neq == 0 and not model.jnt_limited.any() and model.ntendon == 0
+                and not model.dof_frictionloss.any() and model.nflex == 0)
 
 
 class TruthWorld:
