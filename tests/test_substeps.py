@@ -22,10 +22,21 @@ sensors: px4_like
 
 
 def flight(config, duration_s, compiled, monkeypatch):
+    """The flight with its substeps compiled (however short) or in the Python loop; how many compiled runs it
+    flew."""
+    runs = []
+    kernel = substeps.fly_drag_span
+
+    def counted(*args):
+        runs.append(args[9])
+        return kernel(*args)
+
     with monkeypatch.context() as m:
         m.setattr(substeps, "AVAILABLE", compiled)
+        m.setattr(substeps, "WORTH_COMPILING_STEPS", 0)
+        m.setattr(substeps, "fly_drag_span", counted)
         truth, readings = fly_one(config, CONTROLLERS["open_loop"](config), seed=4, duration_s=duration_s)
-    return truth, readings
+    return truth, readings, len(runs)
 
 
 @pytest.mark.parametrize("source", ["paper", "streamed_px4"])
@@ -36,7 +47,8 @@ def test_compiled_substeps_fly_the_python_loops_flight(source, tmp_path, monkeyp
         path = tmp_path / "streamed.yaml"
         path.write_text(STREAMED_PX4)
         config, duration = load_scenario(path), 12.0  # past the first of the wind's chunks (about 10 s)
-    (t1, r1), (t0, r0) = (flight(config, duration, c, monkeypatch) for c in (True, False))
+    (t1, r1, compiled_runs), (t0, r0, python_runs) = (flight(config, duration, c, monkeypatch) for c in (True, False))
+    assert compiled_runs >= len(t1.command) and python_runs == 0
     assert t1.status == t0.status and len(t1.state) == len(t0.state) > 1
     np.testing.assert_array_equal(t1.state, t0.state)
     np.testing.assert_array_equal(t1.wind_force, t0.wind_force)
@@ -56,7 +68,7 @@ def test_the_constraint_pipeline_is_skipped_only_where_it_finds_nothing(tmp_path
     config = load_scenario(CONFIG_DIR / "hurricane_cat5.yaml")
     model = truth.build_model(config.vehicle, config.timing.physics_step_s)
     assert truth.constraint_free(model) and model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONSTRAINT
-    fast = fly_one(config, CONTROLLERS["open_loop"](config), seed=2, duration_s=2.0)[0]
+    fast = fly_one(config, CONTROLLERS["open_loop"](config), seed=2, duration_s=2.0)[0]  # (not compiled: short)
     built = truth.build_model
 
     def with_constraints(*args, **kwargs):
@@ -71,3 +83,29 @@ def test_the_constraint_pipeline_is_skipped_only_where_it_finds_nothing(tmp_path
     spec = mujoco.MjSpec.from_string("<mujoco><worldbody><geom type='plane' size='1 1 1'/><body pos='0 0 1'>"
                                      "<freejoint/><geom size='0.1'/></body></worldbody></mujoco>")
     assert not truth.constraint_free(spec.compile())
+
+
+def test_only_a_flight_long_enough_flies_compiled():
+    assert substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS)
+    assert not substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS - 1)
+
+
+def test_each_vehicle_of_a_population_flies_its_own_world_compiled(monkeypatch):
+    """Vehicles side by side share one hook's wind, each its own world: compiled, each flies what the Python loop
+    flies it (a sibling that pushed another vehicle's world would not)."""
+    from quadsim.experiment.loop import fly
+    from quadsim.experiment.vehicles import population
+
+    config = load_scenario(CONFIG_DIR / "hold_mil_severe.yaml")
+    n = 150
+    flown = {}
+    for compiled in (True, False):
+        with monkeypatch.context() as m:
+            m.setattr(substeps, "AVAILABLE", compiled)
+            m.setattr(substeps, "WORTH_COMPILING_STEPS", 0)
+            vehicles = population(config, 5, n, 3)
+            assert all(v.hook.compiled == compiled for v in vehicles)
+            controllers = [CONTROLLERS["open_loop"](config) for _ in vehicles]
+            flown[compiled] = [truth.state for truth, _ in fly(vehicles, controllers, dt_s=config.timing.control_step_s)]
+    for fast, reference in zip(flown[True], flown[False]):
+        np.testing.assert_array_equal(fast, reference)

@@ -14,6 +14,7 @@ from quadsim.experiment.channels import SensorChannel
 from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
 from quadsim.seeding import stream
 from quadsim.wind import gust_model
+from quadsim.world import substeps
 from quadsim.world.aero import WindForce, gust_to_world_wind
 from quadsim.world.rotors import RotorAero, rotor_aero
 from quadsim.world.sensors import Sample, SensorRecord, sensors_of
@@ -159,17 +160,19 @@ def _world(config: ScenarioConfig, sensors: list, model=None) -> TruthWorld:
     return world
 
 
-def _wind(config: ScenarioConfig, seed: int, n: int, world: TruthWorld):
+def _wind(config: ScenarioConfig, seed: int, n: int, world: TruthWorld, flights: int = 1):
     """``(gust, wind_xz, hook, air)`` of an ``n``-step flight in the wind of ``seed``: the gusts (``gust_record``)
     and the world-frame wind at each physics step, the hook on ``world`` (the drag and the rotors' effects,
     ``rotor_aero``), and a streamed wind's source (``StreamedAir``, which replaces the first two: None). In calm air
-    all but the hook are None, and so is the hook unless a rotor effect is on."""
+    all but the hook are None, and so is the hook unless a rotor effect is on. ``flights``: how many vehicles fly
+    such a flight in this process (the hook's substeps are compiled when they are worth it)."""
     rotors = rotor_aero(world, config.vehicle, air_density_kgpm3=config.wind.air_density_kgpm3)
     if _calm(config):  # calm air: without the rotors' effects no hook, MuJoCo steps a control step at a time
         return None, None, rotors, None
     w = config.wind
     forces = {"air_density_kgpm3": w.air_density_kgpm3, "cda_x_m2": w.cda_x_m2, "cda_z_m2": w.cda_z_m2,
-            "cop_offset_m": w.cop_offset_m, "rotors": rotors}
+            "cop_offset_m": w.cop_offset_m, "rotors": rotors,
+            "compiled": substeps.worth_compiling(flights * n * world.substeps)}
     if w.streamed:  # drawn as the flight goes: nothing per physics step is kept for the whole flight
         air = StreamedAir(config, seed, n)
         return None, None, WindForce(world, air, **forces), air
@@ -203,7 +206,7 @@ def population(config: ScenarioConfig, seed: int, n: int, count: int) -> list[Ve
     sensors = [sensors_of(config) for _ in range(count)]
     first = _world(config, sensors[0])
     worlds = [first] + [_world(config, own, first.model) for own in sensors[1:]]
-    gust, wind_xz, hook, air = _wind(config, seed, n, first)
+    gust, wind_xz, hook, air = _wind(config, seed, n, first, count)
     vehicles = []
     for i, world in enumerate(worlds):
         own = hook
@@ -220,7 +223,7 @@ def seed_population(config: ScenarioConfig, seeds, n: int) -> list[Vehicle]:
     sensors = [sensors_of(config) for _ in seeds]
     first = _world(config, sensors[0])
     worlds = [first] + [_world(config, own, first.model) for own in sensors[1:]]
-    return [Vehicle(config, seed, n, world, own, *_wind(config, seed, n, world))
+    return [Vehicle(config, seed, n, world, own, *_wind(config, seed, n, world, len(seeds)))
             for seed, world, own in zip(seeds, worlds, sensors)]
 
 

@@ -122,12 +122,13 @@ class WindForce(FliesSpans):
     z axis the drag also pitches the vehicle. ``rotors`` (:class:`quadsim.world.rotors.RotorAero`, None when its
     effects are off) adds the rotors' wrench in the wind of the step.
 
-    Without the rotors' effects it flies a run of physics steps itself (``fly_span``), compiled
-    (``quadsim.world.substeps``): the same numbers as being called before each step.
+    With ``compiled`` and without the rotors' effects it flies a run of physics steps itself (``fly_span``),
+    compiled (``quadsim.world.substeps``): the same numbers as being called before each step.
     """
 
     def __init__(self, world: "TruthWorld", wind, *, air_density_kgpm3: float, cda_x_m2: float,
-                 cda_z_m2: float, cop_offset_m: float = 0.0, rotors: RotorAero | None = None):
+                 cda_z_m2: float, cop_offset_m: float = 0.0, rotors: RotorAero | None = None,
+                 compiled: bool = False):
         self._air = None if isinstance(wind, np.ndarray) else wind
         if self._air is None:  # the whole flight's wind: one chunk from step 0
             self._wind_x = wind[:, 0].tolist()  # plain floats: this runs once per millisecond of simulated time
@@ -150,6 +151,7 @@ class WindForce(FliesSpans):
         self._vx, self._vz = world._qvel[0], world._qvel[1]
         self._pitch = world._qpos[2]
         self.rotors = rotors
+        self.compiled = compiled
 
     def __call__(self, data: "mujoco.MjData", step: int) -> None:
         i = step - self._first
@@ -176,9 +178,9 @@ class WindForce(FliesSpans):
 
     def fly_span(self, world: "TruthWorld", start: int, stop: int) -> int:
         """Physics steps ``start`` to ``stop - 1`` of ``world`` (this hook's) in the compiled loop
-        (``quadsim.world.substeps.fly_drag_span``), chunk by chunk; without numba, or with the rotors' effects on,
-        none (the step reached is ``start``)."""
-        if not substeps.AVAILABLE or self.rotors is not None or world.data is not self._data:
+        (``quadsim.world.substeps.fly_drag_span``), chunk by chunk; none (the step reached is ``start``) unless
+        ``compiled``, without numba, or with the rotors' effects on."""
+        if not (self.compiled and substeps.AVAILABLE) or self.rotors is not None or world.data is not self._data:
             return start  # (a hook flies its own world: ``sibling`` gives another world one)
         imu = world.imu_accumulation()
         sensordata, accel, gyro, imu_sum = imu if imu is not None else (self._no_imu, -1, -1, self._no_imu)

@@ -40,6 +40,16 @@ def _load_mujoco() -> bool:
 
 AVAILABLE = _NUMBA and _load_mujoco()
 
+#: physics steps (summed over a population's vehicles) a flight must plan for the compiled loop to pay its one-off
+#: cost: the first compiled call in a process starts numba's machinery, which a short single run would not recover
+#: (benchmarks/bench_population.py and bench_run.py measure both sides)
+WORTH_COMPILING_STEPS = 200_000
+
+
+def worth_compiling(physics_steps: int) -> bool:
+    """Whether a flight of ``physics_steps`` physics steps (all its vehicles') flies its substeps compiled."""
+    return AVAILABLE and physics_steps >= WORTH_COMPILING_STEPS
+
 
 class FliesSpans(abc.ABC):
     """A physics hook that can fly a run of physics steps itself, faster than being called before each
