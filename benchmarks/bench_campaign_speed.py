@@ -2,7 +2,7 @@
 for each filter), side by side, on the same campaigns.
 
     python benchmarks/bench_campaign_speed.py [--seeds 100] [--duration 60] [--repeats 1] [--workers 2]
-        [--old-tree /work/wt-bcf] [--campaign a b]
+        [--old-commit bcf5c77 | --old-tree DIR] [--campaign a b]
 
 Two campaigns, the issue's targets:
 
@@ -12,8 +12,8 @@ Two campaigns, the issue's targets:
     filter flies its own vehicle, side by side.
 
 Each campaign runs through the command line, ``python -m quadsim.campaign ... --workers 2`` into an empty folder,
-once with the earlier code (run from ``--old-tree``, a worktree of that commit: ``git worktree add --detach
-DIR bcf5c77``) and once with this checkout's, in turn (the order swapped at every repeat), in the same Python
+once with the earlier code (``--old-commit``, checked out for the run into a temporary worktree of this
+repository and removed after it, or an existing checkout ``--old-tree``) and once with this checkout's, in turn (the order swapped at every repeat), in the same Python
 environment; the clock runs from the command's start to its exit (cluster start-up, trials, table and report).
 It prints each run's wall time and its CPU time (user + system of the command and its worker processes, which a
 busy neighbour disturbs less than the wall clock), and first each code's fixed cost (the same campaign at one
@@ -21,6 +21,12 @@ seed and one control step: imports, cluster start-up, table and report), which d
 trials' own part is the difference. The machine's load drifts: compare the ratio of adjacent runs, and run on a
 quiet machine. Each pair's rows are compared too, column by column but the timing ones, the hashes and the data
 digest (a trial's result must not depend on how it was batched).
+
+For (a) it also prints the floor the particle filter sets: the PF's process-noise normals (numpy's ziggurat, drawn
+bit for bit as the PF's numbers require) and the two tangents per particle of its RK4 step (numpy's tan), timed
+in this process at 5000 particles, times the PF steps the new run's trials filtered, over the workers. No campaign
+of those trials with this PF can take less wall time, whatever the rest costs: the old run's trials over that
+floor is the most (a) can gain.
 """
 
 import argparse
@@ -35,6 +41,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -109,18 +116,61 @@ def compare(old: Path, new: Path) -> str:
     return f"identical rows, {digests}" if not differ else f"rows DIFFER in {', '.join(differ)}; {digests}"
 
 
+def pf_floor_s_per_step(n_particles: int = 5000, repeats: int = 300) -> float:
+    """CPU seconds per step of what a bootstrap PF of ``n_particles`` six-state particles must compute whatever the
+    loop around it: six normals per particle (the compiled ziggurat, ``estimators.kernels.fill_normals``) and two
+    tangents per particle (``half_angle_tangents``), best of ``repeats``."""
+    from estimators import kernels
+
+    if not kernels.AVAILABLE:
+        return float("nan")
+    noise = np.empty(6 * n_particles)
+    state = np.array([1, 2, 3, 4], dtype=np.uint64)
+    X = np.random.default_rng(0).normal(scale=0.1, size=(6, 1, n_particles))
+    t1, te = np.empty((1, n_particles)), np.empty((1, n_particles))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        kernels.fill_normals(state, noise)
+        kernels.half_angle_tangents(X[4], X[5], 0.01, 0.01, 0.057, t1, te)
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def old_worktree(commit: str, where: Path) -> Path:
+    """A detached worktree of ``commit`` of this repository at ``where``."""
+    result = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), commit],
+                            capture_output=True, text=True)
+    if result.returncode != 0:
+        sys.exit(f"--old-commit {commit}: cannot check it out ({result.stderr.strip().splitlines()[-1]})")
+    return where
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--seeds", type=int, default=100, help="seeds per campaign (default: 100)")
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per trial (default: 60)")
     p.add_argument("--repeats", type=int, default=1, help="alternating pairs per campaign (default: 1)")
     p.add_argument("--workers", type=int, default=2, help="local worker processes of each run (default: 2)")
-    p.add_argument("--old-tree", type=Path, default=Path("/work/wt-bcf"),
-                   help="a checkout of the earlier code (default: /work/wt-bcf, commit bcf5c77)")
+    p.add_argument("--old-commit", default="bcf5c77",
+                   help="the earlier code's commit, checked out into a temporary worktree (default: bcf5c77)")
+    p.add_argument("--old-tree", type=Path, default=None,
+                   help="an existing checkout of the earlier code instead of --old-commit")
     p.add_argument("--campaign", nargs="+", choices=sorted(CAMPAIGNS), default=sorted(CAMPAIGNS),
                    help="which campaigns (default: a b)")
     args = p.parse_args()
-    old_tree = args.old_tree.resolve()
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-old-") as tmp:
+        made = args.old_tree is None
+        old_tree = old_worktree(args.old_commit, Path(tmp) / "old") if made else args.old_tree.resolve()
+        try:
+            compare_campaigns(args, old_tree)
+        finally:
+            if made:
+                subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old_tree)],
+                               capture_output=True)
+
+
+def compare_campaigns(args, old_tree: Path) -> None:
     if not any((old_tree / "quadsim" / name).exists() for name in ("campaign", "campaign.py")):
         sys.exit(f"--old-tree {old_tree}: not a checkout of quadsim (git worktree add --detach {old_tree} bcf5c77)")
     label = subprocess.run(["git", "-C", str(old_tree), "log", "-1", "--format=%h"], capture_output=True,
@@ -129,7 +179,7 @@ def main():
                           text=True).stdout.strip() or "?"
     print(f"CPU: {cpu()}")
     print(f"sizes: {args.seeds} seeds x {args.duration:g} s per trial, {args.workers} workers, {args.repeats} "
-          f"pair(s) per campaign; old code {label} ({old_tree}), new code {this} ({ROOT})")
+          f"pair(s) per campaign; old code {label}, new code {this}")
     trees = {"old": old_tree, "new": ROOT}
     for campaign in args.campaign:
         config, filters, what = CAMPAIGNS[campaign]
@@ -151,6 +201,9 @@ def main():
                     wall, cpu_s = run(trees[which], campaign, args.seeds, args.duration, args.workers, outs[which])
                     times[which].append(wall)
                     cpus[which].append(cpu_s)
+                if campaign == "a":
+                    new_table = pd.read_parquet(outs["new"] / "trials.parquet")
+                    pf_steps = int(new_table.loc[new_table["filter"] == "pf", "n_steps"].sum())
                 ratio = times["old"][-1] / times["new"][-1]
                 print(f"    pair {repeat + 1} ({order[0]} first): wall old {times['old'][-1]:7.1f} s, new "
                       f"{times['new'][-1]:7.1f} s, old / new {ratio:.2f}x; CPU old {cpus['old'][-1]:7.1f} s, new "
@@ -159,6 +212,12 @@ def main():
         trials = {w: min(times[w]) - fixed[w][0] for w in times}
         print(f"    ({campaign}) without the fixed cost: old {trials['old']:.1f} s, new {trials['new']:.1f} s of wall "
               f"time, old / new {trials['old'] / trials['new']:.2f}x (best runs)")
+        if campaign == "a":
+            per_step = pf_floor_s_per_step()
+            floor = pf_steps * per_step / args.workers
+            print(f"    (a) the PF's floor: {pf_steps} PF steps x {per_step * 1e6:.0f} us (its normals and tangents "
+                  f"alone, 5000 particles) / {args.workers} workers = {floor:.1f} s of wall time; the old run's trials "
+                  f"over it: {trials['old'] / floor:.2f}x, the most (a) can gain with this PF's numbers")
         ratios = [o / n for o, n in zip(times["old"], times["new"])]
         mean = math.exp(sum(map(math.log, ratios)) / len(ratios))
         print(f"    ({campaign}) old best {min(times['old']):.1f} s, new best {min(times['new']):.1f} s; "
