@@ -12,6 +12,7 @@ is still importing).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import signal
 import sys
@@ -66,12 +67,33 @@ def _terminated_while_loading(signum, frame):
 # quadsim/X.py, or quadsim/X/__main__.py for a package) gets this handler; a program that imports the package keeps
 # its own.
 _COMMAND = _command_path()
-if (signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and _COMMAND is not None
-        and (_COMMAND.parent.parent if _COMMAND.name == "__main__.py" else _COMMAND.parent).name == "quadsim"):
+_IS_COMMAND = _COMMAND is not None and (
+    _COMMAND.parent.parent if _COMMAND.name == "__main__.py" else _COMMAND.parent).name == "quadsim"
+if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and _IS_COMMAND:
     try:
         signal.signal(signal.SIGTERM, _terminated_while_loading)
     except ValueError:  # imported outside the main thread: signals are not ours to handle there
         pass
+
+
+# A command imports mujoco, scipy, numba, rerun and pandas at once, and the cyclic collector would scan that growing
+# heap again and again while none of it is garbage: a command collects only once its imports are done
+# (``imports_done``, when its main starts handling signals). Only the command's own process does so (its __main__
+# is the command's module); a worker it starts, and a program that imports the package, keep their collector.
+_MAIN_SPEC = getattr(sys.modules.get("__main__"), "__spec__", None)
+_COLLECTS_AFTER_IMPORTS = _MAIN_SPEC is not None and _MAIN_SPEC.name.startswith("quadsim.")
+if _COLLECTS_AFTER_IMPORTS:
+    gc.disable()
+
+
+def imports_done() -> None:
+    """The end of a command's imports: the collector runs again, with the objects the imports made (modules,
+    classes, tables, which live as long as the process) kept out of its scans (``gc.freeze``)."""
+    global _COLLECTS_AFTER_IMPORTS
+    if _COLLECTS_AFTER_IMPORTS:
+        _COLLECTS_AFTER_IMPORTS = False
+        gc.freeze()
+        gc.enable()
 
 
 # the hook is installed before the slower imports: an interrupt while they load is one line too
@@ -354,6 +376,7 @@ def handled_signals(prog: str):
     Both signals are noted (``quadsim.interrupts``), so that a ``KeyboardInterrupt`` a plug-in raises itself, with
     no Ctrl-C behind it, is that plug-in's failure (a filter status) rather than the user's. A SIGINT that the
     process was started ignoring (a background job) stays ignored."""
+    imports_done()  # each command's main starts here, after its imports
     interrupts.reset()
     previous = signal.signal(signal.SIGTERM, _raise_terminated)
     previous_int = signal.getsignal(signal.SIGINT)

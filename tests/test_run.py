@@ -235,3 +235,25 @@ def test_help_gives_every_option_a_text_and_its_default():
                    "--reference", "--sensors", "--no-progress"):
         described = options.split(f" {option} ", 1)[1].split(" --", 1)[0]
         assert "default" in described.lower(), (option, described)
+
+
+def test_a_command_collects_garbage_again_once_its_imports_are_done(monkeypatch):
+    """A command's process imports with the cyclic collector off and turns it on when its main starts
+    (``handled_signals``); a program that imports the package keeps its collector on throughout."""
+    import gc
+    import subprocess
+    import sys
+
+    from quadsim import cli
+
+    monkeypatch.setattr(cli, "_COLLECTS_AFTER_IMPORTS", True)
+    gc.disable()
+    try:
+        with cli.handled_signals("test"):
+            assert gc.isenabled() and not cli._COLLECTS_AFTER_IMPORTS
+    finally:
+        gc.unfreeze()
+        gc.enable()
+    imported = subprocess.run([sys.executable, "-c", "import gc, quadsim.cli; print(gc.isenabled())"],
+                              capture_output=True, text=True, check=True)
+    assert imported.stdout.strip() == "True"

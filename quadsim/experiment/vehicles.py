@@ -14,7 +14,7 @@ from quadsim.experiment.channels import SensorChannel
 from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
 from quadsim.seeding import stream
 from quadsim.wind import gust_model
-from quadsim.world import substeps
+from quadsim.world import aero, substeps
 from quadsim.world.aero import WindForce, gust_to_world_wind
 from quadsim.world.rotors import RotorAero, rotor_aero
 from quadsim.world.sensors import Sample, SensorRecord, sensors_of
@@ -60,7 +60,7 @@ class Vehicle:
         timing = config.timing
         self.world, self.gust, self.wind_xz, self.hook, self.air = world, gust, wind_xz, hook, air
         # the rotors' effects, whose vortex-ring count the truth reports
-        self.rotors = None if hook is None else hook.rotors
+        self.rotors = hook.rotors if isinstance(hook, (aero.WindForce, RotorAero)) else None
         self.substeps, self.h, self.dt = world.substeps, timing.physics_step_s, timing.control_step_s
         self.channels = [SensorChannel(s, seed, n, self.substeps, self.dt, self.h) for s in sensors]
         # physics steps inside a control step at which some sensor samples (the ends of control steps are read after)

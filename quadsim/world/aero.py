@@ -152,6 +152,7 @@ class WindForce(FliesSpans):
         self._pitch = world._qpos[2]
         self.rotors = rotors
         self.compiled = compiled
+        self._views = None  # what the compiled steps read of the world (``fly_span``), once it first flies
 
     def __call__(self, data: "mujoco.MjData", step: int) -> None:
         i = step - self._first
@@ -184,7 +185,10 @@ class WindForce(FliesSpans):
             return start  # (a hook flies its own world: ``sibling`` gives another world one)
         imu = world.imu_accumulation()
         sensordata, accel, gyro, imu_sum = imu if imu is not None else (self._no_imu, -1, -1, self._no_imu)
-        data, model = world.data, world.model
+        if self._views is None:  # views into mjData (which does not move) and the structs' addresses, taken once
+            data = world.data
+            self._views = (world.model._address, data._address, data.qvel, data.qpos)
+        model_address, data_address, qvel, qpos = self._views
         k = start
         while k < stop:
             i = k - self._first
@@ -193,7 +197,7 @@ class WindForce(FliesSpans):
             if self._wind_arrays is None:
                 self._wind_arrays = (np.array(self._wind_x), np.array(self._wind_z))
             count = min(stop - k, self._count - i)
-            substeps.fly_drag_span(model._address, data._address, data.qvel, data.qpos, self._wrench,
+            substeps.fly_drag_span(model_address, data_address, qvel, qpos, self._wrench,
                                    *self._wind_arrays, self._force, i, count, *self._half_rho_cda, float(self._cop),
                                    self._vx, self._vz, self._pitch, sensordata, accel, gyro, imu_sum)
             k += count
@@ -225,7 +229,7 @@ class WindForce(FliesSpans):
         """The same hook for ``world``, another vehicle of the population, which shares the wind and the model's
         indices and keeps its own force and rotors; taken before any step."""
         own = copy.copy(self)
-        own._data, own._wrench = world.data, world.data.xfrc_applied[self._body]
+        own._data, own._wrench, own._views = world.data, world.data.xfrc_applied[self._body], None
         if self._air is None:
             own.force_xz = own._force = np.zeros_like(self.force_xz)
         else:

@@ -135,6 +135,7 @@ class TruthWorld:
         self._qpos = [self.model.joint(n).qposadr[0] for n in ("x", "z", "pitch")]
         self._qvel = [self.model.joint(n).dofadr[0] for n in ("x", "z", "pitch")]
         self._rotors = [self.model.actuator(n).id for n in ROTORS]
+        self._warning_counts = self.data.warning.number  # a view into mjData, which does not move
         self._accelerometer = self._gyro = None
         if imu:
             self._accelerometer = int(self.model.sensor("imu_accelerometer").adr[0])
@@ -153,7 +154,7 @@ class TruthWorld:
         """MuJoCo's warning counters that are non-zero, e.g. ``{"BADQACC": 3}``. MuJoCo counts every physics
         step's warning (a bad acceleration makes it reset the state and carry on), so a non-empty result after a
         control step means some physics step of it went wrong, however many there were."""
-        counts = self.data.warning.number
+        counts = self._warning_counts
         if not counts.any():  # the usual case, read after every control step
             return {}
         return {mujoco.mjtWarning(i).name.removeprefix("mjWARN_"): int(c) for i, c in enumerate(counts) if c}
