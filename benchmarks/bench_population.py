@@ -136,7 +136,9 @@ def main(argv=None) -> None:
     text = io.StringIO()
     pstats.Stats(profile, stream=text).sort_stats("tottime").print_stats(12)
     print("\nwhere the flight's time goes (cProfile, 5 s or less, own time):")
-    print("\n".join(line for line in text.getvalue().splitlines()[6:] if line.strip()))
+    lines = text.getvalue().splitlines()
+    start = next((i for i, line in enumerate(lines) if "ncalls" in line), 0)
+    print("\n".join(line for line in lines[start:] if line.strip()))
 
 
 if __name__ == "__main__":
