@@ -13,8 +13,8 @@ Two campaigns, the issue's targets:
 
 Each campaign runs through the command line, ``python -m quadsim.campaign ... --workers 2`` into an empty folder,
 once with the earlier code (``--old-commit``, checked out for the run into a temporary worktree of this
-repository and removed after it, or an existing checkout ``--old-tree``) and once with this checkout's, in turn (the order swapped at every repeat), in the same Python
-environment; the clock runs from the command's start to its exit (cluster start-up, trials, table and report).
+repository and removed after it, or an existing checkout ``--old-tree``) and once with this checkout's, in turn
+(the order swapped at every repeat), in the same Python environment; the clock runs from the command's start to its exit (cluster start-up, trials, table and report).
 It prints each run's wall time and its CPU time (user + system of the command and its worker processes, which a
 busy neighbour disturbs less than the wall clock), and first each code's fixed cost (the same campaign at one
 seed and one control step: imports, cluster start-up, table and report), which dominates a small run: the
@@ -33,7 +33,6 @@ import argparse
 import functools
 import math
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -43,6 +42,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from quadsim.study.stamping import cpu_model
 
 ROOT = Path(__file__).resolve().parents[1]
 CAMPAIGNS = {
@@ -57,13 +58,8 @@ IGNORED = {"step_time_us_median", "step_time_us_p95", "wall_time_s", "worker", "
 
 
 def cpu() -> str:
-    """The CPU's model name (``/proc/cpuinfo``) and how many cores this process may use."""
-    try:
-        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                     if line.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or "unknown CPU"
-    return f"{model}, {len(os.sched_getaffinity(0))} cores usable, {os.cpu_count()} online"
+    """The CPU's model name and how many cores this process may use."""
+    return f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores usable, {os.cpu_count()} online"
 
 
 #: the environment of a run: no PYTHONPATH, so that ``-m`` imports the code of the folder it runs in

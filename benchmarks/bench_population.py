@@ -25,10 +25,8 @@ import argparse
 import cProfile
 import io
 import os
-import platform
 import pstats
 import time
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -39,15 +37,12 @@ from quadsim.experiment.trial import run_trials
 from quadsim.experiment.vehicles import population
 from quadsim.filters import default_params_for
 from quadsim.loading import load_scenario
+from quadsim.study.stamping import cpu_model
 
 
 def cpu() -> str:
-    try:
-        model = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                     if line.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or "unknown CPU"
-    return f"{model}, {len(os.sched_getaffinity(0))} cores usable"
+    """The CPU's model name and how many cores this process may use."""
+    return f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores usable, {os.cpu_count()} online"
 
 
 def flight(config, members: int, duration_s: float) -> tuple[float, int]:
