@@ -72,6 +72,7 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
     def read(estimate: np.ndarray) -> tuple[float, ...]:
         """``(p_n, h, v_north, v_up, theta, q)`` from a ``[p_n, h, u, w, theta, q]`` estimate. A state the filter
         does not estimate (NaN) is taken as level and still (0), so a position-only filter can still fly."""
-        p_n, h, u, w, theta, q = (0.0 if not math.isfinite(v) else float(v) for v in estimate)
+        values = estimate.tolist() if isinstance(estimate, np.ndarray) else estimate  # Python floats, one call
+        p_n, h, u, w, theta, q = (0.0 if not math.isfinite(v) else float(v) for v in values)
         vn, vu = world_velocity(u, w, theta)
         return p_n, h, vn, vu, theta, q

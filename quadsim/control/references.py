@@ -8,6 +8,8 @@ a dataclass field with a default, and the position parameters default to the sce
 
 from __future__ import annotations
 
+import functools
+
 import math
 from dataclasses import dataclass
 
@@ -35,7 +37,14 @@ class Hold:
     h_m: float = 10.0
 
     def at(self, t_s: float) -> Sample:
-        return Sample(np.array([self.p_n_m, self.h_m]), _ZERO, _ZERO)
+        return self._sample
+
+    @functools.cached_property
+    def _sample(self) -> Sample:
+        """The one sample of a hold (read-only: every step shares it)."""
+        position = np.array([self.p_n_m, self.h_m])
+        position.setflags(write=False)
+        return Sample(position, _ZERO, _ZERO)
 
 
 @dataclass(frozen=True)
