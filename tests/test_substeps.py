@@ -85,9 +85,11 @@ def test_the_constraint_pipeline_is_skipped_only_where_it_finds_nothing(tmp_path
     assert not truth.constraint_free(spec.compile())
 
 
-def test_only_a_flight_long_enough_flies_compiled():
-    assert substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS)
-    assert not substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS - 1)
+def test_only_a_flight_long_enough_flies_compiled_until_the_loop_is_loaded(monkeypatch):
+    for loaded in (False, True):
+        monkeypatch.setattr(substeps, "loaded", lambda: loaded)
+        assert substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS)
+        assert substeps.worth_compiling(substeps.WORTH_COMPILING_STEPS - 1) == loaded
 
 
 def test_each_vehicle_of_a_population_flies_its_own_world_compiled(monkeypatch):

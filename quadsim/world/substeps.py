@@ -47,8 +47,14 @@ WORTH_COMPILING_STEPS = 200_000
 
 
 def worth_compiling(physics_steps: int) -> bool:
-    """Whether a flight of ``physics_steps`` physics steps (all its vehicles') flies its substeps compiled."""
-    return AVAILABLE and physics_steps >= WORTH_COMPILING_STEPS
+    """Whether a flight of ``physics_steps`` physics steps (all its vehicles') flies its substeps compiled: a long
+    one, or any once the loop is loaded in this process (a campaign worker's later trials)."""
+    return AVAILABLE and (physics_steps >= WORTH_COMPILING_STEPS or loaded())
+
+
+def loaded() -> bool:
+    """Whether this process has loaded the compiled loop already (its one-off cost is paid)."""
+    return AVAILABLE and bool(fly_drag_span.signatures)
 
 
 class FliesSpans(abc.ABC):
