@@ -48,13 +48,19 @@ WORTH_COMPILING_STEPS = 200_000
 
 def worth_compiling(physics_steps: int) -> bool:
     """Whether a flight of ``physics_steps`` physics steps (all its vehicles') flies its substeps compiled: a long
-    one, or any once the loop is loaded in this process (a campaign worker's later trials)."""
+    one, or any once numba runs in this process (a campaign worker's later trials, a run's filters)."""
     return AVAILABLE and (physics_steps >= WORTH_COMPILING_STEPS or loaded())
 
 
 def loaded() -> bool:
-    """Whether this process has loaded the compiled loop already (its one-off cost is paid)."""
-    return AVAILABLE and bool(fly_drag_span.signatures)
+    """Whether numba's machinery already runs in this process, so that the loop costs little more to load: it, or
+    one of the filters' kernels (``estimators.kernels``), has run."""
+    if not AVAILABLE:
+        return False
+    from estimators import kernels
+
+    return any(k.signatures for k in (fly_drag_span, kernels.fill_normals, kernels.quadrotor_step,
+                                      kernels.quadrotor_step_each, kernels.weighted_moments))
 
 
 class FliesSpans(abc.ABC):
