@@ -20,7 +20,10 @@ GUSTS = {"sigma_u_mps": 3.0, "sigma_w_mps": 2.0, "length_u_m": 67.4, "length_w_m
 ROTOR = {"rotor_drag_per_s": 0.25, "inflow_per_mps": 0.05}
 ON = ({"inflow_model": "momentum"}, {"motor_time_constant_s": 0.03},
       {"inflow_model": "momentum", "motor_time_constant_s": 0.03},
-      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_arm_m": 0.0})
+      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_arm_m": 0.0},
+      {"rotor_drag_model": "per_rotor", "rotor_height_m": 0.03},
+      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_drag_model": "per_rotor",
+       "rotor_height_m": 0.03, "max_rotor_thrust_n": 7.0})
 
 
 def model(gust_model="gauss_markov", **changes) -> WindModel:
@@ -120,7 +123,8 @@ def test_the_lag_steps_exactly_and_the_sensor_sees_the_delivered_thrust():
 def test_the_settings_off_change_nothing():
     """Given at their defaults the settings leave the model's propagation, Jacobian and accelerometer bit for bit."""
     plain = model()
-    off = plain.with_settings({"inflow_model": "linear", "motor_time_constant_s": 0.0, "rotor_arm_m": 0.3})
+    off = plain.with_settings({"inflow_model": "linear", "motor_time_constant_s": 0.0, "rotor_arm_m": 0.3,
+                               "max_rotor_thrust_n": 7.0, "rotor_height_m": 0.03, "rotor_drag_model": "lumped"})
     rng = np.random.default_rng(3)
     x = np.column_stack([rng.normal(size=(9, 6)) * [5, 5, 4, 4, 0.6, 1], rng.normal(size=(9, 2))])
     u = np.array([14.0, 0.05])
@@ -203,3 +207,47 @@ def test_a_batch_of_states_without_the_aware_terms_is_each_states_jacobian():
     np.testing.assert_array_equal(m.rotor_jacobian(xs, 14.0)[1], m.rotor_jacobian(xs[1], 14.0))
     imu = DragAccelerometer(m, np.eye(3), thrust_n=14.0)
     np.testing.assert_array_equal(imu.jacobian(xs)[3], imu.jacobian(xs[3]))
+
+
+def test_the_lag_heads_for_the_clipped_rotor_thrusts():
+    """With a finite ``max_rotor_thrust_n`` the lag's target is the command mixed into rotors, each clipped to [0,
+    max] and mixed back (by hand: F = 16, tau = 1 N m, l = 0.2 gives 10.5 and 5.5 N, the front clipped to 9 N:
+    F = 14.5 N, tau = 0.7 N m); the accelerometer runs the lag back towards that target."""
+    m = model(motor_time_constant_s=0.03, max_rotor_thrust_n=9.0)
+    np.testing.assert_allclose(m.lag_target(np.array([16.0, 1.0])), [14.5, 0.7], rtol=1e-15)
+    np.testing.assert_array_equal(m.lag_target(np.array([14.0, 0.1])), [14.0, 0.1])  # within the limits: as is
+    x, u = _state(m), np.array([16.0, 1.0])
+    out = m.propagate(x, u)
+    np.testing.assert_allclose(out[-2:], [14.5, 0.7] + (x[-2:] - [14.5, 0.7]) * math.exp(-DT / 0.03), rtol=1e-14)
+    x[-2:] = [14.5, 0.7]  # at the target: the reading sees it at any age, its pitch rate off by the carried gap
+    age = 0.006
+    imu = DragAccelerometer(m, np.eye(3), age_s=age, thrust_n=16.0, torque_n=1.0)
+    still = DragAccelerometer(m, np.eye(3), age_s=0.0, thrust_n=16.0, torque_n=1.0)
+    np.testing.assert_allclose(imu.h(x)[:2], still.h(x)[:2], rtol=1e-13)
+    assert math.isclose(still.h(x)[1] - DragAccelerometer(model(), np.eye(3), thrust_n=14.5).h(x[:-2])[1],
+                        1.5 / 1.5, rel_tol=1e-12)  # f_z + F / m took off 16 N, the rotors give 14.5 N
+    np.testing.assert_allclose(imu.h(x)[2], x[5] - (0.7 - 1.0) * age / 0.057, rtol=1e-13)
+
+
+def test_the_per_rotor_drag_is_the_truths():
+    """With ``rotor_drag_model: per_rotor`` the model's body-x rotor drag and its moment on q' equal the truth's
+    (``quadsim.world.rotors``: each rotor's drag at its own thrust and air velocity at the rotor height, and the
+    wrench about the centre of mass) at an uneven split of the thrust and a pitch rate, to 1e-12."""
+    height, arm, mass, inertia = 0.03, 0.2, 1.5, 0.057
+    m = model(rotor_drag_model="per_rotor", rotor_height_m=height, rotor_arm_m=arm, inflow_per_mps=0.0)
+    x = _state(m)
+    thrust, torque = 15.0, 0.8
+    accels = m._rotor_accels(x, thrust, torque)
+    p_n, h, u, w, theta, q = x[:6]
+    wind_x, wind_z = m._wind(x[m._gust_slice])
+    vx, vz = u * math.cos(theta) + w * math.sin(theta), u * math.sin(theta) - w * math.cos(theta)
+    v_par, _ = rotors.rotor_air_velocity(vx, vz, q, theta, wind_x, wind_z, arm, height)
+    hover = 0.5 * mass * 9.81
+    k = 0.5 * mass * 0.25
+    front, rear = thrust / 2 + torque / (2 * arm), thrust / 2 - torque / (2 * arm)
+    drags = [rotors.rotor_drag_force(v_par, t, hover, k) for t in (front, rear)]
+    fx, fz, my = rotors.rotor_wrench(theta, *drags, 0.0, 0.0, arm, height)
+    body_x = fx * math.cos(theta) + fz * math.sin(theta)  # the world force back along body x
+    np.testing.assert_allclose(accels[0], body_x / mass, rtol=1e-12)
+    np.testing.assert_allclose(accels[2], -my / inertia, rtol=1e-12)  # xfrc's y moment is nose-down positive
+    assert abs(accels[2]) > 0.1 and accels[1] == 0.0

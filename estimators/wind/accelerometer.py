@@ -85,7 +85,12 @@ class DragAccelerometer:
             thrust = self._seen(x[..., lag.start])
             torque = x[..., lag.start + 1]
             bz = bz + (model.thrust_per_mass(self.thrust_n) - thrust / model.params.vehicle.mass_kg)
-            q = q - (torque - self._torque) * self._turn
+            if model.params.clips_lag:  # the lag heads for the clipped torque, the carry took the commanded one
+                target = self._target[1]
+                torque = self._seen_torque(torque)
+                q = q - (x[..., lag.start + 1] - target) * self._turn - (target - self._torque) * self._carry
+            else:
+                q = q - (torque - self._torque) * self._turn
         if model.params.rotor_terms:  # added in the body frame, where they act (not turned to the world and back)
             rx, rz, _ = model._rotor_body(x[..., :N_V], model.thrust_per_mass(thrust), *wind, torque)
             bx, bz = bx + rx, bz + rz
@@ -123,8 +128,12 @@ class DragAccelerometer:
         if model.params.rotor_terms:  # at the thrust seen; its column by F_act through d F_seen / d F_act
             seen = x.copy()
             seen[i] = self._seen(x[i])
+            if model.params.clips_lag:
+                seen[i + 1] = self._seen_torque(x[i + 1])
             rotor = model.rotor_jacobian(seen, None)[:2]
             rotor[:, i] *= decay
+            if model.params.clips_lag:
+                rotor[:, i + 1] *= decay
             J[:2] += rotor
         J[1, i] += -decay / model.params.vehicle.mass_kg
         J[2, i + 1] = -self._turn
@@ -149,9 +158,32 @@ class DragAccelerometer:
         return math.exp(max(self.age_s, 0.0) / self.model.params.motor_time_constant_s)
 
     def _seen(self, f_act):
-        """The delivered thrust when the reading saw the air (class docstring), of the state's ``f_act``."""
-        command = float(self.model.thrust_per_mass(self.thrust_n)) * self.model.params.vehicle.mass_kg
+        """The delivered thrust when the reading saw the air (class docstring), of the state's ``f_act``: the lag run
+        back towards its target, the command (clipped per rotor with ``WindParams.max_rotor_thrust_n``)."""
+        if self.model.params.clips_lag:
+            command = self._target[0]
+        else:
+            command = float(self.model.thrust_per_mass(self.thrust_n)) * self.model.params.vehicle.mass_kg
         return command + (f_act - command) * self._decay
+
+    def _seen_torque(self, tau_act):
+        """The delivered torque when the reading saw the air, the lag run back as ``_seen`` (clipped lag only)."""
+        target = self._target[1]
+        return target + (tau_act - target) * self._decay
+
+    @property
+    def _target(self) -> tuple[float, float]:
+        """The lag's target ``(F, tau)`` under the reading's thrust and the step's torque (``WindModel.lag_target``):
+        the readings of one step share the step's torque, their thrust the one the reading took off."""
+        thrust = float(self.model.thrust_per_mass(self.thrust_n)) * self.model.params.vehicle.mass_kg
+        target = self.model.lag_target(np.array([thrust, self._torque]))
+        return float(target[0]), float(target[1])
+
+    @property
+    def _carry(self) -> float:
+        """``age / J``: the pitch rate per N m of a steady torque gap over the reading's age (the clipped torque the
+        rotors head for against the commanded one the trial carried the rate under)."""
+        return max(self.age_s, 0.0) / self.model.params.vehicle.pitch_inertia_kgm2
 
     def R_at(self, x: np.ndarray) -> np.ndarray:
         """The noise covariance for a filter at ``x`` (n,) (or each of a batch (..., n)): ``R + J_g C J_g^T``, C the

@@ -75,7 +75,7 @@ class WindModel:
     def takes_batches(self) -> bool:
         """Whether ``rotor_jacobian`` (and so ``jacobian`` with the rotor terms, and the accelerometer's) takes a
         batch of states: not with the momentum inflow or a motor lag, whose terms are written for one state."""
-        return not (self.params.momentum_inflow or self.params.motor_lag)
+        return not (self.params.momentum_inflow or self.params.motor_lag or self.params.per_rotor_drag)
 
     @cached_property
     def _kappa_h(self) -> float:
@@ -147,7 +147,7 @@ class WindModel:
                     changes["length_w_m"] = changes.get("length_w_m", p.length_w_m) * scale[1]
             elif key == "mass_kg":
                 vehicle = dataclasses.replace(vehicle, mass_kg=float(value))
-            elif key in ("gust_model", "inflow_model"):
+            elif key in ("gust_model", "inflow_model", "rotor_drag_model"):
                 changes[key] = str(value)
             else:
                 if key in changes:  # a scale given before its absolute value: the value comes first
@@ -216,7 +216,11 @@ class WindModel:
         s, c = np.sin(th), np.cos(th)
         gx, gz = wind_x * c + wind_z * s, wind_x * s - wind_z * c  # the wind along body x and z
         ua, wa = u - gx, w - gz
-        dx = -p.rotor_drag_per_s * np.sqrt(np.maximum(thrust_mps2, 0.0) / p.vehicle.gravity_mps2)  # d a_x / d u_air
+        if p.per_rotor_drag:  # each rotor at its own thrust, both at the rotors' height (WindParams)
+            dx = self._per_rotor_drag_slope(thrust_mps2, torque_n)
+            ua = ua - xv[..., 5] * p.rotor_height_m
+        else:
+            dx = -p.rotor_drag_per_s * np.sqrt(np.maximum(thrust_mps2, 0.0) / p.vehicle.gravity_mps2)  # d a_x / d u_air
         if p.momentum_inflow:
             az, _, pieces = self._momentum(xv, thrust_mps2 * p.vehicle.mass_kg, torque_n, wa)  # pieces[-1]: moment
             return dx * ua, az, (s, c, gx, gz, dx, pieces)
@@ -224,6 +228,50 @@ class WindModel:
         az = -thrust_mps2 * (np.clip(factor, 0.0, 2.0) - 1.0)
         dz = np.where((factor > 0.0) & (factor < 2.0), -thrust_mps2 * p.inflow_per_mps, 0.0)  # d a_z / d w_air
         return dx * ua, az, (s, c, gx, gz, dx, dz)
+
+    def _per_rotor_drag_slope(self, thrust_mps2, torque_n):
+        """``d a_x / d v_par`` of the per-rotor drag (``WindParams.rotor_drag_model``): ``-(k / 2) sum_i sqrt(max(T_i,
+        0) / T_ref)``, the rotors at ``F / 2 +- tau / (2 l)`` and ``T_ref = m g / 2``."""
+        p = self.params
+        m, arm = p.vehicle.mass_kg, p.rotor_arm_m
+        half = 0.5 * np.asarray(thrust_mps2, dtype=float) * m
+        split = np.asarray(torque_n, dtype=float) / (2.0 * arm) if arm > 0 else 0.0
+        ref = 0.5 * m * p.vehicle.gravity_mps2
+        root = np.sqrt(np.maximum(half + split, 0.0) / ref) + np.sqrt(np.maximum(half - split, 0.0) / ref)
+        return -0.5 * p.rotor_drag_per_s * root
+
+    def _drag_moment(self, bx):
+        """q' (nose-up) of the per-rotor drag's body-x specific force ``bx`` acting at the rotors' height:
+        ``-h m bx / J`` (a force backwards above the centre of mass pitches the nose up)."""
+        p = self.params
+        return -p.rotor_height_m * p.vehicle.mass_kg * bx / p.vehicle.pitch_inertia_kgm2
+
+    def _rotor_accels(self, x: np.ndarray, thrust_n, torque_n) -> np.ndarray:
+        """``[a_x, a_z, q'_extra]`` of the rotor terms at one state ``x`` (n,) (the lag states' thrust and torque
+        with a motor lag, else ``thrust_n``, ``torque_n``): what ``rotor_jacobian`` differentiates numerically with
+        the per-rotor drag."""
+        lag = self._lag_slice
+        if lag is not None:
+            thrust_n, torque_n = x[lag.start], x[lag.start + 1]
+        p = self.params
+        bx, bz, pieces = self._rotor_body(x[:N_V], self.thrust_per_mass(thrust_n), *self._wind(x[self._gust_slice]),
+                                          torque_n)
+        moment = pieces[-1][-1] if p.momentum_inflow else 0.0
+        if p.per_rotor_drag:
+            moment = moment + self._drag_moment(bx)
+        return np.array([bx, bz, moment], dtype=float)
+
+    def lag_target(self, u):
+        """The ``[F, tau]`` the motor lag heads for under the command ``u`` (..., 2): ``u`` itself, or with a finite
+        ``WindParams.max_rotor_thrust_n`` the command mixed into front and rear thrusts, each clipped to ``[0,
+        max]`` and mixed back (``F = T_f + T_r``, ``tau = l (T_f - T_r)``), as the actuators clip before their lag."""
+        if not self.params.clips_lag:
+            return u
+        u = np.asarray(u, dtype=float)
+        arm, top = self.params.rotor_arm_m, self.params.max_rotor_thrust_n
+        half, split = 0.5 * u[..., 0], 0.5 * u[..., 1] / arm
+        front, rear = np.clip(half + split, 0.0, top), np.clip(half - split, 0.0, top)
+        return np.stack([front + rear, arm * (front - rear)], axis=-1)
 
     def _momentum(self, xv: np.ndarray, thrust_n, torque_n, w_air):
         """``(a_z, q'_extra, pieces)`` of the momentum inflow (``WindParams.inflow_model``): the rotors at
@@ -269,6 +317,16 @@ class WindModel:
         if x.ndim != 1 and not self.takes_batches:
             raise ValueError(f"WindModel.rotor_jacobian takes one state (n,) with the momentum inflow or a motor lag "
                              f"(inflow_model: momentum, motor_time_constant_s > 0), got states of shape {x.shape}")
+        if self.params.per_rotor_drag:  # central differences of the rotor terms (one state: takes_batches)
+            J = np.zeros((3, self.n_x))
+            for j in range(self.n_x):
+                step = 1e-6 * max(abs(x[j]), 1.0)
+                up, down = x.copy(), x.copy()
+                up[j] += step
+                down[j] -= step
+                J[:, j] = (self._rotor_accels(up, thrust_n, torque_n)
+                           - self._rotor_accels(down, thrust_n, torque_n)) / (2.0 * step)
+            return J
         lag = self._lag_slice
         if lag is not None:
             thrust_n, torque_n = x[lag.start], x[lag.start + 1]
@@ -341,8 +399,12 @@ class WindModel:
             if p.momentum_inflow:
                 bx, bz, pieces = self._rotor_body(xv, u[..., 0] / p.vehicle.mass_kg, wind_x, wind_z, u[..., 1])
                 d[..., 5] += pieces[-1][-1]  # the rotors' moment
+            elif p.per_rotor_drag:
+                bx, bz, _ = self._rotor_body(xv, u[..., 0] / p.vehicle.mass_kg, wind_x, wind_z, u[..., 1])
             else:
                 bx, bz, _ = self._rotor_body(xv, u[..., 0] / p.vehicle.mass_kg, wind_x, wind_z)
+            if p.per_rotor_drag:
+                d[..., 5] += self._drag_moment(bx)
             d[..., 2] += bx
             d[..., 3] += bz
         return d
@@ -361,8 +423,8 @@ class WindModel:
             def derivative(offset_s, state):
                 return self._vehicle_derivative(state, u, *winds[offset_s])
         else:  # the delivered [F, tau] at the stage times, exactly: u + (act - u) exp(-s / T), the command held
-            act = x[..., lag]
-            delivered = {s: u + (act - u) * decay for s, decay in self._lag_decay.items()}
+            act, target = x[..., lag], self.lag_target(u)
+            delivered = {s: target + (act - target) * decay for s, decay in self._lag_decay.items()}
 
             def derivative(offset_s, state):
                 return self._vehicle_derivative(state, delivered[offset_s], *winds[offset_s])
@@ -410,7 +472,7 @@ class WindModel:
             thrust, torque = self.delivered(x, u)
             J = self.rotor_jacobian(x, thrust, torque)
             A[..., 2:4, :] += J[..., :2, :]
-            if self.params.momentum_inflow:
+            if self.params.momentum_inflow or self.params.per_rotor_drag:  # the rotors' moment on q'
                 A[..., 5, :] += J[..., 2, :]
         if lag is not None:  # w' = ... - F_act / m, q' = tau_act / J, F_act' = (F - F_act) / T
             i = lag.start

@@ -10,6 +10,7 @@ from ..model import STATE_NAMES, QuadrotorParams
 
 GUST_MODELS = ("gauss_markov", "dryden", "none")
 INFLOW_MODELS = ("linear", "momentum")
+ROTOR_DRAG_MODELS = ("lumped", "per_rotor")
 N_V = len(STATE_NAMES)
 
 
@@ -53,6 +54,21 @@ class WindParams:
         adds the states ``F_act``, ``tau_act`` (last), which the vehicle's dynamics, the rotor terms and the
         accelerometer use in place of the command (``estimators.wind.model``). 0: they follow the command at once
         (the default).
+    max_rotor_thrust_n : each rotor's thrust limit (N). With a motor lag the lag's target is the command mixed into
+        front and rear thrusts, ``F / 2 +- tau / (2 l)``, each clipped to ``[0, max_rotor_thrust_n]`` and mixed back,
+        as the vehicle's actuators clip before their lag: in strong turbulence the controller asks for more than
+        the rotors give, and a lag that follows the unclipped command credits the vehicle with thrust and torque it
+        never had. Without a motor lag it is not used (the command is taken as delivered, as before). Default inf:
+        no clip.
+    rotor_drag_model : ``"lumped"`` (the default: the rotor drag of ``rotor_drag_per_s`` at the total thrust and
+        the centre of mass's air velocity) or ``"per_rotor"``: each rotor's drag at its own thrust (``F / 2 +- tau
+        / (2 l)``, the lag states' with a motor lag) and at its own air velocity along body x, ``u_air - q h`` (the
+        rotors ``h = rotor_height_m`` above the centre of mass), ``-(k / 2) sum_i sqrt(max(T_i, 0) / T_ref)
+        (u_air - q h)`` with ``T_ref = m g / 2``, and the moment of that force at height h on q' (``-h m a_x / J``).
+        The lumped form misses both when the rotors split the thrust unevenly (the root is concave) and when the
+        drag's lever arm turns the vehicle, which the gyro sees.
+    rotor_height_m : the rotor plane's height above the centre of mass along body z (m), for ``rotor_drag_model:
+        "per_rotor"`` only.
     """
 
     vehicle: QuadrotorParams = QuadrotorParams()
@@ -76,6 +92,9 @@ class WindParams:
     rotor_pitch_speed_mps: float = 12.8
     rotor_arm_m: float = 0.2
     motor_time_constant_s: float = 0.0
+    max_rotor_thrust_n: float = math.inf
+    rotor_drag_model: str = "lumped"
+    rotor_height_m: float = 0.0
 
     def __post_init__(self):
         if self.gust_model not in GUST_MODELS:
@@ -90,6 +109,12 @@ class WindParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        if not self.max_rotor_thrust_n > 0:
+            raise ValueError(f"max_rotor_thrust_n must be > 0, got {self.max_rotor_thrust_n!r}")
+        if self.rotor_drag_model not in ROTOR_DRAG_MODELS:
+            raise ValueError(f"rotor_drag_model must be one of {ROTOR_DRAG_MODELS}, got {self.rotor_drag_model!r}")
+        if not math.isfinite(self.rotor_height_m):
+            raise ValueError(f"rotor_height_m must be finite, got {self.rotor_height_m!r}")
         if self.inflow_model not in INFLOW_MODELS:
             raise ValueError(f"inflow_model must be one of {INFLOW_MODELS}, got {self.inflow_model!r}")
         for name in ("rotor_disc_area_m2", "rotor_pitch_speed_mps"):
@@ -135,6 +160,16 @@ class WindParams:
         return self.motor_time_constant_s > 0
 
     @property
+    def per_rotor_drag(self) -> bool:
+        """Whether the rotor drag is each rotor's at its own thrust and height (``rotor_drag_model: "per_rotor"``)."""
+        return self.rotor_drag_model == "per_rotor" and self.rotor_drag_per_s > 0
+
+    @property
+    def clips_lag(self) -> bool:
+        """Whether the motor lag's target is the clipped per-rotor thrusts (a lag and a finite limit)."""
+        return self.motor_lag and math.isfinite(self.max_rotor_thrust_n)
+
+    @property
     def inflow_c(self) -> float:
         """``c = 2 rho A`` of the momentum inflow, kg/m."""
         return 2.0 * self.air_density_kgpm3 * self.rotor_disc_area_m2
@@ -146,5 +181,5 @@ SCALES = ("gust_sigma_scale", "gust_tau_scale")
 ABSOLUTE = ("air_density_kgpm3", "cda_x_m2", "cda_z_m2", "sigma_u_mps", "sigma_w_mps", "length_u_m", "length_w_m",
             "airspeed_mps", "mean_wind_mps", "gust_model", "mass_kg", "drag_noise_mps2", "rotor_drag_per_s",
             "inflow_per_mps", "inflow_model", "rotor_disc_area_m2", "rotor_pitch_speed_mps", "rotor_arm_m",
-            "motor_time_constant_s")
+            "motor_time_constant_s", "max_rotor_thrust_n", "rotor_drag_model", "rotor_height_m")
 SETTINGS = ABSOLUTE + SCALES

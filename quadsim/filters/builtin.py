@@ -70,13 +70,14 @@ def wind_model(config):
     bias = {} if baro is None else {"baro_bias_walk_m_per_rts": baro.bias_walk_m_per_rts,
                                     "baro_bias_std_m": baro.bias_std_m}
     # the rotors' drag and inflow as the truth has them (both 0, off, unless the scenario's vehicle has them);
-    # the inflow linearised at hover; the rotors' geometry for the momentum inflow, used only when a filter's
-    # settings turn it on (inflow_model: momentum)
+    # the inflow linearised at hover; the rotors' geometry for the momentum inflow, the per-rotor drag and the
+    # motor lag's clip, used only when a filter's settings turn them on (inflow_model: momentum, rotor_drag_model:
+    # per_rotor, motor_time_constant_s)
     v = config.vehicle
     rotors = {key: value for key, value in (("rotor_drag_per_s", v.rotor_drag_per_s),
                                             ("inflow_per_mps", -hover_inflow_slope(v, w.air_density_kgpm3))) if value}
     rotors.update(rotor_disc_area_m2=disc_area(v), rotor_pitch_speed_mps=v.rotor_pitch_speed_mps,
-                  rotor_arm_m=v.arm_length_m)
+                  rotor_arm_m=v.arm_length_m, max_rotor_thrust_n=v.max_rotor_thrust_n, rotor_height_m=v.rotor_height_m)
     return WindModel(WindParams(vehicle=model_params(config), air_density_kgpm3=w.air_density_kgpm3,
                                 cda_x_m2=w.cda_x_m2, cda_z_m2=w.cda_z_m2, mean_wind_mps=w.mean_wind_mps, **gusts,
                                 **bias, **rotors), dt_s=config.timing.control_step_s)
