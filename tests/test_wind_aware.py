@@ -238,7 +238,7 @@ def test_the_per_rotor_drag_is_the_truths():
     x = _state(m)
     thrust, torque = 15.0, 0.8
     accels = m._rotor_accels(x, thrust, torque)
-    p_n, h, u, w, theta, q = x[:6]
+    u, w, theta, q = x[2:6]
     wind_x, wind_z = m._wind(x[m._gust_slice])
     vx, vz = u * math.cos(theta) + w * math.sin(theta), u * math.sin(theta) - w * math.cos(theta)
     v_par, _ = rotors.rotor_air_velocity(vx, vz, q, theta, wind_x, wind_z, arm, height)
