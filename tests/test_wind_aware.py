@@ -251,3 +251,32 @@ def test_the_per_rotor_drag_is_the_truths():
     np.testing.assert_allclose(accels[0], body_x / mass, rtol=1e-12)
     np.testing.assert_allclose(accels[2], -my / inertia, rtol=1e-12)  # xfrc's y moment is nose-down positive
     assert abs(accels[2]) > 0.1 and accels[1] == 0.0
+
+
+def test_the_gyro_takes_off_the_rotors_moment_over_the_readings_mean_age():
+    """With moments of the rotors (per-rotor drag at a height, momentum inflow) ``h_q`` is the state's rate less
+    that moment held over ``lag_age_s`` (the trial carried the rate under the commanded torque alone); the lag's
+    run back takes ``lag_age_s`` too; without it both take ``age_s``."""
+    m = model(rotor_drag_model="per_rotor", rotor_height_m=0.03, inflow_model="momentum")
+    x = _state(m)
+    imu = DragAccelerometer(m, np.eye(3), age_s=0.003, lag_age_s=0.0045, thrust_n=15.0)
+    moment = m._rotor_accels(x, 15.0, 0.0)[2]
+    assert abs(moment) > 0.1
+    np.testing.assert_allclose(imu.h(x)[2], x[5] - moment * 0.0045, rtol=1e-14)
+    lagged = model(motor_time_constant_s=0.03)
+    a, b = (DragAccelerometer(lagged, np.eye(3), age_s=age, lag_age_s=lag, thrust_n=15.0, torque_n=0.1)
+            for age, lag in ((0.002, 0.0045), (0.0045, None)))
+    np.testing.assert_array_equal(a.h(_state(lagged)), b.h(_state(lagged)))
+
+
+def test_the_imus_mean_age_is_that_of_its_physics_steps():
+    """An averaging 250 Hz IMU on 1 ms physics steps sampled at 8 ms read the steps starting at 4..7 ms: seen
+    from 10 ms their mean age is 4.5 ms (its random-walk age, ``seen_age_s``, 2 ms plus a third of 4 ms); a point
+    sample's is its own age."""
+    from quadsim.world.sensors import ImuSensor
+
+    averaging = ImuSensor(rate_hz=250.0, averaging=True)
+    assert math.isclose(averaging.mean_age_s(0.008, 0.010, 0.001), 0.0045, abs_tol=1e-12)
+    assert math.isclose(averaging.seen_age_s(0.008, 0.010), 0.002 + 0.004 / 3, abs_tol=1e-12)
+    assert math.isclose(ImuSensor(rate_hz=250.0, averaging=False).mean_age_s(0.008, 0.010, 0.001), 0.002,
+                        abs_tol=1e-12)

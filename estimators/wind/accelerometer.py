@@ -52,6 +52,11 @@ class DragAccelerometer:
     R: np.ndarray
     name: str = "imu"
     age_s: float = 0.0
+    #: How long before the filter's state the reading's samples were taken, on average (``ImuSensor.mean_age_s``):
+    #: the age of what changes smoothly over the reading (the motor lag's gap, the rotors' moments), which an
+    #: averaging reading sees at the mean of its samples' times. ``age_s`` is the gusts' (a random walk's
+    #: effective age, shorter). None: ``age_s`` for both.
+    lag_age_s: float | None = None
     thrust_n: float | None = None
     torque_n: float | None = None
     on_filter_state = True
@@ -92,8 +97,13 @@ class DragAccelerometer:
             else:
                 q = q - (torque - self._torque) * self._turn
         if model.params.rotor_terms:  # added in the body frame, where they act (not turned to the world and back)
-            rx, rz, _ = model._rotor_body(x[..., :N_V], model.thrust_per_mass(thrust), *wind, torque)
+            rx, rz, pieces = model._rotor_body(x[..., :N_V], model.thrust_per_mass(thrust), *wind, torque)
             bx, bz = bx + rx, bz + rz
+            if self._moments:  # the trial carried the rate under the commanded torque alone, not these moments
+                moment = pieces[-1][-1] if model.params.momentum_inflow else 0.0
+                if model.params.per_rotor_drag:
+                    moment = moment + model._drag_moment(rx)
+                q = q - moment * self._lag_age
         return np.stack([bx, bz, q], axis=-1)
 
     def jacobian(self, x: np.ndarray) -> np.ndarray:
@@ -117,9 +127,13 @@ class DragAccelerometer:
             J[..., 0, N_V + 1], J[..., 1, N_V + 1] = dau * s, -dau * c
         J[..., 2, 5] = 1.0
         lag = model._lag_slice
+        age = self._lag_age
         if lag is None:
             if model.params.rotor_terms:
-                J[..., :2, :] += model.rotor_jacobian(x, self.thrust_n)[..., :2, :]
+                rotor = model.rotor_jacobian(x, self.thrust_n)
+                J[..., :2, :] += rotor[..., :2, :]
+                if self._moments:
+                    J[..., 2, :] -= age * rotor[..., 2, :]
             return J
         if x.ndim != 1:
             raise ValueError(f"DragAccelerometer.jacobian takes one state (n,) with the model's motor lag "
@@ -130,14 +144,30 @@ class DragAccelerometer:
             seen[i] = self._seen(x[i])
             if model.params.clips_lag:
                 seen[i + 1] = self._seen_torque(x[i + 1])
-            rotor = model.rotor_jacobian(seen, None)[:2]
+            rotor = model.rotor_jacobian(seen, None)
             rotor[:, i] *= decay
             if model.params.clips_lag:
                 rotor[:, i + 1] *= decay
-            J[:2] += rotor
+            J[:2] += rotor[:2]
+            if self._moments:
+                J[2] -= age * rotor[2]
         J[1, i] += -decay / model.params.vehicle.mass_kg
-        J[2, i + 1] = -self._turn
+        J[2, i + 1] += -self._turn
         return J
+
+    @property
+    def _lag_age(self) -> float:
+        """The age (s, >= 0) the lag's run back and the rotors' moments take: ``lag_age_s``, else ``age_s``."""
+        return max(self.age_s if self.lag_age_s is None else self.lag_age_s, 0.0)
+
+    @property
+    def _moments(self) -> bool:
+        """Whether the model's rotors turn the vehicle of themselves (the momentum inflow's thrust difference, the
+        per-rotor drag's lever arm): their moment, held over the reading's age, is what the pitch rate the trial
+        carried to the step's end under the commanded torque alone misses, so ``h_q`` takes it off
+        (``q - q'_rotors age``)."""
+        p = self.model.params
+        return p.momentum_inflow or p.per_rotor_drag
 
     @property
     def _torque(self) -> float:
@@ -155,7 +185,7 @@ class DragAccelerometer:
     @property
     def _decay(self) -> float:
         """``exp(age / T)``: how the gap of the delivered thrust to the command was larger ``age_s`` earlier."""
-        return math.exp(max(self.age_s, 0.0) / self.model.params.motor_time_constant_s)
+        return math.exp(self._lag_age / self.model.params.motor_time_constant_s)
 
     def _seen(self, f_act):
         """The delivered thrust when the reading saw the air (class docstring), of the state's ``f_act``: the lag run
@@ -183,7 +213,7 @@ class DragAccelerometer:
     def _carry(self) -> float:
         """``age / J``: the pitch rate per N m of a steady torque gap over the reading's age (the clipped torque the
         rotors head for against the commanded one the trial carried the rate under)."""
-        return max(self.age_s, 0.0) / self.model.params.vehicle.pitch_inertia_kgm2
+        return self._lag_age / self.model.params.vehicle.pitch_inertia_kgm2
 
     def R_at(self, x: np.ndarray) -> np.ndarray:
         """The noise covariance for a filter at ``x`` (n,) (or each of a batch (..., n)): ``R + J_g C J_g^T``, C the

@@ -190,17 +190,21 @@ class FilterBook:
             if _has_field(model, "age_s"):  # the newest reading, with its age
                 newest = max(taken, key=lambda reading: reading[1])
                 age = round(carrier.seen_age_s(newest[1], end_s), 9)
-                if (sensor, "age", age) not in self._means:  # one model per age, kept, as per count below
-                    self._means[sensor, "age", age] = dataclasses.replace(model, age_s=age)
+                ages = {"age_s": age}
+                if _has_field(model, "lag_age_s") and hasattr(carrier, "mean_age_s"):  # and its samples' mean age
+                    ages["lag_age_s"] = round(carrier.mean_age_s(newest[1], end_s, self._physics_step_s), 9)
+                key = (sensor, "age", *ages.values())
+                if key not in self._means:  # one model per age, kept, as per count below
+                    self._means[key] = dataclasses.replace(model, **ages)
                 z = self._carried(carrier, [newest], end_s)[0]
-                model = self._means[sensor, "age", age]
+                model = self._means[key]
                 changes = {}
                 if getattr(model, "needs_thrust", False):  # h depends on the thrust the reading saw: its own
                     changes["thrust_n"] = self._thrust_seen(carrier, newest[1], end_s)
                 if getattr(model, "needs_torque", False):  # and the torque its pitch rate was carried under
                     changes["torque_n"] = float(self._commands[-1][1][1])
                 if changes:
-                    key = (sensor, "age", age, *changes.items())
+                    key = (sensor, "age", *ages.values(), *changes.items())
                     if key not in self._means:  # kept a while: the flights of one command share it
                         if len(self._means) > 256:
                             self._means.clear()

@@ -453,6 +453,13 @@ class ImuSensor(Sensor, CarriedToStepEnd):
         like a random walk's)."""
         return (end_s - sample_s) + (1.0 / (3.0 * self.rate_hz) if self.averaging else 0.0)
 
+    def mean_age_s(self, sample_s: float, end_s: float, physics_step_s: float) -> float:
+        """How long before ``end_s`` the physics steps that went into the reading sampled at ``sample_s``
+        (``rate_steps``) were, on average: the age at which a reading sees what changes smoothly over its interval
+        (a lag's gap, a steady moment), where ``seen_age_s`` is that of a random walk's change."""
+        first, stop = self.rate_steps(int(round(sample_s / physics_step_s)), physics_step_s)
+        return end_s - 0.5 * (first + stop - 1) * physics_step_s
+
     def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
                     physics_step_s: float) -> np.ndarray:
         """The readings ``z`` (k, 3) sampled at ``sample_s`` (k,) as a filter standing at ``end_s``, the end of the
