@@ -457,7 +457,7 @@ class ImuSensor(Sensor, CarriedToStepEnd):
         """How long before ``end_s`` the physics steps that went into the reading sampled at ``sample_s``
         (``rate_steps``) were, on average: the age at which a reading sees what changes smoothly over its interval
         (a lag's gap, a steady moment), where ``seen_age_s`` is that of a random walk's change."""
-        first, stop = self.rate_steps(int(round(sample_s / physics_step_s)), physics_step_s)
+        first, stop = self.rate_steps(round(sample_s / physics_step_s), physics_step_s)
         return end_s - 0.5 * (first + stop - 1) * physics_step_s
 
     def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
