@@ -50,7 +50,9 @@ def floor(config, seeds: range, duration_s: float, rate_hz: float, n_readings: i
             rho = np.array([np.corrcoef(g[lag:, i], g[:-lag, i])[0, 1] for i in range(2)])
             errors[label].append(target - rho * g[ends - lag])  # the best linear estimate from that one value
         c = np.concatenate([np.zeros((1, 2)), np.cumsum(g, axis=0)])
-        window_mean = (c[samples + 1] - c[samples + 1 - width]) / width  # each reading's mean over its interval
+        # each reading's mean over its interval: a reading sampled at physics step j averages the forces of the
+        # steps j - width .. j - 1, each computed at its step's start in that step's gust (TruthWorld.imu_mean)
+        window_mean = (c[samples] - c[samples - width]) / width
         cols = [window_mean[last[keep] - j] for j in range(n_readings)]
         features.append(np.stack(cols, axis=-1))  # (k, 2, n_readings)
         targets.append(target[keep])
