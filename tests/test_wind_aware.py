@@ -146,6 +146,8 @@ def test_the_wind_filters_take_the_rotor_geometry_from_the_scenario(tmp_path):
     p = wind_model(config).params
     assert (p.rotor_disc_area_m2, p.rotor_pitch_speed_mps, p.rotor_arm_m) == (
         rotors.disc_area(config.vehicle), 12.8, 0.25)
+    assert (p.max_rotor_thrust_n, p.rotor_height_m) == (config.vehicle.max_rotor_thrust_n, 0.03)
+    assert p.rotor_drag_model == "lumped" and not p.clips_lag  # the clip acts only with a filter's motor lag
     assert p.inflow_model == "linear" and p.motor_time_constant_s == 0.0  # off unless a filter's settings say
 
 
@@ -170,7 +172,8 @@ def test_the_aware_params_file_loads():
 
     params = load_filter_params(CONFIG_DIR.parent / "studies" / "params" / "ukf_wind_aware.yaml")
     assert params.filter == "ukf_wind"
-    assert params.model == {"inflow_model": "momentum", "motor_time_constant_s": 0.03}
+    assert params.model == {"inflow_model": "momentum", "motor_time_constant_s": 0.03,
+                            "rotor_drag_model": "per_rotor"}
 
 
 @pytest.mark.parametrize("settings", ON)
