@@ -218,7 +218,8 @@ def test_the_lag_heads_for_the_clipped_rotor_thrusts():
     F = 14.5 N, tau = 0.7 N m); the accelerometer runs the lag back towards that target."""
     m = model(motor_time_constant_s=0.03, max_rotor_thrust_n=9.0)
     np.testing.assert_allclose(m.lag_target(np.array([16.0, 1.0])), [14.5, 0.7], rtol=1e-15)
-    np.testing.assert_array_equal(m.lag_target(np.array([14.0, 0.1])), [14.0, 0.1])  # within the limits: as is
+    for within in ([14.0, 0.1], [13.3, 0.0731]):  # within the limits: the command itself, bit for bit
+        np.testing.assert_array_equal(m.lag_target(np.array(within)), within)
     x, u = _state(m), np.array([16.0, 1.0])
     out = m.propagate(x, u)
     np.testing.assert_allclose(out[-2:], [14.5, 0.7] + (x[-2:] - [14.5, 0.7]) * math.exp(-DT / 0.03), rtol=1e-14)

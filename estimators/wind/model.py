@@ -270,8 +270,12 @@ class WindModel:
         u = np.asarray(u, dtype=float)
         arm, top = self.params.rotor_arm_m, self.params.max_rotor_thrust_n
         half, split = 0.5 * u[..., 0], 0.5 * u[..., 1] / arm
-        front, rear = np.clip(half + split, 0.0, top), np.clip(half - split, 0.0, top)
-        return np.stack([front + rear, arm * (front - rear)], axis=-1)
+        front, rear = half + split, half - split
+        clipped_f, clipped_r = np.clip(front, 0.0, top), np.clip(rear, 0.0, top)
+        mixed = np.stack([clipped_f + clipped_r, arm * (clipped_f - clipped_r)], axis=-1)
+        # a command within the limits is its own target, bit for bit (mixing back would round it)
+        within = (clipped_f == front) & (clipped_r == rear)
+        return np.where(within[..., None], u, mixed)
 
     def _momentum(self, xv: np.ndarray, thrust_n, torque_n, w_air):
         """``(a_z, q'_extra, pieces)`` of the momentum inflow (``WindParams.inflow_model``): the rotors at
