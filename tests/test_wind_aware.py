@@ -20,7 +20,10 @@ GUSTS = {"sigma_u_mps": 3.0, "sigma_w_mps": 2.0, "length_u_m": 67.4, "length_w_m
 ROTOR = {"rotor_drag_per_s": 0.25, "inflow_per_mps": 0.05}
 ON = ({"inflow_model": "momentum"}, {"motor_time_constant_s": 0.03},
       {"inflow_model": "momentum", "motor_time_constant_s": 0.03},
-      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_arm_m": 0.0})
+      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_arm_m": 0.0},
+      {"rotor_drag_model": "per_rotor", "rotor_height_m": 0.03},
+      {"inflow_model": "momentum", "motor_time_constant_s": 0.03, "rotor_drag_model": "per_rotor",
+       "rotor_height_m": 0.03, "max_rotor_thrust_n": 7.0})
 
 
 def model(gust_model="gauss_markov", **changes) -> WindModel:
@@ -120,7 +123,8 @@ def test_the_lag_steps_exactly_and_the_sensor_sees_the_delivered_thrust():
 def test_the_settings_off_change_nothing():
     """Given at their defaults the settings leave the model's propagation, Jacobian and accelerometer bit for bit."""
     plain = model()
-    off = plain.with_settings({"inflow_model": "linear", "motor_time_constant_s": 0.0, "rotor_arm_m": 0.3})
+    off = plain.with_settings({"inflow_model": "linear", "motor_time_constant_s": 0.0, "rotor_arm_m": 0.3,
+                               "max_rotor_thrust_n": 7.0, "rotor_height_m": 0.03, "rotor_drag_model": "lumped"})
     rng = np.random.default_rng(3)
     x = np.column_stack([rng.normal(size=(9, 6)) * [5, 5, 4, 4, 0.6, 1], rng.normal(size=(9, 2))])
     u = np.array([14.0, 0.05])
@@ -142,6 +146,8 @@ def test_the_wind_filters_take_the_rotor_geometry_from_the_scenario(tmp_path):
     p = wind_model(config).params
     assert (p.rotor_disc_area_m2, p.rotor_pitch_speed_mps, p.rotor_arm_m) == (
         rotors.disc_area(config.vehicle), 12.8, 0.25)
+    assert (p.max_rotor_thrust_n, p.rotor_height_m) == (config.vehicle.max_rotor_thrust_n, 0.03)
+    assert p.rotor_drag_model == "lumped" and not p.clips_lag  # the clip acts only with a filter's motor lag
     assert p.inflow_model == "linear" and p.motor_time_constant_s == 0.0  # off unless a filter's settings say
 
 
@@ -166,7 +172,8 @@ def test_the_aware_params_file_loads():
 
     params = load_filter_params(CONFIG_DIR.parent / "studies" / "params" / "ukf_wind_aware.yaml")
     assert params.filter == "ukf_wind"
-    assert params.model == {"inflow_model": "momentum", "motor_time_constant_s": 0.03}
+    assert params.model == {"inflow_model": "momentum", "motor_time_constant_s": 0.03,
+                            "rotor_drag_model": "per_rotor"}
 
 
 @pytest.mark.parametrize("settings", ON)
@@ -203,3 +210,77 @@ def test_a_batch_of_states_without_the_aware_terms_is_each_states_jacobian():
     np.testing.assert_array_equal(m.rotor_jacobian(xs, 14.0)[1], m.rotor_jacobian(xs[1], 14.0))
     imu = DragAccelerometer(m, np.eye(3), thrust_n=14.0)
     np.testing.assert_array_equal(imu.jacobian(xs)[3], imu.jacobian(xs[3]))
+
+
+def test_the_lag_heads_for_the_clipped_rotor_thrusts():
+    """With a finite ``max_rotor_thrust_n`` the lag's target is the command mixed into rotors, each clipped to [0,
+    max] and mixed back (by hand: F = 16, tau = 1 N m, l = 0.2 gives 10.5 and 5.5 N, the front clipped to 9 N:
+    F = 14.5 N, tau = 0.7 N m); the accelerometer runs the lag back towards that target."""
+    m = model(motor_time_constant_s=0.03, max_rotor_thrust_n=9.0)
+    np.testing.assert_allclose(m.lag_target(np.array([16.0, 1.0])), [14.5, 0.7], rtol=1e-15)
+    for within in ([14.0, 0.1], [13.3, 0.0731]):  # within the limits: the command itself, bit for bit
+        np.testing.assert_array_equal(m.lag_target(np.array(within)), within)
+    x, u = _state(m), np.array([16.0, 1.0])
+    out = m.propagate(x, u)
+    np.testing.assert_allclose(out[-2:], [14.5, 0.7] + (x[-2:] - [14.5, 0.7]) * math.exp(-DT / 0.03), rtol=1e-14)
+    x[-2:] = [14.5, 0.7]  # at the target: the reading sees it at any age, its pitch rate off by the carried gap
+    age = 0.006
+    imu = DragAccelerometer(m, np.eye(3), age_s=age, thrust_n=16.0, torque_n=1.0)
+    still = DragAccelerometer(m, np.eye(3), age_s=0.0, thrust_n=16.0, torque_n=1.0)
+    np.testing.assert_allclose(imu.h(x)[:2], still.h(x)[:2], rtol=1e-13)
+    assert math.isclose(still.h(x)[1] - DragAccelerometer(model(), np.eye(3), thrust_n=14.5).h(x[:-2])[1],
+                        1.5 / 1.5, rel_tol=1e-12)  # f_z + F / m took off 16 N, the rotors give 14.5 N
+    np.testing.assert_allclose(imu.h(x)[2], x[5] - (0.7 - 1.0) * age / 0.057, rtol=1e-13)
+
+
+def test_the_per_rotor_drag_is_the_truths():
+    """With ``rotor_drag_model: per_rotor`` the model's body-x rotor drag and its moment on q' equal the truth's
+    (``quadsim.world.rotors``: each rotor's drag at its own thrust and air velocity at the rotor height, and the
+    wrench about the centre of mass) at an uneven split of the thrust and a pitch rate, to 1e-12."""
+    height, arm, mass, inertia = 0.03, 0.2, 1.5, 0.057
+    m = model(rotor_drag_model="per_rotor", rotor_height_m=height, rotor_arm_m=arm, inflow_per_mps=0.0)
+    x = _state(m)
+    thrust, torque = 15.0, 0.8
+    accels = m._rotor_accels(x, thrust, torque)
+    u, w, theta, q = x[2:6]
+    wind_x, wind_z = m._wind(x[m._gust_slice])
+    vx, vz = u * math.cos(theta) + w * math.sin(theta), u * math.sin(theta) - w * math.cos(theta)
+    v_par, _ = rotors.rotor_air_velocity(vx, vz, q, theta, wind_x, wind_z, arm, height)
+    hover = 0.5 * mass * 9.81
+    k = 0.5 * mass * 0.25
+    front, rear = thrust / 2 + torque / (2 * arm), thrust / 2 - torque / (2 * arm)
+    drags = [rotors.rotor_drag_force(v_par, t, hover, k) for t in (front, rear)]
+    fx, fz, my = rotors.rotor_wrench(theta, *drags, 0.0, 0.0, arm, height)
+    body_x = fx * math.cos(theta) + fz * math.sin(theta)  # the world force back along body x
+    np.testing.assert_allclose(accels[0], body_x / mass, rtol=1e-12)
+    np.testing.assert_allclose(accels[2], -my / inertia, rtol=1e-12)  # xfrc's y moment is nose-down positive
+    assert abs(accels[2]) > 0.1 and accels[1] == 0.0
+
+
+def test_the_gyro_takes_off_the_rotors_moment_over_the_readings_mean_age():
+    """With moments of the rotors (per-rotor drag at a height, momentum inflow) ``h_q`` is the state's rate less
+    that moment held over ``lag_age_s`` (the trial carried the rate under the commanded torque alone); the lag's
+    run back takes ``lag_age_s`` too; without it both take ``age_s``."""
+    m = model(rotor_drag_model="per_rotor", rotor_height_m=0.03, inflow_model="momentum")
+    x = _state(m)
+    imu = DragAccelerometer(m, np.eye(3), age_s=0.003, lag_age_s=0.0045, thrust_n=15.0)
+    moment = m._rotor_accels(x, 15.0, 0.0)[2]
+    assert abs(moment) > 0.1
+    np.testing.assert_allclose(imu.h(x)[2], x[5] - moment * 0.0045, rtol=1e-14)
+    lagged = model(motor_time_constant_s=0.03)
+    a, b = (DragAccelerometer(lagged, np.eye(3), age_s=age, lag_age_s=lag, thrust_n=15.0, torque_n=0.1)
+            for age, lag in ((0.002, 0.0045), (0.0045, None)))
+    np.testing.assert_array_equal(a.h(_state(lagged)), b.h(_state(lagged)))
+
+
+def test_the_imus_mean_age_is_that_of_its_physics_steps():
+    """An averaging 250 Hz IMU on 1 ms physics steps sampled at 8 ms read the steps starting at 4..7 ms: seen
+    from 10 ms their mean age is 4.5 ms (its random-walk age, ``seen_age_s``, 2 ms plus a third of 4 ms); a point
+    sample's is its own age."""
+    from quadsim.world.sensors import ImuSensor
+
+    averaging = ImuSensor(rate_hz=250.0, averaging=True)
+    assert math.isclose(averaging.mean_age_s(0.008, 0.010, 0.001), 0.0045, abs_tol=1e-12)
+    assert math.isclose(averaging.seen_age_s(0.008, 0.010), 0.002 + 0.004 / 3, abs_tol=1e-12)
+    assert math.isclose(ImuSensor(rate_hz=250.0, averaging=False).mean_age_s(0.008, 0.010, 0.001), 0.002,
+                        abs_tol=1e-12)
