@@ -196,7 +196,7 @@ def test_the_aware_terms_take_one_state_and_the_populations_refuse_them(settings
     params = m.full_params(default_params(DT, accel_x_mps2=0.1, accel_z_mps2=0.1, tau_x_s=3.0, tau_z_s=0.4,
                                           measurement_var_m2=0.01))
     for kind in (BatchedWindEKF, BatchedWindUKF):
-        with pytest.raises(ValueError, match="no population over seeds with the momentum inflow or a motor lag"):
+        with pytest.raises(ValueError, match="no population over seeds with the momentum inflow, a motor lag or"):
             kind([params, params], m)
 
 

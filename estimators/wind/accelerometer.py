@@ -64,7 +64,7 @@ class DragAccelerometer:
     @property
     def batched_jacobian(self) -> bool:
         """Whether ``jacobian`` and ``R_at`` take a batch of states (the batched filters read a population in one
-        call): not with the model's momentum inflow or motor lag (``WindModel.takes_batches``)."""
+        call): not with the model's momentum inflow, motor lag or per-rotor drag (``WindModel.takes_batches``)."""
         return self.model.takes_batches
 
     @property

@@ -91,9 +91,9 @@ class _BatchedDisturbance(ModelsItsSensors, EstimatesDisturbance):
                              f"{type(model).__name__}")
         super().__init__(population, model, **options)
         if not self.model.takes_batches:  # its rotor and lag Jacobians are written for one state
-            raise ValueError(f"{self.name} has no population over seeds with the momentum inflow or a motor lag "
-                             "(model settings inflow_model: momentum, motor_time_constant_s > 0): run its single "
-                             "filter")
+            raise ValueError(f"{self.name} has no population over seeds with the momentum inflow, a motor lag or "
+                             "the per-rotor drag (model settings inflow_model: momentum, motor_time_constant_s > 0, "
+                             "rotor_drag_model: per_rotor): run its single filter")
         self._thrust_n = np.full(self.n_candidates, np.nan)  # each member's last commanded thrust (N), NaN: none yet
 
     def predict(self, u: np.ndarray, members=None) -> None:

@@ -74,7 +74,8 @@ class WindModel:
     @property
     def takes_batches(self) -> bool:
         """Whether ``rotor_jacobian`` (and so ``jacobian`` with the rotor terms, and the accelerometer's) takes a
-        batch of states: not with the momentum inflow or a motor lag, whose terms are written for one state."""
+        batch of states: not with the momentum inflow, a motor lag or the per-rotor drag, whose terms are written
+        for one state."""
         return not (self.params.momentum_inflow or self.params.motor_lag or self.params.per_rotor_drag)
 
     @cached_property

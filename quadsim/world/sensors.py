@@ -211,12 +211,16 @@ class Sensor:
 class CarriedToStepEnd:
     """A sensor capability: readings taken inside a control step can be carried to the step's end, where the filter
     stands (``at_step_end``), and say how old the air they saw is there (``seen_age_s``); ``rate_steps`` gives the
-    physics steps a reading describes. The loop carries such readings before fusing them (``EstimatorRun``)."""
+    physics steps a reading describes, ``mean_age_s`` how old its physics steps are on average at the step's end.
+    The loop carries such readings before fusing them (``EstimatorRun``)."""
 
     def rate_steps(self, sample_step: int, physics_step_s: float) -> tuple[int, int]:
         raise NotImplementedError
 
     def seen_age_s(self, sample_s: float, end_s: float) -> float:
+        raise NotImplementedError
+
+    def mean_age_s(self, sample_s: float, end_s: float, physics_step_s: float) -> float:
         raise NotImplementedError
 
     def at_step_end(self, z: np.ndarray, sample_s: np.ndarray, end_s: float, commands: list, params,
