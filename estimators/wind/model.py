@@ -320,8 +320,9 @@ class WindModel:
         (``estimators.wind.inflow.thrust_slope``)."""
         x = np.asarray(x, dtype=float)
         if x.ndim != 1 and not self.takes_batches:
-            raise ValueError(f"WindModel.rotor_jacobian takes one state (n,) with the momentum inflow or a motor lag "
-                             f"(inflow_model: momentum, motor_time_constant_s > 0), got states of shape {x.shape}")
+            raise ValueError(f"WindModel.rotor_jacobian takes one state (n,) with the momentum inflow, a motor lag or "
+                             f"the per-rotor drag (inflow_model: momentum, motor_time_constant_s > 0, "
+                             f"rotor_drag_model: per_rotor), got states of shape {x.shape}")
         if self.params.per_rotor_drag:  # central differences of the rotor terms (one state: takes_batches)
             J = np.zeros((3, self.n_x))
             for j in range(self.n_x):
