@@ -24,7 +24,8 @@ digest (a trial's result must not depend on how it was batched).
 
 For (a) it also prints the floor the particle filter sets: the PF's process-noise normals (numpy's ziggurat, drawn
 bit for bit as the PF's numbers require) and the two tangents per particle of its RK4 step (numpy's tan), timed
-in this process at 5000 particles, times the PF steps the new run's trials filtered, over the workers. No campaign
+in this process at 5000 particles, times the PF steps the new run's trials filtered (each flight until its crash),
+over the workers. No campaign
 of those trials with this PF can take less wall time, whatever the rest costs: the old run's trials over that
 floor is the most (a) can gain.
 """
@@ -133,6 +134,17 @@ def pf_floor_s_per_step(n_particles: int = 5000, repeats: int = 300) -> float:
     return best
 
 
+def filtered_steps(table: pd.DataFrame, name: str) -> int:
+    """The control steps filter ``name`` ran over in a campaign's trials: each flight's until its crash, if it
+    crashed (``n_steps`` is what was planned)."""
+    rows = table[table["filter"] == name]
+    crash = pd.to_numeric(rows["crash_time_s"], errors="coerce").to_numpy(dtype=float)
+    planned = rows["n_steps"].to_numpy(dtype=float)
+    flown = np.where(np.isfinite(crash), np.minimum(np.ceil(crash / rows["control_step_s"].to_numpy() - 1e-9),
+                                                     planned), planned)
+    return int(flown.sum())
+
+
 def old_worktree(commit: str, where: Path) -> Path:
     """A detached worktree of ``commit`` of this repository at ``where``."""
     result = subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(where), commit],
@@ -198,8 +210,7 @@ def compare_campaigns(args, old_tree: Path) -> None:
                     times[which].append(wall)
                     cpus[which].append(cpu_s)
                 if campaign == "a":
-                    new_table = pd.read_parquet(outs["new"] / "trials.parquet")
-                    pf_steps = int(new_table.loc[new_table["filter"] == "pf", "n_steps"].sum())
+                    pf_steps = filtered_steps(pd.read_parquet(outs["new"] / "trials.parquet"), "pf")
                 ratio = times["old"][-1] / times["new"][-1]
                 print(f"    pair {repeat + 1} ({order[0]} first): wall old {times['old'][-1]:7.1f} s, new "
                       f"{times['new'][-1]:7.1f} s, old / new {ratio:.2f}x; CPU old {cpus['old'][-1]:7.1f} s, new "
