@@ -27,6 +27,7 @@ import io
 import os
 import pstats
 import time
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -133,7 +134,8 @@ def main(argv=None) -> None:
     print("\nwhere the flight's time goes (cProfile, 5 s or less, own time):")
     lines = text.getvalue().splitlines()
     start = next((i for i, line in enumerate(lines) if "ncalls" in line), 0)
-    print("\n".join(line for line in lines[start:] if line.strip()))
+    root = str(Path(__file__).resolve().parents[1]) + "/"  # the checkout's own files by their paths in it
+    print("\n".join(line.replace(root, "") for line in lines[start:] if line.strip()))
 
 
 if __name__ == "__main__":

@@ -4,11 +4,12 @@ about: >
   the truth flown again for every filter), side by side in one run on this machine, and what bounds it. (a) The
   paper's scenario, open loop, EKF, UKF and the 5000-particle PF: one truth per seed, replayed by every filter, the
   Kalman filters batched across seeds. (b) The closed-loop hold at MIL severe, oracle, EKF, UKF and ukf_wind: every
-  filter flies its own vehicle, ten seeds side by side per task. The targets were 5x on both. (a) cannot get there
-  with this particle filter: the floor its own random numbers and tangents set is printed with it. The population
+  filter flies its own vehicle, ten seeds side by side per task. The targets were 5x on both. What bounds (a): the
+  particle filter's own normals and tangents, which its numbers need (the floor the benchmark prints), and MuJoCo
+  stepping each seed's truth (the population part's bare figure per control step). The population
   part measures a batched closed-loop EKF flight per member and control step against MuJoCo stepping the same
   physics steps alone (target 1.5x), and where the rest of its time goes.
-guide: README "Campaigns" (speed).
+guide: README "Monte Carlo campaigns"; guide "Monte Carlo campaigns".
 size: >
   The issue's size: 100 seeds x 60 s per campaign, 2 workers, one pair (old then new) each; the population
   benchmark 10 members x 20 s, best of 3. Both cores must be otherwise idle: the whole study takes about 40 minutes
