@@ -14,8 +14,8 @@ Two campaigns, the issue's targets:
 Each campaign runs through the command line, ``python -m quadsim.campaign ... --workers 2`` into an empty folder,
 once with the earlier code (``--old-commit``, checked out for the run into a temporary worktree of this
 repository and removed after it, or an existing checkout ``--old-tree``) and once with this checkout's, in turn
-(the order swapped at every repeat), in the same Python environment; the clock runs from the command's start to its exit (cluster start-up, trials, table and report).
-It prints each run's wall time and its CPU time (user + system of the command and its worker processes, which a
+(the order swapped at every repeat), in the same Python environment; the clock runs from the command's start to
+its exit (cluster start-up, trials, table and report). It prints each run's wall time and its CPU time (user + system of the command and its worker processes, which a
 busy neighbour disturbs less than the wall clock), and first each code's fixed cost (the same campaign at one
 seed and one control step: imports, cluster start-up, table and report), which dominates a small run: the
 trials' own part is the difference. The machine's load drifts: compare the ratio of adjacent runs, and run on a

@@ -108,6 +108,7 @@ def test_each_vehicle_of_a_population_flies_its_own_world_compiled(monkeypatch):
             vehicles = population(config, 5, n, 3)
             assert all(v.hook.compiled == compiled for v in vehicles)
             controllers = [CONTROLLERS["open_loop"](config) for _ in vehicles]
-            flown[compiled] = [truth.state for truth, _ in fly(vehicles, controllers, dt_s=config.timing.control_step_s)]
+            flights = fly(vehicles, controllers, dt_s=config.timing.control_step_s)
+            flown[compiled] = [truth.state for truth, _ in flights]
     for fast, reference in zip(flown[True], flown[False]):
         np.testing.assert_array_equal(fast, reference)
