@@ -77,6 +77,12 @@ class DragAccelerometer:
         """Whether ``h`` needs ``torque_n``, the commanded torque of the reading's step (the model's motor lag)."""
         return self.model.params.motor_lag
 
+    @property
+    def needs_lag_age(self) -> bool:
+        """Whether ``h`` reads ``lag_age_s``, the reading's mean sample age (the model's motor lag, or the rotors'
+        own moments)."""
+        return self.model.params.motor_lag or self._moments
+
     def h(self, x: np.ndarray) -> np.ndarray:
         x = np.asarray(x, dtype=float)
         model = self.model

@@ -191,7 +191,7 @@ class FilterBook:
                 newest = max(taken, key=lambda reading: reading[1])
                 age = round(carrier.seen_age_s(newest[1], end_s), 9)
                 ages = {"age_s": age}
-                if _has_field(model, "lag_age_s"):  # and its samples' mean age
+                if getattr(model, "needs_lag_age", False):  # and its samples' mean age, where h reads it
                     ages["lag_age_s"] = round(carrier.mean_age_s(newest[1], end_s, self._physics_step_s), 9)
                 key = (sensor, "age", *ages.values())
                 if key not in self._means:  # one model per age, kept, as per count below
