@@ -274,3 +274,30 @@ def test_a_closed_loop_recording_holds_each_flight_its_reference_commands_and_ro
         rear < SEVERE.vehicle.max_rotor_thrust_n)
     np.testing.assert_allclose((front + rear)[unclipped], F[unclipped], rtol=1e-12)  # F = T_f + T_r
     np.testing.assert_allclose((arm * (front - rear))[unclipped], tau[unclipped], atol=1e-12)  # tau = l (T_f - T_r)
+
+
+@pytest.mark.skipif(Cascade.together([Cascade(CALM)]) is None, reason="no compiled commands without numba")
+def test_cascades_commanding_together_give_each_its_own_commands_bit_for_bit():
+    # compiled, all at once, against each controller's own Python command: hovering before an estimate, states a
+    # filter does not estimate (NaN), the drag fed forward or not, inside and beyond the rotors' limits
+    rng = np.random.default_rng(7)
+    reference = Figure8()
+    alone = [Cascade(CALM, reference=reference) for _ in range(6)]
+    grouped = [Cascade(CALM, reference=reference) for _ in range(6)]
+    together = Cascade.together(grouped)
+    flying = [0, 1, 2, 3, 5]  # vehicle 4 no longer flies
+    for k in range(40):
+        estimates = [HOVER + rng.normal(0.0, [2.0, 2.0, 3.0, 3.0, 0.4, 2.0]) for _ in alone]
+        estimates[1] = None if k < 5 else estimates[1]
+        estimates[2][[2, 3, 4, 5]] = np.nan  # a position-only filter
+        for c, d in zip(alone + grouped, 2 * [rng.normal(0.0, 3.0, 2), None, None, rng.normal(0.0, 3.0, 2), None,
+                                              rng.normal(0.0, 3.0, 2)]):
+            c.disturbance_accel = d
+        given = together.commands(0.01 * k, estimates, flying).copy()
+        for i in flying:
+            np.testing.assert_array_equal(given[i], alone[i].command(0.01 * k, estimates[i]))
+    together.finish()
+    for a, g in zip(alone, grouped):
+        np.testing.assert_array_equal(g.internal, a.internal)
+        assert (g.n_saturated, g.n_steps) == (a.n_saturated, a.n_steps)
+    assert 0 < alone[0].n_saturated < alone[0].n_steps  # both sides of the limits were flown

@@ -7,14 +7,62 @@ import math
 
 import numpy as np
 
+from estimators.kernels.compiler import numba
 from quadsim.control.contract import Controller, FeedsForwardDisturbance
 from quadsim.control.references import Hold
 
 
+def jitable(function):
+    """``function`` itself, callable from compiled code too when numba is there (a controller's arithmetic is
+    written once: its Python command and its population's compiled commands run the same function)."""
+    if numba is None:
+        return function
+    from numba.extending import register_jitable
+
+    return register_jitable(function)
+
+
+@jitable
+def clip(x: float, low: float, high: float) -> float:
+    """``min(max(x, low), high)`` with Python's choice among equals (the first), in compiled code too."""
+    y = low if low > x else x
+    return high if high < y else y
+
+
+@jitable
 def world_velocity(u: float, w: float, theta: float) -> tuple[float, float]:
     """Body ``(u, w)`` (w positive down) at pitch ``theta`` as world ``(north, up)`` velocity."""
     s, c = math.sin(theta), math.cos(theta)
     return u * c + w * s, u * s - w * c
+
+
+@jitable
+def read_state(p_n: float, h: float, u: float, w: float, theta: float, q: float) -> tuple:
+    """``(p_n, h, v_north, v_up, theta, q)`` of a ``[p_n, h, u, w, theta, q]`` estimate; a state the filter does
+    not estimate (NaN) is taken as level and still (0), so a position-only filter can still fly."""
+    p_n = p_n if math.isfinite(p_n) else 0.0
+    h = h if math.isfinite(h) else 0.0
+    u = u if math.isfinite(u) else 0.0
+    w = w if math.isfinite(w) else 0.0
+    theta = theta if math.isfinite(theta) else 0.0
+    q = q if math.isfinite(q) else 0.0
+    vn, vu = world_velocity(u, w, theta)
+    return p_n, h, vn, vu, theta, q
+
+
+@jitable
+def saturate_rotors(thrust_n: float, torque_nm: float, mass_kg: float, g: float, arm_m: float,
+                    max_rotor_n: float) -> tuple:
+    """``(F, tau, saturated)``: what the rotors can give of ``(thrust_n, torque_nm)`` (``ClosedLoop.saturate``)."""
+    top = 2.0 * max_rotor_n
+    f = clip(thrust_n, 0.0, top) if math.isfinite(thrust_n) else mass_kg * g
+    half = 0.5 * f
+    diff = 0.5 * torque_nm / arm_m if math.isfinite(torque_nm) else 0.0
+    room = max_rotor_n - half if max_rotor_n - half < half else half  # how far each rotor can move from its half
+    saturated = f != thrust_n
+    if abs(diff) > room:
+        diff, saturated = math.copysign(room, diff), True
+    return f, 2.0 * arm_m * diff, saturated
 
 
 class ClosedLoop(Controller, FeedsForwardDisturbance):
@@ -56,23 +104,14 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
         ``[0, 2 max]``) and the differential scaled down to fit; counts the step in ``n_saturated`` when either
         had to change."""
         self.n_steps += 1
-        top = 2.0 * self.max_rotor_n
-        f = min(max(thrust_n, 0.0), top) if math.isfinite(thrust_n) else self.mass_kg * self.g
-        half = 0.5 * f
-        diff = 0.5 * torque_nm / self.arm_m if math.isfinite(torque_nm) else 0.0
-        room = min(half, self.max_rotor_n - half)  # how far each rotor can move from the collective's half
-        saturated = f != thrust_n
-        if abs(diff) > room:
-            diff, saturated = math.copysign(room, diff), True
+        f, torque, saturated = saturate_rotors(thrust_n, torque_nm, self.mass_kg, self.g, self.arm_m,
+                                               self.max_rotor_n)
         if saturated:
             self.n_saturated += 1
-        return np.array([f, 2.0 * self.arm_m * diff])
+        return np.array([f, torque])
 
     @staticmethod
     def read(estimate: np.ndarray) -> tuple[float, ...]:
-        """``(p_n, h, v_north, v_up, theta, q)`` from a ``[p_n, h, u, w, theta, q]`` estimate. A state the filter
-        does not estimate (NaN) is taken as level and still (0), so a position-only filter can still fly."""
+        """``(p_n, h, v_north, v_up, theta, q)`` from a ``[p_n, h, u, w, theta, q]`` estimate (``read_state``)."""
         values = estimate.tolist() if isinstance(estimate, np.ndarray) else estimate  # Python floats, one call
-        p_n, h, u, w, theta, q = (0.0 if not math.isfinite(v) else float(v) for v in values)
-        vn, vu = world_velocity(u, w, theta)
-        return p_n, h, vn, vu, theta, q
+        return read_state(*(float(v) for v in values))

@@ -18,7 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadsim.control.base import ClosedLoop
+from estimators.kernels.compiler import numba
+from quadsim.control.base import ClosedLoop, clip, jitable, read_state, saturate_rotors
+from quadsim.control.contract import Commands, CommandsTogether
 from quadsim.registry import CONTROLLERS
 
 
@@ -59,7 +61,7 @@ class CascadeGains:
 
 
 @CONTROLLERS.register("cascade")
-class Cascade(ClosedLoop):
+class Cascade(ClosedLoop, CommandsTogether):
     """Cascaded position -> pitch and thrust -> pitch rate -> torque control (PX4's structure)."""
 
     Gains = CascadeGains
@@ -72,28 +74,144 @@ class Cascade(ClosedLoop):
     def command(self, t_s: float, estimate: np.ndarray | None) -> np.ndarray:
         if estimate is None:  # before the first estimate: hover
             return self.saturate(self.mass_kg * self.g, 0.0)
-        k, g = self.gains, self.g
-        p_n, h, vn, vu, theta, q = self.read(estimate)
         ref = self.reference.at(t_s)
-        # per axis [north, up] in Python floats (a few operations each: numpy's per-call overhead would dominate)
-        v_max, i_max, gain_i = k.max_velocity_mps, k.max_integral_mps2, k.velocity_i * self.dt_s
         d = self.disturbance_accel
-        feed = d is not None and k.feed_forward  # the thrust need not give what the air already gives
-        a_sp, internal = [], []
-        for axis, x, v in ((0, p_n, vn), (1, h, vu)):
-            v_sp = min(max(k.position_p * (float(ref.position[axis]) - x) + float(ref.velocity[axis]), -v_max), v_max)
-            error = v_sp - v
-            i = min(max(float(self.internal[axis]) + gain_i * error, -i_max), i_max)
-            a = k.velocity_p * error + i + float(ref.acceleration[axis])
-            a_sp.append(a - k.feed_forward * float(d[axis]) if feed else a)
-            internal.append(i)
-        self.internal = np.array(internal)
-        # thrust per unit mass in world (north, up); its direction is (-sin theta, cos theta)
-        up = max(a_sp[1] + g, k.min_thrust_fraction * g)
-        side = math.tan(k.tilt_max_rad) * up
-        north = min(max(a_sp[0], -side), side)
-        theta_sp = math.atan2(-north, up)
-        thrust = self.mass_kg * (-north * math.sin(theta) + up * math.cos(theta))
-        q_sp = min(max(k.pitch_p * (theta_sp - theta), -k.max_rate_rps), k.max_rate_rps)
-        torque = self.inertia_kgm2 * k.rate_p * (q_sp - q)
+        feed = d is not None and self.gains.feed_forward != 0  # the thrust need not give what the air already gives
+        d_n, d_u = (float(d[0]), float(d[1])) if feed else (0.0, 0.0)
+        internal = self.internal
+        thrust, torque, i_n, i_u = cascade_command(
+            *self.read(estimate), float(internal[0]), float(internal[1]), feed, d_n, d_u,
+            *ref.position.tolist(), *ref.velocity.tolist(), *ref.acceleration.tolist(), self._gains, self._vehicle)
+        self.internal = np.array([i_n, i_u])
         return self.saturate(thrust, torque)
+
+    @classmethod
+    def together(cls, controllers: list) -> Commands | None:
+        first = controllers[0]
+        alike = all(type(c) is cls and c.gains == first.gains and c.reference == first.reference
+                    and c._vehicle == first._vehicle and c._rotors == first._rotors for c in controllers)
+        return CascadeCommands(controllers) if alike and _commands_compiled is not None else None
+
+    @property
+    def _rotors(self) -> tuple:
+        """``(arm, the most a rotor gives)``, as ``saturate_rotors`` reads them."""
+        return self.arm_m, self.max_rotor_n
+
+    @property
+    def _gains(self) -> tuple:
+        """The gains in ``cascade_command``'s order."""
+        k = self.gains
+        return (k.position_p, k.max_velocity_mps, k.velocity_p, k.velocity_i, k.max_integral_mps2, k.tilt_max_rad,
+                k.min_thrust_fraction, k.pitch_p, k.max_rate_rps, k.rate_p, k.feed_forward)
+
+    @property
+    def _vehicle(self) -> tuple:
+        """``(mass, g, pitch inertia, control step)``, as ``cascade_command`` reads them."""
+        return self.mass_kg, self.g, self.inertia_kgm2, self.dt_s
+
+
+@jitable
+def cascade_command(p_n, h, vn, vu, theta, q, i_n, i_u, feed, d_n, d_u, ref_n, ref_h, ref_vn, ref_vu, ref_an, ref_au,
+                    gains, vehicle):
+    """One command of the cascade before saturation, in Python floats (a few operations each: numpy's per-call
+    overhead would dominate) and in compiled code alike: ``(thrust, torque, integral north, integral up)`` from the
+    world-frame state (``read_state``), the velocity integral, the drag acceleration to feed forward (``feed``), the
+    reference's position, velocity and acceleration ``[north, up]``, the gains (``Cascade._gains``) and the vehicle
+    (``Cascade._vehicle``)."""
+    (position_p, v_max, velocity_p, velocity_i, i_max, tilt_max, min_thrust_fraction, pitch_p, max_rate, rate_p,
+     feed_forward) = gains
+    mass, g, inertia, dt = vehicle
+    gain_i = velocity_i * dt
+    v_sp = clip(position_p * (ref_n - p_n) + ref_vn, -v_max, v_max)  # north
+    error = v_sp - vn
+    i_n = clip(i_n + gain_i * error, -i_max, i_max)
+    a_n = velocity_p * error + i_n + ref_an
+    if feed:
+        a_n = a_n - feed_forward * d_n
+    v_sp = clip(position_p * (ref_h - h) + ref_vu, -v_max, v_max)  # up
+    error = v_sp - vu
+    i_u = clip(i_u + gain_i * error, -i_max, i_max)
+    a_u = velocity_p * error + i_u + ref_au
+    if feed:
+        a_u = a_u - feed_forward * d_u
+    # thrust per unit mass in world (north, up); its direction is (-sin theta, cos theta)
+    least = min_thrust_fraction * g
+    up = least if least > a_u + g else a_u + g
+    side = math.tan(tilt_max) * up
+    north = clip(a_n, -side, side)
+    theta_sp = math.atan2(-north, up)
+    thrust = mass * (-north * math.sin(theta) + up * math.cos(theta))
+    q_sp = clip(pitch_p * (theta_sp - theta), -max_rate, max_rate)
+    torque = inertia * rate_p * (q_sp - q)
+    return thrust, torque, i_n, i_u
+
+
+def _commands(rows, estimates, has_estimate, internal, feed, disturbance, ref, gains, vehicle, rotors, out, tally):
+    """``Cascade.command`` and ``ClosedLoop.saturate`` of each vehicle of ``rows``, with the same functions in the
+    same order: row i of ``estimates`` (where ``has_estimate``; else hover), of the integrals ``internal`` (updated)
+    and of the drag accelerations (where ``feed``), the reference ``ref`` (its position, velocity and acceleration,
+    north then up) shared; the command into ``out``'s row i and ``[saturated, steps]`` counted in ``tally``'s."""
+    mass, g = vehicle[0], vehicle[1]
+    arm, max_rotor = rotors
+    for i in rows:
+        if has_estimate[i]:
+            p_n, h, vn, vu, theta, q = read_state(estimates[i, 0], estimates[i, 1], estimates[i, 2],
+                                                  estimates[i, 3], estimates[i, 4], estimates[i, 5])
+            thrust, torque, i_n, i_u = cascade_command(p_n, h, vn, vu, theta, q, internal[i, 0], internal[i, 1],
+                                                       feed[i], disturbance[i, 0], disturbance[i, 1], ref[0], ref[1],
+                                                       ref[2], ref[3], ref[4], ref[5], gains, vehicle)
+            internal[i, 0] = i_n
+            internal[i, 1] = i_u
+        else:  # before the first estimate: hover
+            thrust, torque = mass * g, 0.0
+        f, tau, saturated = saturate_rotors(thrust, torque, mass, g, arm, max_rotor)
+        out[i, 0] = f
+        out[i, 1] = tau
+        tally[i, 1] += 1
+        if saturated:
+            tally[i, 0] += 1
+
+
+_commands_compiled = numba.njit(cache=True)(_commands) if numba is not None else None
+
+
+class CascadeCommands(Commands):
+    """The commands of cascades alike (``Cascade.together``) in one compiled call (``_commands``); their integrals
+    and counts are kept here during the flight and handed back to each controller at its end (``finish``)."""
+
+    def __init__(self, controllers: list):
+        first = self.first = controllers[0]
+        self.controllers, n = controllers, len(controllers)
+        self.internal = np.array([c.internal for c in controllers], dtype=float).reshape(n, 2)
+        self.tally = np.array([[c.n_saturated, c.n_steps] for c in controllers], dtype=np.int64)
+        self.estimates, self.has_estimate = np.zeros((n, 6)), np.zeros(n, dtype=bool)
+        self.feed, self.disturbance = np.zeros(n, dtype=bool), np.zeros((n, 2))
+        self.out = np.zeros((n, 2))
+        self.fed = first.gains.feed_forward != 0
+        self.constants = (first._gains, first._vehicle, first._rotors)
+        self._flying, self._rows = None, None
+
+    def commands(self, t_s, estimates, flying):
+        if flying is not self._flying:  # the loop's list changes only when a vehicle stops
+            self._flying, self._rows = flying, np.array(flying, dtype=np.int64)
+        has, feed = self.has_estimate, self.feed
+        for i in flying:
+            estimate = estimates[i]
+            has[i] = estimate is not None
+            if estimate is not None:
+                self.estimates[i] = estimate
+            if self.fed:
+                d = self.controllers[i].disturbance_accel
+                feed[i] = d is not None
+                if d is not None:
+                    self.disturbance[i] = d
+        ref = self.first.reference.at(t_s)
+        reference = (*ref.position.tolist(), *ref.velocity.tolist(), *ref.acceleration.tolist())
+        _commands_compiled(self._rows, self.estimates, has, self.internal, feed, self.disturbance, reference,
+                           *self.constants, self.out, self.tally)
+        return self.out
+
+    def finish(self):
+        for c, internal, (saturated, steps) in zip(self.controllers, self.internal, self.tally.tolist()):
+            c.internal = internal.copy()
+            c.n_saturated, c.n_steps = saturated, steps

@@ -46,3 +46,28 @@ class FeedsForwardDisturbance:
     ``[north, up]`` (m/s^2) in ``disturbance_accel`` (None when the filter gives none), to cancel it."""
 
     disturbance_accel: np.ndarray | None = None
+
+
+class CommandsTogether(abc.ABC):
+    """A controller capability: controllers of one class flying vehicles side by side give all their commands in
+    one call (``together``), each the command its own ``command`` would give, bit for bit."""
+
+    @classmethod
+    @abc.abstractmethod
+    def together(cls, controllers: list) -> Commands | None:
+        """The commands of ``controllers`` (all of this class, each reset for the flight) in one call, or None
+        when they cannot be given together (they differ in gains, reference or vehicle, or nothing compiles)."""
+
+
+class Commands(abc.ABC):
+    """The controller moment of a population of vehicles in one call (``CommandsTogether.together``)."""
+
+    @abc.abstractmethod
+    def commands(self, t_s: float, estimates: list, flying: list[int]) -> np.ndarray:
+        """``(vehicles, 2)``: row i the command ``[F, tau]`` of vehicle i's controller for the control step starting
+        at ``t_s`` on ``estimates[i]``, for the vehicles ``flying`` (the other rows are to be ignored); each
+        controller's ``disturbance_accel`` is read as its ``command`` would read it."""
+
+    @abc.abstractmethod
+    def finish(self) -> None:
+        """After the flight: each controller's own state and counts as its commands have left them."""

@@ -19,12 +19,13 @@ from typing import Callable, Sequence
 import numpy as np
 
 from quadsim.config import ScenarioConfig
-from quadsim.control.contract import Controller, FeedsForwardDisturbance
+from quadsim.control.contract import Commands, CommandsTogether, Controller, FeedsForwardDisturbance
 from quadsim.control.open_loop import Schedule
 from quadsim.experiment.estimator_run import EstimatorRun
 from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
 from quadsim.experiment.vehicles import RecordedVehicle, population
 from quadsim.registry import CONTROLLERS
+from quadsim.world import substeps
 from quadsim.world.sensors import SensorRecord
 
 #: ``command(t_s, k) -> (2,) [F, tau]`` for control step k starting at time t_s.
@@ -98,14 +99,17 @@ def fly(vehicles: Sequence, controllers: Sequence[Controller], estimators: Estim
     for controller in controllers:  # a controller with state of its own starts every flight afresh
         controller.reset()
     fed = [isinstance(c, FeedsForwardDisturbance) for c in controllers]
+    together = _together(controllers)
     estimates = [None] * count
     flying = list(range(count))
     for k in range(n):
         ended = []
         readings: list[list] = [[]] * count
+        given = together.commands(k * dt_s, estimates, flying) if together is not None else None
         for i in flying:
             vehicle = vehicles[i]
-            u = controllers[i].command(k * dt_s, estimates[i])  # controller: the command of this step
+            # controller: the command of this step
+            u = given[i] if given is not None else controllers[i].command(k * dt_s, estimates[i])
             if vehicle.step(k, u) is not ExitStatus.COMPLETE:  # world and sensors
                 ended.append(i)
             readings[i] = vehicle.arrivals(k)
@@ -135,7 +139,18 @@ def fly(vehicles: Sequence, controllers: Sequence[Controller], estimators: Estim
             flying = [i for i in flying if i not in ended]
             if not flying:
                 break
+    if together is not None:
+        together.finish()
     return [vehicle.result() for vehicle in vehicles]
+
+
+def _together(controllers: Sequence[Controller]) -> Commands | None:
+    """The controllers' commands in one call (``CommandsTogether``), for a population of vehicles or once compiled
+    code runs in the process anyway (``substeps.loaded``); None: each controller gives its own."""
+    first = controllers[0]
+    if not isinstance(first, CommandsTogether) or not (len(controllers) > 1 or substeps.loaded()):
+        return None
+    return type(first).together(list(controllers))
 
 
 def fly_one(config: ScenarioConfig, controller: Controller, *, seed: int = 0, duration_s: float | None = None,
