@@ -112,3 +112,52 @@ def test_each_vehicle_of_a_population_flies_its_own_world_compiled(monkeypatch):
             flown[compiled] = [truth.state for truth, _ in flights]
     for fast, reference in zip(flown[True], flown[False]):
         np.testing.assert_array_equal(fast, reference)
+
+
+@pytest.mark.parametrize(("height_m", "duration_s"), [(4.0, 4.0), (200.0, 10.5)], ids=["landing", "chunks"])
+def test_a_fleet_flies_each_vehicle_of_a_population_as_it_flies_alone(height_m, duration_s, tmp_path, monkeypatch):
+    """Vehicles of several seeds flown side by side in one compiled call per run of physics steps
+    (``quadsim.experiment.vehicles.Fleet``) fly what each flies on its own: the truth, its status and when, the drag
+    and every sensor reading, with sensors sampling inside the control steps; vehicles reaching the ground one after
+    another while the others fly on, and flights across the streamed wind's first chunk boundary."""
+    from quadsim.control.open_loop import Schedule
+    from quadsim.experiment import vehicles as flown_vehicles
+    from quadsim.experiment.loop import fly
+    from quadsim.world import fleet
+
+    path = tmp_path / "streamed.yaml"
+    path.write_text(STREAMED_PX4.replace("h: 30.0", f"h: {height_m}"))
+    config = load_scenario(path)
+    seeds, n = [0, 1, 2], config.timing.n_control_steps(duration_s)
+    hover_n = config.vehicle.mass_kg * config.vehicle.gravity_mps2
+
+    def rocking(t_s, k):  # hover thrust, the rotors pitching the vehicle to and fro
+        return np.array([hover_n, 0.05 * np.sin(4.0 * t_s)])
+
+    monkeypatch.setattr(substeps, "WORTH_COMPILING_STEPS", 0)
+    runs = []
+    kernel = fleet._fly
+    monkeypatch.setattr(fleet, "_fly", lambda *args: runs.append(args[5]) or kernel(*args))
+    flown = {}
+    for together in (True, False):
+        with monkeypatch.context() as m:
+            if not together:
+                m.setattr(flown_vehicles.Fleet, "of", classmethod(lambda cls, vehicles: None))
+            vehicles = flown_vehicles.seed_population(config, seeds, n)
+            flown[together] = fly(vehicles, [Schedule(rocking, config.timing.control_step_s) for _ in seeds],
+                                  dt_s=config.timing.control_step_s)
+    longest = max(truth.n_steps for truth, _ in flown[True])
+    assert sum(runs) >= longest * config.timing.substeps  # every physics step, all in the fleet
+    ends = [truth.event_time_s for truth, _ in flown[True]]
+    if height_m < 10:  # one after another
+        assert all(t is not None for t in ends) and len(set(ends)) == len(seeds)
+    else:
+        assert longest == n and all(t is None for t in ends)
+    for (t1, r1), (t0, r0) in zip(flown[True], flown[False]):
+        assert (t1.status, t1.event_time_s, t1.status_detail) == (t0.status, t0.event_time_s, t0.status_detail)
+        np.testing.assert_array_equal(t1.state, t0.state)
+        np.testing.assert_array_equal(t1.wind_force, t0.wind_force)
+        assert r1.keys() == r0.keys() and r1
+        for name in r0:
+            np.testing.assert_array_equal(r1[name].z, r0[name].z)
+            np.testing.assert_array_equal(r1[name].time_s, r0[name].time_s)

@@ -33,3 +33,13 @@ except ImportError:
     numba = ziggurat_tables = None
 
 AVAILABLE = numba is not None
+
+
+def jitable(function):
+    """``function`` itself, callable from compiled code too when numba is there: arithmetic written once, run as
+    Python where it is called from Python and compiled inside a kernel (numba's ``register_jitable``)."""
+    if numba is None:
+        return function
+    from numba.extending import register_jitable
+
+    return register_jitable(function)

@@ -7,19 +7,9 @@ import math
 
 import numpy as np
 
-from estimators.kernels.compiler import numba
+from estimators.kernels.compiler import jitable
 from quadsim.control.contract import Controller, FeedsForwardDisturbance
 from quadsim.control.references import Hold
-
-
-def jitable(function):
-    """``function`` itself, callable from compiled code too when numba is there (a controller's arithmetic is
-    written once: its Python command and its population's compiled commands run the same function)."""
-    if numba is None:
-        return function
-    from numba.extending import register_jitable
-
-    return register_jitable(function)
 
 
 @jitable

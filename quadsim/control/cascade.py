@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from estimators.kernels.compiler import numba
-from quadsim.control.base import ClosedLoop, clip, jitable, read_state, saturate_rotors
+from estimators.kernels.compiler import jitable, numba
+from quadsim.control.base import ClosedLoop, clip, read_state, saturate_rotors
 from quadsim.control.contract import Commands, CommandsTogether
 from quadsim.registry import CONTROLLERS
 

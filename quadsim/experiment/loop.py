@@ -23,7 +23,7 @@ from quadsim.control.contract import Commands, CommandsTogether, Controller, Fee
 from quadsim.control.open_loop import Schedule
 from quadsim.experiment.estimator_run import EstimatorRun
 from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
-from quadsim.experiment.vehicles import RecordedVehicle, population
+from quadsim.experiment.vehicles import Fleet, RecordedVehicle, population
 from quadsim.registry import CONTROLLERS
 from quadsim.world import substeps
 from quadsim.world.sensors import SensorRecord
@@ -99,20 +99,23 @@ def fly(vehicles: Sequence, controllers: Sequence[Controller], estimators: Estim
     for controller in controllers:  # a controller with state of its own starts every flight afresh
         controller.reset()
     fed = [isinstance(c, FeedsForwardDisturbance) for c in controllers]
-    together = _together(controllers)
+    together, fleet = _together(controllers), Fleet.of(vehicles)
     estimates = [None] * count
     flying = list(range(count))
     for k in range(n):
-        ended = []
         readings: list[list] = [[]] * count
-        given = together.commands(k * dt_s, estimates, flying) if together is not None else None
+        if together is not None:  # controller: the command of this step
+            given = together.commands(k * dt_s, estimates, flying)
+        else:
+            given = [None] * count
+            for i in flying:
+                given[i] = controllers[i].command(k * dt_s, estimates[i])
+        if fleet is not None:  # world and sensors
+            ended = fleet.step(k, given, flying)
+        else:
+            ended = [i for i in flying if vehicles[i].step(k, given[i]) is not ExitStatus.COMPLETE]
         for i in flying:
-            vehicle = vehicles[i]
-            # controller: the command of this step
-            u = given[i] if given is not None else controllers[i].command(k * dt_s, estimates[i])
-            if vehicle.step(k, u) is not ExitStatus.COMPLETE:  # world and sensors
-                ended.append(i)
-            readings[i] = vehicle.arrivals(k)
+            readings[i] = vehicles[i].arrivals(k)
         if estimators is not None:  # estimator: predict with the applied commands, update with what arrived
             t_s = (k + 1) * dt_s
             if count == 1:  # the vehicle's own records, never written again: views do

@@ -15,6 +15,7 @@ from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
 from quadsim.seeding import stream
 from quadsim.wind import gust_model
 from quadsim.world import aero, substeps
+from quadsim.world import fleet as world_fleet
 from quadsim.world.aero import WindForce, gust_to_world_wind
 from quadsim.world.rotors import RotorAero, rotor_aero
 from quadsim.world.sensors import Sample, SensorRecord, sensors_of
@@ -101,17 +102,31 @@ class Vehicle:
     def step(self, k: int, u: np.ndarray) -> ExitStatus:
         """The world and sensor moments of control step ``k`` under command ``u``; the truth's status after it
         (a status other than complete ends the flight here)."""
+        stops = self.begin(k, u)
+        # world: physics substeps under the wind's force, stopping where a sensor samples
+        self.world.step(u, self.hook, stops=stops, at=self.sample)
+        return self.end(k, self.world.state())
+
+    def begin(self, k: int, u: np.ndarray) -> list[int]:
+        """Control step ``k`` starts under command ``u``: the physics steps inside it at which a sensor samples."""
         self.commands[k] = u
         end = (k + 1) * self.substeps
         inner, first = self.inner, self.next_inner
         while self.next_inner < len(inner) and inner[self.next_inner] < end:
             self.next_inner += 1
-        # world: physics substeps under the wind's force, stopping where a sensor samples
-        self.world.step(u, self.hook, stops=inner[first:self.next_inner], at=self.sample)
-        self.states[k + 1] = x = self.world.state()
-        self.status, self.event_time_s, self.detail = _truth_check(self.world, self.states[k], x, k * self.dt,
-                                                                   self.dt, self.height)
-        self.sample(end, x)  # sensors: those that sample at the end of this step
+        return inner[first:self.next_inner]
+
+    def end(self, k: int, x: np.ndarray, clear: bool = False) -> ExitStatus:
+        """Control step ``k`` has been flown to the truth state ``x``: the truth's check (unless the world has
+        found nothing to look at, ``clear``) and the sensors that sample at the step's end; the truth's status."""
+        self.states[k + 1] = x
+        x = self.states[k + 1]
+        if clear:
+            self.status = ExitStatus.COMPLETE
+        else:
+            self.status, self.event_time_s, self.detail = _truth_check(self.world, self.states[k], x, k * self.dt,
+                                                                       self.dt, self.height)
+        self.sample((k + 1) * self.substeps, x)  # sensors: those that sample at the end of this step
         if self.status is not ExitStatus.COMPLETE:
             self.n = k + 1
         return self.status
@@ -254,3 +269,50 @@ class RecordedVehicle:
 
     def result(self) -> tuple[TruthRecord, dict[str, SensorRecord]]:
         return self.truth, self.flight.sensors
+
+
+class Fleet:
+    """The world and sensor moments of a population's vehicles (``population``, ``seed_population``) flown side by
+    side: their physics substeps in one compiled call per run between sensor samples (``quadsim.world.fleet``),
+    each vehicle's sensors and truth check as ``Vehicle.step`` takes them; each flies as it would alone, bit for
+    bit. ``of`` gives None for vehicles that cannot (``quadsim.world.fleet.Fleet.of``, or sensors sampling at
+    different physics steps)."""
+
+    def __init__(self, vehicles: list[Vehicle], worlds):
+        self.vehicles, self.worlds = vehicles, worlds
+        self.commands = np.zeros((len(vehicles), 2))
+        self._flying, self._rows = None, None
+
+    @classmethod
+    def of(cls, vehicles) -> Fleet | None:
+        if not vehicles or not all(type(v) is Vehicle for v in vehicles):
+            return None
+        if any(v.inner != vehicles[0].inner or v.substeps != vehicles[0].substeps for v in vehicles):
+            return None
+        worlds = world_fleet.Fleet.of([v.world for v in vehicles], [v.hook for v in vehicles])
+        return None if worlds is None else cls(vehicles, worlds)
+
+    def step(self, k: int, commands, flying: list[int]) -> list[int]:
+        """Control step ``k`` of the vehicles ``flying`` under ``commands`` (row or item i vehicle i's); the
+        vehicles whose flight ends with it."""
+        if flying is not self._flying:  # the loop's list changes only when a vehicle stops
+            self._flying, self._rows = flying, np.array(flying, dtype=np.int64)
+        rows, vehicles, worlds = self._rows, self.vehicles, self.worlds
+        if not isinstance(commands, np.ndarray):
+            for i in flying:
+                self.commands[i] = commands[i]
+            commands = self.commands
+        stops = []
+        for i in flying:
+            stops = vehicles[i].begin(k, commands[i])
+        j, first = k * vehicles[flying[0]].substeps, True
+        for stop in stops:  # the same for every vehicle
+            worlds.step(rows, commands, j, stop, first)
+            j, first = stop, False
+            for i in flying:
+                vehicles[i].sample(stop)
+        worlds.step(rows, commands, j, (k + 1) * vehicles[flying[0]].substeps, first)
+        worlds.end(rows)
+        states, flags = worlds.states, worlds.flags.tolist()
+        return [i for i in flying
+                if vehicles[i].end(k, states[i], flags[i] == world_fleet.CLEAR) is not ExitStatus.COMPLETE]

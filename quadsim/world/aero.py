@@ -181,7 +181,7 @@ class WindForce(FliesSpans):
         """Physics steps ``start`` to ``stop - 1`` of ``world`` (this hook's) in the compiled loop
         (``quadsim.world.substeps.fly_drag_span``), chunk by chunk; none (the step reached is ``start``) unless
         ``compiled``, without numba, or with the rotors' effects on."""
-        if not (self.compiled and substeps.AVAILABLE) or self.rotors is not None or world.data is not self._data:
+        if not self.flies_compiled or world.data is not self._data:
             return start  # (a hook flies its own world: ``sibling`` gives another world one)
         imu = world.imu_accumulation()
         sensordata, accel, gyro, imu_sum = imu if imu is not None else (self._no_imu, -1, -1, self._no_imu)
@@ -191,17 +191,34 @@ class WindForce(FliesSpans):
         model_address, data_address, qvel, qpos = self._views
         k = start
         while k < stop:
-            i = k - self._first
-            if i >= self._count:
-                i = self._reach(k)
-            if self._wind_arrays is None:
-                self._wind_arrays = (np.array(self._wind_x), np.array(self._wind_z))
-            count = min(stop - k, self._count - i)
-            substeps.fly_drag_span(model_address, data_address, qvel, qpos, self._wrench,
-                                   *self._wind_arrays, self._force, i, count, *self._half_rho_cda, float(self._cop),
-                                   self._vx, self._vz, self._pitch, sensordata, accel, gyro, imu_sum)
+            i, wind_x, wind_z, force = self.span(k)
+            count = min(stop - k, len(wind_x) - i)
+            substeps.fly_drag_span(model_address, data_address, qvel, qpos, self._wrench, wind_x, wind_z, force, i,
+                                   count, *self.drag_constants, self._vx, self._vz, self._pitch, sensordata, accel,
+                                   gyro, imu_sum)
             k += count
         return k
+
+    def span(self, step: int) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+        """What the compiled steps read and write from physics step ``step`` on: ``(i, wind_x, wind_z, force)``,
+        the arrays of the wind's chunk that holds ``step`` (m/s, world x and z) and of its applied force, and
+        ``step``'s index in them."""
+        i = step - self._first
+        if i >= self._count:
+            i = self._reach(step)
+        if self._wind_arrays is None:
+            self._wind_arrays = (np.array(self._wind_x), np.array(self._wind_z))
+        return i, self._wind_arrays[0], self._wind_arrays[1], self._force
+
+    @property
+    def drag_constants(self) -> tuple[float, float, float]:
+        """``(1/2 rho CdA_x, 1/2 rho CdA_z, centre-of-pressure offset)`` as the compiled steps take them."""
+        return self._half_rho_cda[0], self._half_rho_cda[1], float(self._cop)
+
+    @property
+    def flies_compiled(self) -> bool:
+        """Whether ``fly_span`` flies its own world's steps compiled (else the world calls the hook step by step)."""
+        return self.compiled and substeps.AVAILABLE and self.rotors is None
 
     _no_imu = np.zeros(3)  # the IMU arguments of a world that does not average its IMU (unread)
 

@@ -75,6 +75,19 @@ class FliesSpans(abc.ABC):
 if AVAILABLE:
     import math
 
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def pointer(typingctx, address):
+        """The memory at ``address`` (an integer: an array's ``ctypes.data``) as a pointer, for ``numba.carray``:
+        how a compiled loop over several vehicles reaches each one's MuJoCo buffers."""
+
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], cgutils.voidptr_t)
+
+        return numba.types.voidptr(numba.types.intp), codegen
+
     # mj_step(const mjModel*, mjData*), resolved by name when the kernel is linked (so the kernel can be cached)
     _mj_step_c = numba.types.ExternalFunction("mj_step", numba.types.void(numba.types.intp, numba.types.intp))
 

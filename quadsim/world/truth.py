@@ -28,6 +28,7 @@ from typing import Protocol
 import mujoco
 import numpy as np
 
+from estimators.kernels.compiler import jitable
 from quadsim.config import MODEL_PATH, TimingConfig, VehicleConfig, compute_substeps
 from quadsim.world.substeps import FliesSpans
 
@@ -57,6 +58,7 @@ def _no_wind(data, step: int) -> None:
     """The hook of calm air when every physics step must be taken on its own: nothing to apply."""
 
 
+@jitable
 def mix(thrust_n: float, torque_nm: float, arm_length_m: float) -> tuple[float, float]:
     """Mix ``(F, tau)`` into (front, rear) thrusts: F = T_f + T_r, tau = l (T_f - T_r) (nose-up positive)."""
     half = 0.5 * thrust_n
@@ -207,7 +209,8 @@ class TruthWorld:
         if not self.averaging_imu or self._imu_count == 0:
             raise RuntimeError("no IMU steps accumulated (set averaging_imu before stepping)")
         mean = self._imu_sum / self._imu_count
-        self._imu_sum, self._imu_count = np.zeros(3), 0
+        self._imu_sum[:] = 0.0  # in place: compiled steps add to it where it is (``imu_accumulation``)
+        self._imu_count = 0
         return mean
 
     def imu_accumulation(self):
