@@ -18,7 +18,7 @@ from quadsim.cli import (EXIT_FAILED_RUN, MAX_SEED, ArgumentParser, Terminated, 
 from quadsim.config import CONFIG_DIR, SENSOR_PRESETS, ConfigError, ScenarioConfig, with_sensor_preset
 from quadsim.experiment.estimator_run import check_filter
 from quadsim.experiment.memory import check_memory, seeds_that_fit
-from quadsim.filters import default_params_for, estimator_names, resolve
+from quadsim.filters import default_params_for, estimator_names, refusal, resolve
 from quadsim.loading import load_filter_params, load_scenario
 from quadsim.registry import FILTERS
 from quadsim.world.sensors import warn_silent_sensors
@@ -179,7 +179,8 @@ def _main(args) -> int:
                 defaults = default_params_for(name, config)
                 label, preset = params.get(name, ("default", None))
                 resolved[name] = preset.apply(defaults) if preset else defaults
-                check_filter(name, resolved[name], config)  # a plug-in's faults
+                if refusal(name, resolve(name), config) is None:  # a refused one's trials are stored as errors
+                    check_filter(name, resolved[name], config)  # a plug-in's faults
                 check_memory(config, n_steps, {name: resolved[name]},
                              duration_option="--duration" if args.duration else f"{path}: timing.duration_s",
                              params_source=None if preset is None else label)

@@ -16,10 +16,11 @@ import numpy as np
 
 from quadsim.campaign.common import _one_line
 from quadsim.campaign.specs import TrialSpec
-from quadsim.config import MODEL_PATH
+from quadsim.config import MODEL_PATH, ConfigError
 from quadsim.experiment.metrics import metrics_dict  # the one schema of a trial's results
 from quadsim.experiment.trial import filter_result, run_trial, run_trials
 from quadsim.experiment.vehicles import gust_digest
+from quadsim.filters import refusal, resolve
 
 #: Columns whose values depend on the machine's load, not on the trial's inputs.
 TIMING_COLUMNS = ("step_time_us_median", "step_time_us_p95", "wall_time_s", "worker")
@@ -161,7 +162,14 @@ def run_batch(specs: Sequence[TrialSpec]) -> list[dict]:
     of the group's wall time (the truths, the controllers, the scoring, the fixed costs); the rows of a group sum to
     its wall time, and a trial run alone has its whole wall time."""
     rows: dict[int, dict] = {}
-    for group in groups(specs):
+    run = []
+    for spec in specs:  # a filter that refuses its scenario (``quadsim.filters.refusal``): its line is the row's error
+        why = refusal(spec.filter, resolve(spec.filter), spec.config)
+        if why is None:
+            run.append(spec)
+        else:
+            rows[id(spec)] = _row(spec, _error(ConfigError("--filter", spec.filter, why)), 0.0)
+    for group in groups(run):
         for spec, row in zip(group, _run_group(group)):
             rows[id(spec)] = row
     return [rows[id(spec)] for spec in specs]

@@ -30,7 +30,7 @@ from quadsim import interrupts
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.experiment.loop import Estimators
 from quadsim.experiment.readings import FilterBook, _raised, place_late
-from quadsim.filters import FilterEntry, model_of
+from quadsim.filters import FilterEntry, model_of, refuse
 
 
 class BatchedRun(Estimators):
@@ -44,6 +44,7 @@ class BatchedRun(Estimators):
                  n_steps: int, *, closed_loop: bool = False, sensors: list | None = None):
         if entry.seed_population is None:
             raise ValueError(f"filter {name} has no population over seeds (FilterEntry.seed_population)")
+        refuse(name, entry, config)  # as EstimatorRun
         try:
             self.filter = f = entry.seed_population([params] * n_flights, model_of(entry, config))
         except BaseException as err:  # as EstimatorRun says it

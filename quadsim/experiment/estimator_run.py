@@ -17,6 +17,7 @@ from quadsim import interrupts
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.experiment.readings import FilterBook, _raised, place_late
 from quadsim.filters import FilterEntry, check_built, layout_problem, model_of, resolve
+from quadsim.filters.entries import refuse
 from quadsim.seeding import stream
 from quadsim.world.sensors import sensors_of
 
@@ -30,6 +31,7 @@ class EstimatorRun(FilterBook):
     def __init__(self, name: str, entry: FilterEntry, params: FilterParams, config: ScenarioConfig, seed: int,
                  n_steps: int, *, sensors: list | None = None):
         sensors = sensors_of(config) if sensors is None else sensors  # (tests hand in sensors of their own)
+        refuse(name, entry, config)  # a sensor it cannot fuse on this vehicle: one line, before it is built
         try:
             self.filter = f = entry.build(params, model_of(entry, config), stream(seed, name))
         except BaseException as err:  # a user's filter class that does not take (params, model[, rng]), or fails

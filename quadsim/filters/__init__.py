@@ -4,11 +4,12 @@ process model and default parameters), the package's own filters (``builtin``) a
 the true state. ``quadsim.registry.FILTERS`` loads ``builtin`` and ``oracle`` the first time it is asked."""
 
 from quadsim.filters.entries import (REQUIRED_ATTRIBUTES, REQUIRED_METHODS, FilterEntry, Tunable, check_built,
-                                     estimator_names, filter_option, layout_problem, resolve)
+                                     estimator_names, filter_option, layout_problem, refusal, refuse, resolve,
+                                     unmodelled_pitch)
 from quadsim.filters.scenario import (default_filter_params, default_params_for, filter_model, model_of,
                                       model_params, unmodelled_wind)
 from quadsim.world.sensors import sensors_of
 
 __all__ = ["REQUIRED_ATTRIBUTES", "REQUIRED_METHODS", "FilterEntry", "Tunable", "check_built", "default_filter_params",
            "default_params_for", "estimator_names", "filter_model", "filter_option", "layout_problem", "model_of",
-           "model_params", "resolve", "sensors_of", "unmodelled_wind"]
+           "model_params", "refusal", "refuse", "resolve", "sensors_of", "unmodelled_pitch", "unmodelled_wind"]

@@ -37,6 +37,16 @@ def _seeds(kind: type):
     return lambda members, model: kind(members, model, fail_nonfinite=False)
 
 
+#: The sensors the particle filters fuse only on a vehicle whose pitch their model describes
+#: (``FilterEntry.needs_model_pitch``): the IMU, whose gyro pins the pitch rate of every particle.
+PARTICLE_GYRO = ("imu",)
+#: ... and the one the bootstrap PF refuses on every vehicle (``FilterEntry.refuses``): with the pitch rate pinned,
+#: the pitch angle's spread is fed only by its small process noise, and each resampling copies a few values of it
+BOOTSTRAP_REFUSES = (("imu", ("with the gyro pinning every particle's pitch rate, resampling leaves the cloud a few "
+                              "pitch angles that its process noise does not spread again, and it grows "
+                              "over-confident in the pitch; rpf's kernel spreads them (--filter rpf), or run it "
+                              "with --sensors paper")),)
+
 FILTERS.register("ekf", FilterEntry(
     "ekf", lambda p, m, rng: EKF(p, m), _batched(BatchedEKF), _seeds(BatchedEKF), colour=(230, 159, 0),
     description="extended Kalman filter (filterpy; RK4 mean, 4th-order Taylor transition)"))
@@ -46,11 +56,11 @@ FILTERS.register("ukf", FilterEntry(
     description="unscented Kalman filter (filterpy; Merwe sigma points)"))
 FILTERS.register("pf", FilterEntry(
     "pf", lambda p, m, rng: ParticleFilter(p, m, rng), _batched(ParticlePopulation), colour=(204, 121, 167),
-    particles=True,
+    particles=True, refuses=BOOTSTRAP_REFUSES, needs_model_pitch=PARTICLE_GYRO,
     description="bootstrap particle filter (vectorised over particles)"))
 FILTERS.register("rpf", FilterEntry(
     "rpf", lambda p, m, rng: RegularisedParticleFilter(p, m, rng), _batched(RegularisedParticlePopulation),
-    tunable=NOISE + BANDWIDTH, colour=(0, 158, 115), particles=True,
+    tunable=NOISE + BANDWIDTH, colour=(0, 158, 115), particles=True, needs_model_pitch=PARTICLE_GYRO,
     description="regularised particle filter (Gaussian kernel jitter after each resampling)"))
 
 
@@ -188,5 +198,5 @@ def rbpf_params(config) -> FilterParams:
 
 FILTERS.register("rbpf", FilterEntry(
     "rbpf", lambda p, m, rng: RaoBlackwellisedParticleFilter(p, m, rng), _batched(RaoBlackwellisedPopulation),
-    colour=(148, 103, 189), particles=True, params_for=rbpf_params,
+    colour=(148, 103, 189), particles=True, params_for=rbpf_params, needs_model_pitch=PARTICLE_GYRO,
     description="Rao-Blackwellised particle filter (particles on pitch, a Kalman filter per particle on the rest)"))

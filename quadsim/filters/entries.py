@@ -24,6 +24,7 @@ from estimators import FilterParams
 from estimators.capabilities import PredictsWithSensor, ReadsTruth
 from estimators.model import STATE_NAMES
 from estimators.wind import WindParams
+from quadsim.config import ConfigError
 from quadsim.registry import FILTERS
 
 
@@ -123,6 +124,15 @@ class FilterEntry:
     whose state is not the vehicle's six gives both.
     needs_sensor : a sensor the scenario must carry for this filter (the strapdown filters' ``imu``); "all
         filters" of a scenario without it leave the filter out.
+    refuses : (sensor, why) of the sensors this filter cannot fuse consistently on any vehicle (the bootstrap
+        PF's ``imu``), ``why`` a clause of the refusal's line.
+    needs_model_pitch : sensors this filter fuses only on a vehicle whose pitch its process model describes (the
+        particle filters' ``imu``: its gyro reads the pitch rate far more finely than the model's pitch noise
+        allows for, and a cloud of particles collapses onto readings its model cannot explain where a Kalman
+        filter only grows over-confident).
+    A scenario carrying a sensor the filter refuses, or one of ``needs_model_pitch`` on a vehicle with pitch
+    dynamics the analytic model lacks (``unmodelled_pitch``), is refused when the filter is built (``refusal``: one
+    line, a ConfigError; in a campaign the trial's status "error"), and "all filters" of it leave the filter out.
     """
 
     name: str
@@ -137,6 +147,8 @@ class FilterEntry:
     model_for: Callable[[Any], Any] | None = None
     params_for: Callable[[Any], FilterParams] | None = None
     needs_sensor: str | None = None
+    refuses: tuple[tuple[str, str], ...] = ()
+    needs_model_pitch: tuple[str, ...] = ()
 
     @classmethod
     def of(cls, name: str, obj: Any) -> "FilterEntry":
@@ -215,6 +227,49 @@ def check_built(name: str, f: Any) -> tuple[str, ...]:
     return names
 
 
+def unmodelled_pitch(config) -> tuple[str, ...]:
+    """What of scenario ``config``'s vehicle the analytic model's pitch equation (``q' = tau / I_yy``, ``tau`` the
+    commanded torque) lacks: a motor lag (the torque follows the command late), rotor inflow (a pitching vehicle's
+    front and rear rotors meet different air, so their thrusts and the torque differ from the command) and rotor
+    drag acting off the centre of mass (a moment of its own). Empty for the paper's vehicle, and for rotor drag
+    alone at the centre of mass, which pushes the vehicle but does not turn it."""
+    v = config.vehicle
+    effects = []
+    if v.motor_time_constant_s > 0:
+        effects.append(f"{v.motor_time_constant_s * 1e3:g} ms motor lag")
+    if v.rotor_inflow:
+        effects.append("rotor inflow")
+    if v.rotor_drag_per_s > 0 and v.rotor_height_m != 0:
+        effects.append(f"rotor drag {abs(v.rotor_height_m) * 1e2:g} cm off the centre of mass")
+    return tuple(effects)
+
+
+def refusal(name: str, entry: FilterEntry, config) -> str | None:
+    """Why filter ``name`` (its ``entry``) cannot run scenario ``config``, in one line, or None: the scenario
+    carries a sensor it ``refuses``, or one of its ``needs_model_pitch`` on a vehicle whose pitch its model lacks
+    (``unmodelled_pitch``)."""
+    carried = config.sensors.names
+    for sensor, why in entry.refuses:
+        if sensor in carried:
+            return f"cannot fuse the {sensor} consistently: {why}"
+    refused = [s for s in entry.needs_model_pitch if s in carried]
+    effects = unmodelled_pitch(config)
+    if not refused or not effects:
+        return None
+    shown = ", ".join(effects[:-1]) + " and " + effects[-1] if len(effects) > 1 else effects[0]
+    return (f"cannot fuse the {refused[0]}'s gyro on this vehicle: its model's pitch equation (tau / I_yy) lacks "
+            f"the vehicle's {shown}, which turn the pitch rate by far more than the gyro's noise, and its "
+            "particle cloud collapses onto readings it cannot explain; run it with --sensors paper or on the "
+            f"paper's vehicle, or use ekf_strapdown or ukf_strapdown, which predict with the {refused[0]}")
+
+
+def refuse(name: str, entry: FilterEntry, config) -> None:
+    """Raise ``refusal``'s line as a ConfigError naming ``--filter name`` and the scenario's file, if there is one."""
+    why = refusal(name, entry, config)
+    if why is not None:
+        raise ConfigError("--filter", name, why, config.source)
+
+
 def resolve(name: str) -> FilterEntry:
     """The entry for a registered name (a class an installed package registered becomes one) or a
     ``module:attribute``; ``registry.UnknownName`` otherwise."""
@@ -223,10 +278,12 @@ def resolve(name: str) -> FilterEntry:
 
 def estimator_names(config=None) -> tuple[str, ...]:
     """The registered filters that estimate, in registration order: every one but the oracle; given a scenario
-    ``config``, those it can run (a filter that needs a sensor the scenario does not carry is left out)."""
+    ``config``, those it can run (a filter that needs a sensor the scenario does not carry, or that refuses the
+    scenario, ``refusal``, is left out)."""
     carried = None if config is None else set(config.sensors.names)
     return tuple(name for name in FILTERS.names() if resolve(name).estimator
-                 and (carried is None or resolve(name).needs_sensor in (None, *carried)))
+                 and (carried is None or (resolve(name).needs_sensor in (None, *carried)
+                                          and refusal(name, resolve(name), config) is None)))
 
 
 def filter_option(value: str) -> str:
