@@ -33,7 +33,7 @@ from quadsim.experiment.metrics import FilterStatus, metrics_dict, nees_per_step
 from quadsim.experiment.memory import check_memory
 from quadsim.experiment.records import TrialResult
 from quadsim.experiment.trial import run_trial
-from quadsim.filters import default_params_for, sensors_of
+from quadsim.filters import default_params_for, estimator_names, refusal, refuse, resolve, sensors_of
 from quadsim.control.build import build_controller
 
 PROG = "python -m quadsim.run"
@@ -173,6 +173,13 @@ def _main(args) -> int:
     with reported_errors(PROG):
         config = with_sensor_preset(load_scenario(args.config), args.sensors)
         names = filter_names(args.filter, config)
+        for name in names:  # a filter that refuses this scenario's sensors: said first, before any warning
+            refuse(name, resolve(name), config)
+        if args.filter == "all":  # left out for a sensor they refuse: said, so that nobody looks for them
+            refused = [n for n in estimator_names() if refusal(n, resolve(n), config) is not None]
+            if refused:
+                print(f"{PROG}: note: --filter all leaves out {', '.join(refused)}, which refuse this scenario's "
+                      f"sensors (--filter {refused[0]} says why)", file=sys.stderr)
         preset = load_filter_params(args.params) if args.params else None
         defaults = {name: default_params_for(name, config) for name in names}
         params = {name: preset.apply(defaults[name]) if preset else defaults[name] for name in names}

@@ -16,7 +16,7 @@ from quadsim.campaign.execute import SEEDS_PER_TASK, task_sizes, tasks
 from quadsim.campaign.trial import batches, run_batch
 from quadsim.config import CONFIG_DIR, with_sensor_preset
 from quadsim.experiment.vehicles import gust_record
-from quadsim.filters import default_params_for, resolve
+from quadsim.filters import default_params_for, refusal, resolve
 from quadsim.experiment.metrics import finite_or_none
 from quadsim.loading import load_scenario
 from quadsim.registry import FILTERS
@@ -103,13 +103,16 @@ def test_every_filter_kind_gets_in_a_task_the_row_it_gets_alone(path, sensors, d
     names = [n for n in FILTERS.names() if FILTERS[n].needs_sensor in (None, *config.sensors.names)]
     assert {"ekf", "ukf", "pf", "rpf", "rbpf", "ekf_wind", "ukf_wind", "oracle"} <= set(names)
     assert ("ekf_strapdown" in names) == (sensors == "px4_like")
+    # the bootstrap PF refuses the IMU: its trials are error rows with its line, and the task runs the others
+    refused = {n for n in names if refusal(n, resolve(n), config) is not None}
+    assert refused == ({"pf"} if sensors == "px4_like" else set())
     seeds = range(2)
     specs = specs_of(path, [*names, CV, STOPS], seeds=seeds, sensors=sensors, duration_s=duration_s)
     calls = counted_run_trial(monkeypatch)
     t0 = time.perf_counter()
     rows = run_batch(specs)
     elapsed = time.perf_counter() - t0
-    filters = tuple(s.filter for s in specs if s.seed == 0)
+    filters = tuple(s.filter for s in specs if s.seed == 0 and s.filter not in refused)
     assert calls[0] == ("seeds", (0, 1), filters)  # one run for the whole task (closed loop: a seed's other filters
     # are its run_trial)
     first = [row for row in rows if row["seed"] == 0]
@@ -117,16 +120,19 @@ def test_every_filter_kind_gets_in_a_task_the_row_it_gets_alone(path, sensors, d
         assert_rows_equal(row, own)
     for row, own in zip([row for row in rows if row["seed"] == 1], run_batch([s for s in specs if s.seed == 1])):
         assert_rows_equal(row, own)  # the second seed's rows: those of a task of that seed alone
-    assert all(row["closed_loop"] == (path == CLOSED) for row in rows)
+    assert all(row["closed_loop"] == (path == CLOSED) for row in rows if row["filter"] not in refused)
     for row in rows:
-        if row["filter"] in names:
+        if row["filter"] in refused:
+            assert row["status"] == "error" and "cannot fuse the imu consistently" in row["error"]
+        elif row["filter"] in names:
             assert row["status"] == "complete" and row["filter_status"] == "ok", row["filter"]
         elif row["filter"] == STOPS:
             assert row["filter_status"] == "lost" and "tenth step" in row["status_detail"]
     # the data every filter of a seed shares: the seed's whole gust record, as the wind generates it
     for seed in seeds:
         expected = hashlib.sha256(gust_record(config, seed, round(duration_s / 0.01)).tobytes()).hexdigest()[:16]
-        assert {row["truth_digest"] for row in rows if row["seed"] == seed} == {expected}
+        assert {row["truth_digest"] for row in rows if row["seed"] == seed and row["filter"] not in refused} == {
+            expected}
     # the task's wall time shared out: every row some, together no more than the call took
     walls = [row["wall_time_s"] for row in rows]
     assert all(w > 0 for w in walls) and sum(walls) <= elapsed

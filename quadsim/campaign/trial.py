@@ -164,11 +164,13 @@ def run_batch(specs: Sequence[TrialSpec]) -> list[dict]:
     rows: dict[int, dict] = {}
     run = []
     for spec in specs:  # a filter that refuses its scenario (``quadsim.filters.refusal``): its line is the row's error
+        t0 = time.perf_counter()
         why = refusal(spec.filter, resolve(spec.filter), spec.config)
         if why is None:
             run.append(spec)
         else:
-            rows[id(spec)] = _row(spec, _error(ConfigError("--filter", spec.filter, why)), 0.0)
+            error = _error(ConfigError("--filter", spec.filter, why))
+            rows[id(spec)] = _row(spec, error, time.perf_counter() - t0)
     for group in groups(run):
         for spec, row in zip(group, _run_group(group)):
             rows[id(spec)] = row
