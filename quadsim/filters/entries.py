@@ -246,21 +246,21 @@ def unmodelled_pitch(config) -> tuple[str, ...]:
 
 def refusal(name: str, entry: FilterEntry, config) -> str | None:
     """Why filter ``name`` (its ``entry``) cannot run scenario ``config``, in one line, or None: the scenario
-    carries a sensor it ``refuses``, or one of its ``needs_model_pitch`` on a vehicle whose pitch its model lacks
-    (``unmodelled_pitch``)."""
+    carries a sensor of its ``needs_model_pitch`` on a vehicle whose pitch its model lacks (``unmodelled_pitch``:
+    said first, since it holds for every filter of that kind), or a sensor it ``refuses``."""
     carried = config.sensors.names
+    refused = [s for s in entry.needs_model_pitch if s in carried]
+    effects = unmodelled_pitch(config)
+    if refused and effects:
+        shown = ", ".join(effects[:-1]) + " and " + effects[-1] if len(effects) > 1 else effects[0]
+        return (f"cannot fuse the {refused[0]}'s gyro on this vehicle: its model's pitch equation (tau / I_yy) "
+                f"lacks the vehicle's {shown}, which turn the pitch rate by far more than the gyro's noise, and its "
+                "particle cloud collapses onto readings it cannot explain; run it with --sensors paper or on the "
+                f"paper's vehicle, or use ekf_strapdown or ukf_strapdown, which predict with the {refused[0]}")
     for sensor, why in entry.refuses:
         if sensor in carried:
             return f"cannot fuse the {sensor} consistently: {why}"
-    refused = [s for s in entry.needs_model_pitch if s in carried]
-    effects = unmodelled_pitch(config)
-    if not refused or not effects:
-        return None
-    shown = ", ".join(effects[:-1]) + " and " + effects[-1] if len(effects) > 1 else effects[0]
-    return (f"cannot fuse the {refused[0]}'s gyro on this vehicle: its model's pitch equation (tau / I_yy) lacks "
-            f"the vehicle's {shown}, which turn the pitch rate by far more than the gyro's noise, and its "
-            "particle cloud collapses onto readings it cannot explain; run it with --sensors paper or on the "
-            f"paper's vehicle, or use ekf_strapdown or ukf_strapdown, which predict with the {refused[0]}")
+    return None
 
 
 def refuse(name: str, entry: FilterEntry, config) -> None:
