@@ -439,7 +439,9 @@ def test_the_default_filters_are_those_every_scenario_can_run():
     assert not any("strapdown" in name for name in default)  # the strapdown filters predict with an IMU
     with_imu = campaign_filters(None, [("px4", px4)])
     assert {"ekf_strapdown", "ukf_strapdown"} <= set(with_imu) and "oracle" not in with_imu
-    assert campaign_filters(None, [(str(CAT5), paper), ("px4", px4)]) == default  # what both can run
+    assert "pf" in default and "pf" not in with_imu  # the bootstrap PF refuses the IMU (quadsim.filters.refusal)
+    both = [name for name in default if name != "pf"]
+    assert campaign_filters(None, [(str(CAT5), paper), ("px4", px4)]) == both  # what both can run
 
 
 def test_the_default_campaign_plans_on_its_default_scenario(tmp_path):
