@@ -152,7 +152,8 @@ def run_batch(specs: Sequence[TrialSpec]) -> list[dict]:
     it; closed loop each filter's vehicle flies beside the others. The trials of several seeds are one
     ``run_trials``: each filter that has a population over seeds (``FilterEntry.seed_population``: ekf, ukf,
     ekf_wind, ukf_wind and the strapdown filters) runs as one population over the seeds (open loop replaying each
-    seed's truth, flown once; closed loop flying one vehicle per seed), the others seed by seed; their numbers are
+    seed's truth, flown once; closed loop flying one vehicle per seed), the others seed by seed (closed loop: their
+    vehicles side by side, one per seed); their numbers are
     the single filters' bit for bit, so a trial's row does not depend on the seeds it ran beside. A run that raises (a filter whose build fails at
     this seed, say) runs its seeds one by one, and a seed that raises each of its trials alone, so that the one
     trial's "error" row does not become its neighbours'.

@@ -165,7 +165,8 @@ def run_trials(config: ScenarioConfig, filters: dict[int, dict[str, FilterParams
     seed that runs it with the same params (its step times: each batched step's shared evenly among its members):
     open loop replaying the seeds' flights, each seed's truth flown once; closed loop flying one vehicle per seed
     (``seed_population``: each in its seed's wind, with its seed's streams), member i flying vehicle i. Every other
-    filter runs seed by seed, as ``run_trial`` runs it."""
+    filter runs seed by seed in open loop, as ``run_trial`` runs it; in closed loop its single filters fly one vehicle
+    per seed side by side, each its seed's ``EstimatorRun``."""
     if not filters:
         return {}
     if not flies_open_loop(config):
@@ -228,23 +229,29 @@ def _batches(config: ScenarioConfig, name: str, params: FilterParams) -> bool:
 
 def _closed_loop_trials(config: ScenarioConfig, filters: dict[int, dict[str, FilterParams]],
                         duration_s: float | None) -> dict[int, TrialResult]:
-    """``run_trials`` of a closed-loop scenario: each population over seeds flies one vehicle per seed; each seed's
-    other filters are its ``run_trial``; each seed's result gathers its filters' flights in its filters' order."""
+    """``run_trials`` of a closed-loop scenario: each filter flies one vehicle per seed that runs it, side by side (a
+    population over seeds, or each seed's single filter); each seed's result gathers its filters' flights in its
+    filters' order."""
     n = config.timing.n_control_steps(duration_s)
     together, alone = _populations(config, filters)
     parts: dict[int, dict[str, TrialResult]] = {seed: {} for seed in filters}
+    singles: dict[tuple, list[int]] = {}  # the other filters: per (name, params), the seeds that run it
     for seed, named in alone.items():
-        if named:
-            result = run_trial(config, seed=seed, duration_s=duration_s, filters=named)
-            parts[seed] |= {name: result for name in named}
-    for (name, _), seeds in together.items():
+        for name, params in named.items():
+            singles.setdefault((name, id(params)), []).append(seed)
+    flights = [((name, seeds), BatchedRun(name, resolve(name), filters[seeds[0]][name], config, len(seeds), n,
+                                          closed_loop=True)) for (name, _), seeds in together.items()]
+    flights += [((name, seeds), EstimatorRuns([EstimatorRun(name, resolve(name), filters[seed][name], config, seed, n)
+                                               for seed in seeds], shared=False))
+                for (name, _), seeds in singles.items()]
+    for (name, seeds), estimators in flights:  # one vehicle per seed, side by side
         controllers = [build_controller(config) for _ in seeds]
-        batch = BatchedRun(name, resolve(name), filters[seeds[0]][name], config, len(seeds), n, closed_loop=True)
         vehicles = seed_population(config, seeds, n)
-        flown = fly(vehicles, controllers, batch, dt_s=config.timing.control_step_s, stage="flights")
-        for seed, member, (truth, sensors), flyer, vehicle in zip(seeds, batch.members, flown, controllers, vehicles):
+        flown = fly(vehicles, controllers, estimators, dt_s=config.timing.control_step_s, stage="flights")
+        runs = estimators.members if isinstance(estimators, BatchedRun) else estimators.runs
+        for seed, run, (truth, sensors), flyer, vehicle in zip(seeds, runs, flown, controllers, vehicles):
             flight = _scored_flight(name, truth, sensors, flyer, config)
-            parts[seed][name] = _scored(config, seed, [member], {name: flight}, (flight,), vehicle.gust)
+            parts[seed][name] = _scored(config, seed, [run], {name: flight}, (flight,), vehicle.gust)
     out = {}
     for seed, named in filters.items():
         own = [parts[seed][name] for name in named]
