@@ -113,6 +113,7 @@ class FilterBook:
         #: why the trial stopped this filter (what it raised, or a non-finite estimate in closed loop) and when
         self.failure: tuple[str, float] | None = None
         self._last = -1  # the last step recorded
+        self._shown: tuple = (-1, None)  # (step, estimate) last given: a step's record is written once
         self.dt_s = config.timing.control_step_s
         #: sensors whose readings taken inside a control step are carried to its end (``_current``): the IMU
         self.carriers = {s.name: s for s in sensors if isinstance(s, CarriedToStepEnd) and s.name != self.input_sensor}
@@ -135,10 +136,14 @@ class FilterBook:
     def estimate(self) -> np.ndarray | None:
         """The vehicle state ``[p_n, h, u, w, theta, q]`` of the last step (as recorded), NaN where the filter has
         no such state (None before the first step and once the filter broke down)."""
-        if self.failure is not None or self._last < 0:
+        last = self._last
+        if self.failure is not None or last < 0:
             return None
+        if self._shown[0] == last:  # asked again in the same step (the controller's, then whether it is usable)
+            return self._shown[1]
         x = np.full(len(STATE_NAMES), np.nan)
-        x[self.estimated] = self.x[self._last, self.vehicle_index]
+        x[self.estimated] = self.x[last, self.vehicle_index]
+        self._shown = (last, x)
         return x
 
     def unusable(self, estimate: np.ndarray | None, t_s: float) -> str | None:
