@@ -164,9 +164,12 @@ def _spec(config, name, seed, path="a.yaml", duration_s=1.0):
 
 
 def test_tasks_hold_ten_seeds_of_a_scenario_or_fewer_to_keep_every_worker_busy():
-    assert task_sizes(1000, 1, 4) == [SEEDS_PER_TASK] * 100 and SEEDS_PER_TASK == 10
+    # the last round, one task per worker thread, in halves: a worker still busy when the others are done holds
+    # at most half a task
+    assert task_sizes(1000, 1, 4) == [SEEDS_PER_TASK] * 96 + [5] * 8 and SEEDS_PER_TASK == 10
+    assert task_sizes(100, 1, 2) == [10] * 8 + [5] * 4
     many = task_sizes(1000, 3, 4)  # a seed-major plan interleaves the scenarios' seeds: up to 30 keys, 10 of each
-    assert sum(many) == 1000 and len(many) == 36 and set(many) == {27, 28}
+    assert sum(many) == 1000 and len(many) == 40 and set(many[:-8]) == {27, 28} and set(many[-8:]) == {13, 14}
     assert task_sizes(40, 1, 4) == [5] * 8  # two tasks per worker thread
     assert task_sizes(10, 1, 2) == [3, 3, 2, 2]  # as many tasks on each worker, of sizes within one
     assert task_sizes(3, 1, 8) == [1, 1, 1] and task_sizes(0, 0, 2) == [1]

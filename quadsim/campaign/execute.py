@@ -28,13 +28,18 @@ def task_sizes(n_keys: int, n_scenarios: int, threads: int, most_seeds: int = SE
     """Keys (scenario and seed) of each task, in order, for ``n_keys`` to run: at most ``most_seeds`` seeds of each
     of the ``n_scenarios`` scenarios (a seed-major plan interleaves them) and at least two tasks per worker thread,
     their count a multiple of the threads and their sizes within one of each other, so that the workers finish
-    together."""
+    together; the last round of tasks (one per thread) split in two, so that what one worker still flies when the
+    others are done (tasks take longer or shorter as their vehicles fly or crash) is at most half a task."""
     if n_keys <= 0:
         return [1]
     threads = max(threads, 1)
     largest = max(1, min(most_seeds * max(n_scenarios, 1), math.ceil(n_keys / (2 * threads))))
     count = min(n_keys, threads * math.ceil(math.ceil(n_keys / largest) / threads))
-    return [n_keys // count + (i < n_keys % count) for i in range(count)]
+    sizes = [n_keys // count + (i < n_keys % count) for i in range(count)]
+    if count <= 2 * threads:  # already no more than two rounds of tasks
+        return sizes
+    last = sizes[-threads:]
+    return sizes[:-threads] + [size - size // 2 for size in last] + [size // 2 for size in last]
 
 
 @dataclass(frozen=True)
