@@ -15,7 +15,9 @@ time step, ``imu`` as the flight builds it), one ``MjData`` per member, holding 
 * ``mujoco.rollout`` of every member at once over the whole flight (one thread; its C loop, no Python between).
 
 Each repeat times them in turn; the figure is the best repeat. The ratio flight / bare is the issue's measure
-(target: at most 1.5). Where the flight's own time goes is printed too (cProfile of one more flight, its top
+(target: at most 1.5). The EKF population's own predict and update (its numpy arithmetic, the numbers of
+filterpy's EKF), timed over the same flight, added to the bare steps, is what the flight costs before its sensors,
+controller and bookkeeping. Where the flight's own time goes is printed too (cProfile of one more flight, its top
 functions by own time): what remains above the physics.
 """
 
@@ -33,6 +35,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from estimators.kalman_population import BatchedEKF
 from quadsim.config import CONFIG_DIR
 from quadsim.experiment.trial import run_trials
 from quadsim.experiment.vehicles import population
@@ -55,6 +58,31 @@ def flight(config, members: int, duration_s: float) -> tuple[float, int]:
     spent = time.process_time() - t0
     flown = sum(r.flights["ekf"].truth.n_steps for r in results.values())
     return spent, flown
+
+
+def filter_arithmetic(config, members: int, duration_s: float) -> tuple[float, int]:
+    """CPU seconds the batched EKF spends in its own predict and update (its numpy arithmetic, the numbers of
+    filterpy's EKF) over one flight like ``flight``'s, and the member control steps flown."""
+    spent = [0.0]
+    originals = {name: getattr(BatchedEKF, name) for name in ("predict", "update")}
+
+    def timed(original):
+        def call(self, *args, **kwargs):
+            t0 = time.process_time()
+            try:
+                return original(self, *args, **kwargs)
+            finally:
+                spent[0] += time.process_time() - t0
+        return call
+
+    try:
+        for name, original in originals.items():
+            setattr(BatchedEKF, name, timed(original))
+        _, flown = flight(config, members, duration_s)
+    finally:
+        for name, original in originals.items():
+            setattr(BatchedEKF, name, original)
+    return spent[0], flown
 
 
 def bare(config, members: int, n_control: int) -> dict[str, float]:
@@ -125,6 +153,12 @@ def main(argv=None) -> None:
         print(f"  {name:<42} {us:8.1f} us   {us / reference:5.2f}x bare")
     print(f"flight / bare: {per['batched closed-loop EKF flight'] / reference:.2f} (target <= 1.5); "
           f"{flown} member control steps flown")
+    arithmetic = min(filter_arithmetic(config, args.members, args.duration)[0] for _ in range(args.repeats))
+    own = arithmetic / flown * 1e6
+    least = reference + own
+    print(f"the EKF's own predict and update (numpy: filterpy's numbers): {own:.1f} us per member and control step; "
+          f"MuJoCo's bare steps and that alone: {least:.1f} us = {least / reference:.2f}x bare, what a flight with "
+          "these numbers costs before its sensors, controller and bookkeeping")
     profile = cProfile.Profile()
     profile.enable()
     flight(config, args.members, min(args.duration, 5.0))

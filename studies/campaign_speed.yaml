@@ -8,7 +8,8 @@ about: >
   particle filter's own normals and tangents, which its numbers need (the floor the benchmark prints), and MuJoCo
   stepping each seed's truth (the population part's bare figure per control step). The population
   part measures a batched closed-loop EKF flight per member and control step against MuJoCo stepping the same
-  physics steps alone (target 1.5x), and where the rest of its time goes.
+  physics steps alone (target 1.5x), the EKF's own numpy arithmetic over that flight (MuJoCo plus that alone is
+  what the flight costs before its sensors, controller and bookkeeping), and where the rest of its time goes.
 guide: README "Monte Carlo campaigns"; guide "Monte Carlo campaigns".
 size: >
   The issue's size: 100 seeds x 60 s per campaign, 2 workers, one pair (old then new) each; the population
