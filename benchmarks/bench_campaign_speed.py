@@ -22,6 +22,11 @@ trials' own part is the difference. The machine's load drifts: compare the ratio
 quiet machine. Each pair's rows are compared too, column by column but the timing ones, the hashes and the data
 digest (a trial's result must not depend on how it was batched).
 
+For (b) it prints the member control steps the trials flew and the CPU time per member and control step of each
+run, to set beside what the population part (``bench_population.py``) gives for MuJoCo's bare steps and each
+filter's own arithmetic: if that exceeds a fifth of the old run's figure, 5x is out of reach with these filters'
+numbers at that population size.
+
 For (a) it also prints the floor the particle filter sets: the PF's process-noise normals (numpy's ziggurat, drawn
 bit for bit as the PF's numbers require) and the two tangents per particle of its RK4 step (numpy's tan), timed
 in this process at 5000 particles, times the PF steps the new run's trials filtered (each flight until its crash),
@@ -209,8 +214,10 @@ def compare_campaigns(args, old_tree: Path) -> None:
                     wall, cpu_s = run(trees[which], campaign, args.seeds, args.duration, args.workers, outs[which])
                     times[which].append(wall)
                     cpus[which].append(cpu_s)
+                table = pd.read_parquet(outs["new"] / "trials.parquet")
                 if campaign == "a":
-                    pf_steps = filtered_steps(pd.read_parquet(outs["new"] / "trials.parquet"), "pf")
+                    pf_steps = filtered_steps(table, "pf")
+                flown = sum(filtered_steps(table, name) for name in filters)  # the same trials in both runs
                 ratio = times["old"][-1] / times["new"][-1]
                 print(f"    pair {repeat + 1} ({order[0]} first): wall old {times['old'][-1]:7.1f} s, new "
                       f"{times['new'][-1]:7.1f} s, old / new {ratio:.2f}x; CPU old {cpus['old'][-1]:7.1f} s, new "
@@ -225,6 +232,12 @@ def compare_campaigns(args, old_tree: Path) -> None:
             print(f"    (a) the PF's floor: {pf_steps} PF steps x {per_step * 1e6:.0f} us (its normals and tangents "
                   f"alone, 5000 particles) / {args.workers} workers = {floor:.1f} s of wall time; the old run's trials "
                   f"over it: {trials['old'] / floor:.2f}x, the most (a) can gain with this PF's numbers")
+        if campaign == "b":  # closed loop: each trial flies its own vehicle, a member control step each step
+            per = {w: (min(cpus[w]) - fixed[w][1]) / flown * 1e6 for w in cpus}
+            print(f"    (b) {flown} member control steps flown (each trial's vehicle until it crashed): CPU per member "
+                  f"and control step old {per['old']:.1f} us, new {per['new']:.1f} us (without the fixed cost); "
+                  f"the population part's mean of MuJoCo's bare steps and each filter's own arithmetic, over "
+                  f"{per['old'] / 5:.1f} us, would rule 5x out")
         ratios = [o / n for o, n in zip(times["old"], times["new"])]
         mean = math.exp(sum(map(math.log, ratios)) / len(ratios))
         print(f"    ({campaign}) old best {min(times['old']):.1f} s, new best {min(times['new']):.1f} s; "

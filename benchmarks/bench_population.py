@@ -15,9 +15,11 @@ time step, ``imu`` as the flight builds it), one ``MjData`` per member, holding 
 * ``mujoco.rollout`` of every member at once over the whole flight (one thread; its C loop, no Python between).
 
 Each repeat times them in turn; the figure is the best repeat. The ratio flight / bare is the issue's measure
-(target: at most 1.5). The EKF population's own predict and update (its numpy arithmetic, the numbers of
-filterpy's EKF), timed over the same flight, added to the bare steps, is what the flight costs before its sensors,
-controller and bookkeeping. Where the flight's own time goes is printed too (cProfile of one more flight, its top
+(target: at most 1.5). Then, for each filter of the closed-loop campaign (``--filters``), the same flight and its
+population filter's own predict and update (its numpy arithmetic, the numbers of filterpy's filters): added to the
+bare steps, what a flight with these numbers costs before its sensors, controller and bookkeeping; their mean over
+the campaign's filters is the least that campaign's trials can cost per member and control step with these filters
+at a task's population size. Where the flight's own time goes is printed too (cProfile of one more flight, its top
 functions by own time): what remains above the physics.
 """
 
@@ -35,8 +37,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from estimators.kalman_population import BatchedEKF
 from quadsim.config import CONFIG_DIR
+from quadsim.experiment.batched_run import BatchedRun
 from quadsim.experiment.trial import run_trials
 from quadsim.experiment.vehicles import population
 from quadsim.filters import default_params_for
@@ -49,40 +51,43 @@ def cpu() -> str:
     return f"{cpu_model()}, {len(os.sched_getaffinity(0))} cores usable, {os.cpu_count()} online"
 
 
-def flight(config, members: int, duration_s: float) -> tuple[float, int]:
-    """CPU seconds of one batched closed-loop EKF flight of ``members`` seeds, and the member control steps
-    flown."""
-    params = default_params_for("ekf", config)
+def flight(config, members: int, duration_s: float, name: str = "ekf") -> tuple[float, int]:
+    """CPU seconds of one batched closed-loop flight of filter ``name`` (default the EKF) over ``members`` seeds,
+    and the member control steps flown."""
+    params = default_params_for(name, config)
     t0 = time.process_time()
-    results = run_trials(config, {seed: {"ekf": params} for seed in range(members)}, duration_s=duration_s)
+    results = run_trials(config, {seed: {name: params} for seed in range(members)}, duration_s=duration_s)
     spent = time.process_time() - t0
-    flown = sum(r.flights["ekf"].truth.n_steps for r in results.values())
+    flown = sum(r.flights[name].truth.n_steps for r in results.values())
     return spent, flown
 
 
-def filter_arithmetic(config, members: int, duration_s: float) -> tuple[float, int]:
-    """CPU seconds the batched EKF spends in its own predict and update (its numpy arithmetic, the numbers of
-    filterpy's EKF) over one flight like ``flight``'s, and the member control steps flown."""
+def filter_arithmetic(config, members: int, duration_s: float, name: str = "ekf") -> tuple[float, float, int]:
+    """``flight``'s, and the CPU seconds its population filter spends in its own predict and update (its numpy
+    arithmetic, the numbers of filterpy's filters); 0 for a filter without a population over seeds."""
     spent = [0.0]
-    originals = {name: getattr(BatchedEKF, name) for name in ("predict", "update")}
+    built = BatchedRun.__init__
 
-    def timed(original):
-        def call(self, *args, **kwargs):
-            t0 = time.process_time()
-            try:
-                return original(self, *args, **kwargs)
-            finally:
-                spent[0] += time.process_time() - t0
-        return call
+    def timed(self, *args, **kwargs):
+        built(self, *args, **kwargs)
+        for method in ("predict", "update"):
+            original = getattr(self.filter, method)
 
+            def call(*a, original=original, **k):
+                t0 = time.process_time()
+                try:
+                    return original(*a, **k)
+                finally:
+                    spent[0] += time.process_time() - t0
+
+            setattr(self.filter, method, call)
+
+    BatchedRun.__init__ = timed
     try:
-        for name, original in originals.items():
-            setattr(BatchedEKF, name, timed(original))
-        _, flown = flight(config, members, duration_s)
+        total, flown = flight(config, members, duration_s, name)
     finally:
-        for name, original in originals.items():
-            setattr(BatchedEKF, name, original)
-    return spent[0], flown
+        BatchedRun.__init__ = built
+    return total, spent[0], flown
 
 
 def bare(config, members: int, n_control: int) -> dict[str, float]:
@@ -132,6 +137,9 @@ def main(argv=None) -> None:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds per flight (default 20)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--config", default="hold_mil_severe", help="a scenario in configs/ (default hold_mil_severe)")
+    ap.add_argument("--filters", type=lambda text: text.split(","), default=["oracle", "ekf", "ukf", "ukf_wind"],
+                    help="the filters whose arithmetic is timed (default the closed-loop campaign's: "
+                         "oracle,ekf,ukf,ukf_wind)")
     args = ap.parse_args(argv)
     config = load_scenario(CONFIG_DIR / f"{args.config}.yaml")
     substeps = config.timing.substeps
@@ -153,12 +161,20 @@ def main(argv=None) -> None:
         print(f"  {name:<42} {us:8.1f} us   {us / reference:5.2f}x bare")
     print(f"flight / bare: {per['batched closed-loop EKF flight'] / reference:.2f} (target <= 1.5); "
           f"{flown} member control steps flown")
-    arithmetic = min(filter_arithmetic(config, args.members, args.duration)[0] for _ in range(args.repeats))
-    own = arithmetic / flown * 1e6
-    least = reference + own
-    print(f"the EKF's own predict and update (numpy: filterpy's numbers): {own:.1f} us per member and control step; "
-          f"MuJoCo's bare steps and that alone: {least:.1f} us = {least / reference:.2f}x bare, what a flight with "
-          "these numbers costs before its sensors, controller and bookkeeping")
+    print(f"\nthe filters of the closed-loop campaign, {args.members} members each (a task's seeds) x {args.duration:g} "
+          "s: per member and control step, the flight and its filter's own predict and update (numpy: filterpy's "
+          "numbers); MuJoCo's bare steps and that arithmetic alone are what a flight with these numbers costs "
+          "before its sensors, controller and bookkeeping")
+    least = []
+    for name in args.filters:
+        runs = [filter_arithmetic(config, args.members, args.duration, name) for _ in range(args.repeats)]
+        total, own, steps = min(runs)
+        total, own = total / steps * 1e6, own / steps * 1e6
+        least.append(reference + own)
+        print(f"  {name:<10} flight {total:7.1f} us ({total / reference:.2f}x bare); its arithmetic {own:6.1f} us; "
+              f"bare + arithmetic {reference + own:6.1f} us ({(reference + own) / reference:.2f}x bare)")
+    mean = sum(least) / len(least)
+    print(f"  mean over {', '.join(args.filters)}: bare + arithmetic {mean:.1f} us per member and control step")
     profile = cProfile.Profile()
     profile.enable()
     flight(config, args.members, min(args.duration, 5.0))
