@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from quadsim.config import CONFIG_DIR, with_sensor_preset
 from quadsim.experiment.batched_run import BatchedRun
@@ -18,6 +19,7 @@ from quadsim.experiment.records import FlightRecord
 from quadsim.experiment.trial import run_trial, run_trials
 from quadsim.filters import default_params_for, resolve
 from quadsim.loading import load_scenario
+from quadsim.world import substeps
 from quadsim.world.sensors import SensorRecord
 
 BATCHED = ("ekf", "ukf", "ekf_wind", "ukf_wind", "ekf_strapdown", "ukf_strapdown")
@@ -40,8 +42,12 @@ def assert_same_record(a, b, what):
     assert (a.error, a.failure, a.state_names) == (b.error, b.failure, b.state_names), what
 
 
-def test_each_seed_of_a_population_gets_its_single_filters_record():
-    config = dropping(with_sensor_preset(load_scenario(CONFIG_DIR / "hurricane_cat5.yaml"), "px4_like"))
+@pytest.mark.parametrize("scenario", ["hurricane_cat5", "hold_mil_severe"], ids=["open_loop", "closed_loop"])
+def test_each_seed_of_a_population_gets_its_single_filters_record(scenario, monkeypatch):
+    # closed loop: each filter's vehicles fly as a population (commands together, physics steps in one call), its
+    # members' estimates formed at once, against each seed's single filters flying beside each other
+    monkeypatch.setattr(substeps, "WORTH_COMPILING_STEPS", 0)
+    config = dropping(with_sensor_preset(load_scenario(CONFIG_DIR / f"{scenario}.yaml"), "px4_like"))
     params = {name: default_params_for(name, config) for name in BATCHED}
     seeds = (3, 4)
     together = run_trials(config, {seed: params for seed in seeds}, duration_s=0.3)
@@ -53,7 +59,7 @@ def test_each_seed_of_a_population_gets_its_single_filters_record():
             assert_same_record(together[seed].filters[name], alone.filters[name], f"seed {seed}, {name}")
             assert together[seed].statuses[name] == alone.statuses[name]
             assert together[seed].scores[name].rmse_position == alone.scores[name].rmse_position
-        np.testing.assert_array_equal(together[seed].truth.state, alone.truth.state)
+            np.testing.assert_array_equal(together[seed].flights[name].truth.state, alone.flights[name].truth.state)
     assert len(kept) == len(seeds)  # the dropouts differ from seed to seed
     # a step of the population is shared evenly by its members: the same step time in every seed's record
     times = np.stack([together[seed].filters["ukf"].step_time_s for seed in seeds])

@@ -26,6 +26,7 @@ import numpy as np
 
 from estimators import FilterParams
 from estimators.capabilities import EstimatesDisturbance
+from estimators.model import STATE_NAMES
 from quadsim import interrupts
 from quadsim.config import ConfigError, ScenarioConfig
 from quadsim.experiment.loop import Estimators
@@ -56,6 +57,7 @@ class BatchedRun(Estimators):
         first = FilterBook(name, f, params, config, n_steps, state_names, sensors=sensors)
         self.members = [first] + [FilterBook(name, f, params, config, n_steps, state_names, sensors=sensors,
                                              like=first) for _ in range(n_flights - 1)]
+        self._steps, self._shown = 0, (-1, None)  # steps taken; the members' estimates of the last (``_estimates``)
         # Delayed readings: (step k, the population's state after it, the inputs of step k (P, k), each member's
         # readings fused at k); step -1: the population before the first step.
         self._history = None
@@ -65,6 +67,7 @@ class BatchedRun(Estimators):
 
     def step(self, k, t_s, commands, readings, truths, flying):
         f, members = self.filter, self.members
+        self._steps += 1
         t0 = time.perf_counter()
         inputs = {}
         with np.errstate(all="ignore"):
@@ -162,13 +165,30 @@ class BatchedRun(Estimators):
     def estimates(self):
         if not self.closed_loop:
             return [None] * len(self.members)
-        return [book.estimate for book in self.members]
+        return self._estimates()[0]
 
     def unusable(self, t_s, vehicles):
         if not self.closed_loop:
             return {}
-        found = {i: self.members[i].unusable(self.members[i].estimate, t_s) for i in vehicles}
+        estimates, finite = self._estimates()
+        found = {i: self.members[i].unusable(estimates[i], t_s) for i in vehicles
+                 if estimates[i] is None or not finite[i]}
         return {i: why for i, why in found.items() if why is not None}
+
+    def _estimates(self) -> tuple[list, np.ndarray]:
+        """Each member's ``FilterBook.estimate`` of the last step, formed for all of them at once from the
+        population's state (which each member's record is a copy of), and whether each is finite where the filter
+        estimates; formed once a step."""
+        if self._shown[0] == self._steps:
+            return self._shown[1]
+        first, f = self.members[0], self.filter
+        x = np.full((len(self.members), len(STATE_NAMES)), np.nan)
+        x[:, first.estimated] = f.x[:, first.vehicle_index]
+        finite = np.isfinite(x[:, first.estimated]).all(axis=1).tolist()
+        estimates = [None if book.failure is not None or book._last < 0 else x[i]
+                     for i, book in enumerate(self.members)]
+        self._shown = (self._steps, (estimates, finite))
+        return estimates, finite
 
     def disturbance_accels(self):
         if not self.closed_loop or not isinstance(self.filter, EstimatesDisturbance):
