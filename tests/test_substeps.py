@@ -21,6 +21,18 @@ sensors: px4_like
 """
 
 
+def assert_same_flight(flown, reference):
+    """Two flights' truths (status and when, states, applied drag) and every sensor's readings, bit for bit."""
+    (t1, r1), (t0, r0) = flown, reference
+    assert (t1.status, t1.event_time_s, t1.status_detail) == (t0.status, t0.event_time_s, t0.status_detail)
+    np.testing.assert_array_equal(t1.state, t0.state)
+    np.testing.assert_array_equal(t1.wind_force, t0.wind_force)
+    assert r1.keys() == r0.keys() and r1
+    for name in r0:
+        np.testing.assert_array_equal(r1[name].z, r0[name].z)
+        np.testing.assert_array_equal(r1[name].time_s, r0[name].time_s)
+
+
 def flight(config, duration_s, compiled, monkeypatch):
     """The flight with its substeps compiled (however short) or in the Python loop; how many compiled runs it
     flew."""
@@ -49,13 +61,8 @@ def test_compiled_substeps_fly_the_python_loops_flight(source, tmp_path, monkeyp
         config, duration = load_scenario(path), 12.0  # past the first of the wind's chunks (about 10 s)
     (t1, r1, compiled_runs), (t0, r0, python_runs) = (flight(config, duration, c, monkeypatch) for c in (True, False))
     assert compiled_runs >= len(t1.command) and python_runs == 0
-    assert t1.status == t0.status and len(t1.state) == len(t0.state) > 1
-    np.testing.assert_array_equal(t1.state, t0.state)
-    np.testing.assert_array_equal(t1.wind_force, t0.wind_force)
-    assert r1.keys() == r0.keys() and r1
-    for name in r0:
-        np.testing.assert_array_equal(r1[name].z, r0[name].z)
-        np.testing.assert_array_equal(r1[name].time_s, r0[name].time_s)
+    assert len(t1.state) > 1
+    assert_same_flight((t1, r1), (t0, r0))
 
 
 def test_the_constraint_pipeline_is_skipped_only_where_it_finds_nothing(tmp_path, monkeypatch):
@@ -153,11 +160,5 @@ def test_a_fleet_flies_each_vehicle_of_a_population_as_it_flies_alone(height_m, 
         assert all(t is not None for t in ends) and len(set(ends)) == len(seeds)
     else:
         assert longest == n and all(t is None for t in ends)
-    for (t1, r1), (t0, r0) in zip(flown[True], flown[False]):
-        assert (t1.status, t1.event_time_s, t1.status_detail) == (t0.status, t0.event_time_s, t0.status_detail)
-        np.testing.assert_array_equal(t1.state, t0.state)
-        np.testing.assert_array_equal(t1.wind_force, t0.wind_force)
-        assert r1.keys() == r0.keys() and r1
-        for name in r0:
-            np.testing.assert_array_equal(r1[name].z, r0[name].z)
-            np.testing.assert_array_equal(r1[name].time_s, r0[name].time_s)
+    for fast, reference in zip(flown[True], flown[False]):
+        assert_same_flight(fast, reference)

@@ -122,18 +122,10 @@ def cascade_command(p_n, h, vn, vu, theta, q, i_n, i_u, feed, d_n, d_u, ref_n, r
      feed_forward) = gains
     mass, g, inertia, dt = vehicle
     gain_i = velocity_i * dt
-    v_sp = clip(position_p * (ref_n - p_n) + ref_vn, -v_max, v_max)  # north
-    error = v_sp - vn
-    i_n = clip(i_n + gain_i * error, -i_max, i_max)
-    a_n = velocity_p * error + i_n + ref_an
-    if feed:
-        a_n = a_n - feed_forward * d_n
-    v_sp = clip(position_p * (ref_h - h) + ref_vu, -v_max, v_max)  # up
-    error = v_sp - vu
-    i_u = clip(i_u + gain_i * error, -i_max, i_max)
-    a_u = velocity_p * error + i_u + ref_au
-    if feed:
-        a_u = a_u - feed_forward * d_u
+    a_n, i_n = _axis(p_n, vn, i_n, d_n, ref_n, ref_vn, ref_an, feed, position_p, v_max, velocity_p, gain_i, i_max,
+                     feed_forward)
+    a_u, i_u = _axis(h, vu, i_u, d_u, ref_h, ref_vu, ref_au, feed, position_p, v_max, velocity_p, gain_i, i_max,
+                     feed_forward)
     # thrust per unit mass in world (north, up); its direction is (-sin theta, cos theta)
     least = min_thrust_fraction * g
     up = least if least > a_u + g else a_u + g
@@ -144,6 +136,18 @@ def cascade_command(p_n, h, vn, vu, theta, q, i_n, i_u, feed, d_n, d_u, ref_n, r
     q_sp = clip(pitch_p * (theta_sp - theta), -max_rate, max_rate)
     torque = inertia * rate_p * (q_sp - q)
     return thrust, torque, i_n, i_u
+
+
+@jitable
+def _axis(x, v, integral, d, ref_x, ref_v, ref_a, feed, position_p, v_max, velocity_p, gain_i, i_max, feed_forward):
+    """The position and velocity loops of one axis: ``(acceleration setpoint, velocity integral)``."""
+    v_sp = clip(position_p * (ref_x - x) + ref_v, -v_max, v_max)
+    error = v_sp - v
+    integral = clip(integral + gain_i * error, -i_max, i_max)
+    a = velocity_p * error + integral + ref_a
+    if feed:
+        a = a - feed_forward * d
+    return a, integral
 
 
 def _commands(rows, estimates, has_estimate, internal, feed, disturbance, ref, gains, vehicle, rotors, out, tally):
