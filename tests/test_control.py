@@ -9,7 +9,7 @@ import pytest
 from estimators.model import QuadrotorModel
 from quadsim.config import CONFIG_DIR
 from quadsim.loading import load_scenario
-from quadsim.control.cascade import Cascade
+from quadsim.control.cascade import Cascade, CascadeGains
 from quadsim.control.lqr import Lqr, hover_linearisation, zoh
 from quadsim.control.references import Figure8, Hold, Step
 from quadsim.experiment.trial import run_trial
@@ -151,6 +151,18 @@ def test_saturation_keeps_the_collective_and_scales_the_differential():
     assert (c.n_saturated, c.n_steps) == (4, 5)
 
 
+def test_torque_priority_moves_the_collective_to_keep_the_torque():
+    c = Cascade(CALM, gains=CascadeGains(torque_priority=1.0))  # 15 N rotors at 0.2 m
+    np.testing.assert_allclose(c.saturate(20.0, 0.4), [20.0, 0.4])  # within: as asked
+    np.testing.assert_allclose(c.saturate(30.0, 2.0), [20.0, 2.0])  # both at max asked: 15 and 5 N instead
+    np.testing.assert_allclose(c.saturate(20.0, 4.0), [15.0, 3.0])  # more than fits at all: one at 0, one at max
+    np.testing.assert_allclose(c.saturate(2.0, -2.0), [10.0, -2.0])  # the collective raised to give it
+    assert (c.n_saturated, c.n_steps) == (3, 4)
+    half = Cascade(CALM, gains=CascadeGains(torque_priority=0.5))
+    np.testing.assert_allclose(half.saturate(30.0, 2.0), [25.0, 1.0])  # half of the torque that did not fit
+    np.testing.assert_allclose(Cascade(CALM).saturate(30.0, 2.0), [30.0, 0.0])  # the default keeps the collective
+
+
 def test_references_give_consistent_velocity_and_acceleration():
     f8 = Figure8()
     assert (f8.a_m, f8.b_m, f8.omega_rps) == (1.25, 0.75, 1.0)
@@ -277,13 +289,15 @@ def test_a_closed_loop_recording_holds_each_flight_its_reference_commands_and_ro
 
 
 @pytest.mark.skipif(Cascade.together([Cascade(CALM)]) is None, reason="no compiled commands without numba")
-def test_cascades_commanding_together_give_each_its_own_commands_bit_for_bit():
+@pytest.mark.parametrize("torque_priority", [0.0, 1.0])
+def test_cascades_commanding_together_give_each_its_own_commands_bit_for_bit(torque_priority):
     # compiled, all at once, against each controller's own Python command: hovering before an estimate, states a
     # filter does not estimate (NaN), the drag fed forward or not, inside and beyond the rotors' limits
     rng = np.random.default_rng(7)
     reference = Figure8()
-    alone = [Cascade(CALM, reference=reference) for _ in range(6)]
-    grouped = [Cascade(CALM, reference=reference) for _ in range(6)]
+    gains = CascadeGains(torque_priority=torque_priority)
+    alone = [Cascade(CALM, gains=gains, reference=reference) for _ in range(6)]
+    grouped = [Cascade(CALM, gains=gains, reference=reference) for _ in range(6)]
     together = Cascade.together(grouped)
     flying = [0, 1, 2, 3, 5]  # vehicle 4 no longer flies
     for k in range(40):

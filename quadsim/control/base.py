@@ -42,7 +42,7 @@ def read_state(p_n: float, h: float, u: float, w: float, theta: float, q: float)
 
 @jitable
 def saturate_rotors(thrust_n: float, torque_nm: float, mass_kg: float, g: float, arm_m: float,
-                    max_rotor_n: float) -> tuple:
+                    max_rotor_n: float, torque_priority: float) -> tuple:
     """``(F, tau, saturated)``: what the rotors can give of ``(thrust_n, torque_nm)`` (``ClosedLoop.saturate``)."""
     top = 2.0 * max_rotor_n
     f = clip(thrust_n, 0.0, top) if math.isfinite(thrust_n) else mass_kg * g
@@ -51,7 +51,15 @@ def saturate_rotors(thrust_n: float, torque_nm: float, mass_kg: float, g: float,
     room = max_rotor_n - half if max_rotor_n - half < half else half  # how far each rotor can move from its half
     saturated = f != thrust_n
     if abs(diff) > room:
-        diff, saturated = math.copysign(room, diff), True
+        if torque_priority > 0.0:
+            # the differential kept (up to the most the rotors give at all, one at 0 and one at max), in the share
+            # asked, and the collective moved to make room for it
+            most = min(abs(diff), 0.5 * max_rotor_n)
+            kept = room + torque_priority * (most - room)
+            half = clip(half, kept, max_rotor_n - kept)
+            f, diff, saturated = 2.0 * half, math.copysign(kept, diff), True
+        else:
+            diff, saturated = math.copysign(room, diff), True
     return f, 2.0 * arm_m * diff, saturated
 
 
@@ -74,6 +82,9 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
         self.n_saturated = 0
         self.n_steps = 0
         self.internal = np.zeros(0)
+        #: how much of a torque the rotors cannot give around the asked collective is kept by moving the
+        #: collective (``saturate``): 0 keeps the collective, 1 the torque
+        self.torque_priority = 0.0
         #: the flying filter's estimate of the drag acceleration [north, up] (m/s^2) after its last update, set by
         #: the trial before each ``command`` when the filter provides one (``disturbance_accel``); None otherwise
         self.disturbance_accel: np.ndarray | None = None
@@ -90,12 +101,14 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
 
     def saturate(self, thrust_n: float, torque_nm: float) -> np.ndarray:
         """``[F, tau]`` the rotors can give, each within ``[0, max_rotor_thrust_n]`` after mixing
-        (F = T_f + T_r, tau = l (T_f - T_r)). Thrust has priority: the collective is kept (clipped to
-        ``[0, 2 max]``) and the differential scaled down to fit; counts the step in ``n_saturated`` when either
-        had to change."""
+        (F = T_f + T_r, tau = l (T_f - T_r)). By default thrust has priority: the collective is kept (clipped to
+        ``[0, 2 max]``) and the differential scaled down to fit. With ``torque_priority`` p > 0 the differential
+        that does not fit is kept in the share p (at most one rotor at 0 and the other at max) and the collective
+        moved to make room for it, as PX4's mixer keeps pitch authority before thrust. Counts the step in
+        ``n_saturated`` when either had to change."""
         self.n_steps += 1
         f, torque, saturated = saturate_rotors(thrust_n, torque_nm, self.mass_kg, self.g, self.arm_m,
-                                               self.max_rotor_n)
+                                               self.max_rotor_n, self.torque_priority)
         if saturated:
             self.n_saturated += 1
         return np.array([f, torque])

@@ -8,7 +8,7 @@ one) -> thrust vector -> pitch setpoint, within a tilt limit -> pitch (P) -> pit
 As in PX4, the thrust vector keeps a minimum upward component (``min_thrust_fraction`` of the weight) and its
 horizontal part is cut to the tilt limit, so holding height has priority over moving sideways; the collective is
 the thrust vector projected on the vehicle's current thrust axis. The command is saturated to the rotors' limits
-after mixing, keeping the collective (``ClosedLoop.saturate``).
+after mixing, keeping the collective or, in the share ``torque_priority``, the torque (``ClosedLoop.saturate``).
 """
 
 from __future__ import annotations
@@ -43,6 +43,11 @@ class CascadeGains:
     # Disturbance feed-forward: the fraction of the flying filter's estimated drag acceleration subtracted from the
     # acceleration setpoint (1: all of it, 0: off). Used only with a filter that estimates it (ekf_wind, ukf_wind).
     feed_forward: float = 1.0
+    # Saturation: the share of a torque the rotors cannot give around the asked collective that is kept by moving
+    # the collective (``ClosedLoop.saturate``). 0 keeps the collective; 1 keeps the pitch authority first, as PX4's
+    # mixer does: with the collective at a rotor limit, keeping it leaves no torque at all, and in gusts that ask
+    # for full thrust the pitch then runs past the tilt limit unchecked.
+    torque_priority: float = 0.0
 
     def __post_init__(self):
         for name in ("position_p", "max_velocity_mps", "velocity_p", "tilt_max_rad", "pitch_p", "max_rate_rps",
@@ -56,6 +61,8 @@ class CascadeGains:
             raise ValueError(f"tilt_max_rad must be below pi/2 (90 deg), got {self.tilt_max_rad!r}")
         if not 0 <= self.feed_forward <= 1:
             raise ValueError(f"feed_forward must be between 0 and 1, got {self.feed_forward!r}")
+        if not 0 <= self.torque_priority <= 1:
+            raise ValueError(f"torque_priority must be between 0 and 1, got {self.torque_priority!r}")
         if not 0 < self.min_thrust_fraction < 1:
             raise ValueError(f"min_thrust_fraction must be between 0 and 1, got {self.min_thrust_fraction!r}")
 
@@ -69,6 +76,7 @@ class Cascade(ClosedLoop, CommandsTogether):
     def __init__(self, config, gains: CascadeGains | None = None, reference=None):
         super().__init__(config, reference)
         self.gains = gains or CascadeGains()
+        self.torque_priority = self.gains.torque_priority
         self.internal = np.zeros(2)  # the velocity integral's acceleration [north, up], m/s^2
 
     def command(self, t_s: float, estimate: np.ndarray | None) -> np.ndarray:
@@ -94,8 +102,8 @@ class Cascade(ClosedLoop, CommandsTogether):
 
     @property
     def _rotors(self) -> tuple:
-        """``(arm, the most a rotor gives)``, as ``saturate_rotors`` reads them."""
-        return self.arm_m, self.max_rotor_n
+        """``(arm, the most a rotor gives, torque priority)``, as ``saturate_rotors`` reads them."""
+        return self.arm_m, self.max_rotor_n, self.torque_priority
 
     @property
     def _gains(self) -> tuple:
@@ -152,7 +160,7 @@ def _commands(rows, estimates, has_estimate, internal, feed, disturbance, ref, g
     and of the drag accelerations (where ``feed``), the reference ``ref`` (its position, velocity and acceleration,
     north then up) shared; the command into ``out``'s row i and ``[saturated, steps]`` counted in ``tally``'s."""
     mass, g = vehicle[0], vehicle[1]
-    arm, max_rotor = rotors
+    arm, max_rotor, torque_priority = rotors
     for i in rows:
         if has_estimate[i]:
             p_n, h, vn, vu, theta, q = read_state(estimates[i, 0], estimates[i, 1], estimates[i, 2],
@@ -164,7 +172,7 @@ def _commands(rows, estimates, has_estimate, internal, feed, disturbance, ref, g
             internal[i, 1] = i_u
         else:  # before the first estimate: hover
             thrust, torque = mass * g, 0.0
-        f, tau, saturated = saturate_rotors(thrust, torque, mass, g, arm, max_rotor)
+        f, tau, saturated = saturate_rotors(thrust, torque, mass, g, arm, max_rotor, torque_priority)
         out[i, 0] = f
         out[i, 1] = tau
         tally[i, 1] += 1
