@@ -17,6 +17,14 @@ wind:
   generation: streamed
 control:
   controller: cascade
+  gains:
+    # The gusts here ask for more than both rotors give: keeping the collective at its limit leaves the rotors no
+    # differential, and the pitch then runs past the tilt limit with no torque against it. PX4's mixer keeps the
+    # pitch authority first and gives up thrust instead.
+    torque_priority: 1.0
+    # A softer pitch loop: at the default gain a swing to the tilt limit reaches the rate limit, and in a downdraft
+    # through the rotor discs faster than their pitch speed the rotors have too little thrust left to stop it.
+    pitch_p: 5.0
   reference:
     kind: hold
     p_n_m: 0.0
