@@ -61,9 +61,11 @@ def test_the_realistic_family_turns_on_what_todays_configs_leave_off():
         assert set(c.sensors.names) == {"imu", "barometer", "gnss"}, path
         assert c.wind.streamed, path
     for path in sorted(CONFIG_DIR.glob("*.yaml")):
-        v = load_scenario(path).vehicle
+        c = load_scenario(path)
+        v = c.vehicle
         assert (v.rotor_drag_per_s, v.rotor_inflow, v.rotor_height_m, v.motor_time_constant_s,
                 v.motor_rate_limit_nps) == (0.0, False, 0.0, 0.0, 0.0), path
+        assert "torque_priority" not in c.control.gains, path  # their cascades keep the collective
 
 
 @pytest.mark.parametrize("args, fragment", [
