@@ -23,6 +23,12 @@ wind:
     - {time_s: 64.0, amplitude_mps: -6.0, length_m: 10.0, axis: w}
 control:
   controller: cascade
+  gains:
+    # PX4's mixer: with the collective at a rotor limit, keeping it would leave the rotors no differential,
+    # so the pitch authority is kept first and thrust given up instead (ClosedLoop.saturate)
+    torque_priority: 1.0
+    # a softer pitch loop, as at Category 5 (hold_cat5.yaml): the eyewall reaches it
+    pitch_p: 5.0
   reference:
     kind: hold
     p_n_m: 0.0

@@ -15,6 +15,10 @@ wind:
   generation: streamed
 control:
   controller: cascade
+  gains:
+    # PX4's mixer: with the collective at a rotor limit, keeping it would leave the rotors no differential,
+    # so the pitch authority is kept first and thrust given up instead (ClosedLoop.saturate)
+    torque_priority: 1.0
   reference:
     kind: figure8
     a_m: 1.25

@@ -17,6 +17,10 @@ wind:
   generation: streamed
 control:
   controller: cascade
+  gains:
+    # PX4's mixer: with the collective at a rotor limit, keeping it would leave the rotors no differential,
+    # so the pitch authority is kept first and thrust given up instead (ClosedLoop.saturate)
+    torque_priority: 1.0
   reference:
     kind: hold
     p_n_m: 0.0
