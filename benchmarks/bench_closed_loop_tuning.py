@@ -59,6 +59,9 @@ def main(argv=None):
           f"({config.timing.substeps} physics steps each), population {args.population}, one at a time on "
           f"{args.sample}")
     for name in args.filter.split(","):
+        # numba compiles (or loads from its cache) the compiled loops at their first call: a tiny flight first, so
+        # that the figures are the flights' own, not a one-off cost a fresh checkout pays once
+        closed_loop_flights(name, make_population(base, name, 2, np.random.default_rng(0)), config, 0, 0.05)
         population = make_population(base, name, args.population, np.random.default_rng(1))
         t_p, c_p, flights = timed(lambda: closed_loop_flights(name, population, config, 0, args.duration))
         steps_p = sum(truth.n_steps for truth, _ in flights)
