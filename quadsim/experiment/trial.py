@@ -239,12 +239,17 @@ def _closed_loop_trials(config: ScenarioConfig, filters: dict[int, dict[str, Fil
     for seed, named in alone.items():
         for name, params in named.items():
             singles.setdefault((name, id(params)), []).append(seed)
-    flights = [((name, seeds), BatchedRun(name, resolve(name), filters[seeds[0]][name], config, len(seeds), n,
-                                          closed_loop=True)) for (name, _), seeds in together.items()]
-    flights += [((name, seeds), EstimatorRuns([EstimatorRun(name, resolve(name), filters[seed][name], config, seed, n)
-                                               for seed in seeds], shared=False))
-                for (name, _), seeds in singles.items()]
-    for (name, seeds), estimators in flights:  # one vehicle per seed, side by side
+    def batched(name, seeds):
+        return BatchedRun(name, resolve(name), filters[seeds[0]][name], config, len(seeds), n, closed_loop=True)
+
+    def single(name, seeds):
+        runs = [EstimatorRun(name, resolve(name), filters[seed][name], config, seed, n) for seed in seeds]
+        return EstimatorRuns(runs, shared=False)
+
+    flights = [(name, seeds, batched) for (name, _), seeds in together.items()]
+    flights += [(name, seeds, single) for (name, _), seeds in singles.items()]
+    for name, seeds, build in flights:  # one vehicle per seed, side by side; each filter built when it flies
+        estimators = build(name, seeds)
         controllers = [build_controller(config) for _ in seeds]
         vehicles = seed_population(config, seeds, n)
         flown = fly(vehicles, controllers, estimators, dt_s=config.timing.control_step_s, stage="flights")
