@@ -71,6 +71,9 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
     the flying filter gives one."""
 
     open_loop = False
+    #: how much of a torque the rotors cannot give around the asked collective is kept by moving the collective
+    #: (``saturate``): 0 keeps the collective, 1 the torque (a controller with gains for it reads them)
+    torque_priority = 0.0
 
     def __init__(self, config, reference=None):
         v = config.vehicle
@@ -82,9 +85,6 @@ class ClosedLoop(Controller, FeedsForwardDisturbance):
         self.n_saturated = 0
         self.n_steps = 0
         self.internal = np.zeros(0)
-        #: how much of a torque the rotors cannot give around the asked collective is kept by moving the
-        #: collective (``saturate``): 0 keeps the collective, 1 the torque
-        self.torque_priority = 0.0
         #: the flying filter's estimate of the drag acceleration [north, up] (m/s^2) after its last update, set by
         #: the trial before each ``command`` when the filter provides one (``disturbance_accel``); None otherwise
         self.disturbance_accel: np.ndarray | None = None

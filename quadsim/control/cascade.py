@@ -76,7 +76,6 @@ class Cascade(ClosedLoop, CommandsTogether):
     def __init__(self, config, gains: CascadeGains | None = None, reference=None):
         super().__init__(config, reference)
         self.gains = gains or CascadeGains()
-        self.torque_priority = self.gains.torque_priority
         self.internal = np.zeros(2)  # the velocity integral's acceleration [north, up], m/s^2
 
     def command(self, t_s: float, estimate: np.ndarray | None) -> np.ndarray:
@@ -99,6 +98,10 @@ class Cascade(ClosedLoop, CommandsTogether):
         alike = all(type(c) is cls and c.gains == first.gains and c.reference == first.reference
                     and c._vehicle == first._vehicle and c._rotors == first._rotors for c in controllers)
         return CascadeCommands(controllers) if alike and _commands_compiled is not None else None
+
+    @property
+    def torque_priority(self) -> float:
+        return self.gains.torque_priority
 
     @property
     def _rotors(self) -> tuple:

@@ -15,7 +15,7 @@ from quadsim.experiment.records import ExitStatus, FlightRecord, TruthRecord
 from quadsim.seeding import stream
 from quadsim.wind import gust_model
 from quadsim.world import aero, substeps
-from quadsim.world import fleet as world_fleet
+from quadsim.world.fleet import CLEAR, WorldFleet
 from quadsim.world.aero import WindForce, gust_to_world_wind
 from quadsim.world.rotors import RotorAero, rotor_aero
 from quadsim.world.sensors import Sample, SensorRecord, sensors_of
@@ -275,7 +275,7 @@ class Fleet:
     """The world and sensor moments of a population's vehicles (``population``, ``seed_population``) flown side by
     side: their physics substeps in one compiled call per run between sensor samples (``quadsim.world.fleet``),
     each vehicle's sensors and truth check as ``Vehicle.step`` takes them; each flies as it would alone, bit for
-    bit. ``of`` gives None for vehicles that cannot (``quadsim.world.fleet.Fleet.of``, or sensors sampling at
+    bit. ``of`` gives None for vehicles that cannot (``quadsim.world.fleet.WorldFleet.of``, or sensors sampling at
     different physics steps)."""
 
     def __init__(self, vehicles: list[Vehicle], worlds):
@@ -289,7 +289,7 @@ class Fleet:
             return None
         if any(v.inner != vehicles[0].inner or v.substeps != vehicles[0].substeps for v in vehicles):
             return None
-        worlds = world_fleet.Fleet.of([v.world for v in vehicles], [v.hook for v in vehicles])
+        worlds = WorldFleet.of([v.world for v in vehicles], [v.hook for v in vehicles])
         return None if worlds is None else cls(vehicles, worlds)
 
     def step(self, k: int, commands, flying: list[int]) -> list[int]:
@@ -315,4 +315,4 @@ class Fleet:
         worlds.end(rows)
         states, flags = worlds.states, worlds.flags.tolist()
         return [i for i in flying
-                if vehicles[i].end(k, states[i], flags[i] == world_fleet.CLEAR) is not ExitStatus.COMPLETE]
+                if vehicles[i].end(k, states[i], flags[i] == CLEAR) is not ExitStatus.COMPLETE]

@@ -2,8 +2,8 @@
 
 A population's vehicles (``quadsim.experiment.vehicles.population``, ``seed_population``) share one ``MjModel``, each
 its own ``MjData``, wind and drag hook. Flown one by one, each control step of each vehicle pays the loop's Python
-around its compiled steps (``quadsim.world.substeps.fly_drag_span``). ``Fleet`` flies a run of physics steps of all
-of them at once: the command mixed into each vehicle's rotors, each vehicle's steps with the same kernel on its own
+around its compiled steps (``quadsim.world.substeps.fly_drag_span``). ``WorldFleet`` flies a run of physics steps of
+all of them at once: the command mixed into each vehicle's rotors, each vehicle's steps with the same kernel on its own
 buffers (reached by address), and at the control step's end each vehicle's truth state and whether it needs a
 closer look (a MuJoCo warning, a state that is not finite, the ground). Each world is left as ``TruthWorld.step``
 would leave it, bit for bit (tested).
@@ -19,11 +19,11 @@ from quadsim.world.truth import TruthWorld, mix
 
 # the columns of a fleet's table of addresses, one row per vehicle
 DATA, QVEL, QPOS, WRENCH, SENSORDATA, IMU_SUM, WIND_X, WIND_Z, FORCE, CTRL, WARNINGS = range(11)
-#: what ``Fleet.end`` says of a vehicle: nothing to look at; else the truth's check must look (``TruthWorld``)
+#: what ``WorldFleet.end`` says of a vehicle: nothing to look at; else the truth's check must look (``TruthWorld``)
 CLEAR = 0
 
 
-class Fleet:
+class WorldFleet:
     """The worlds and drag hooks of vehicles flown side by side, stepped together (``of`` says whether they can be).
 
     ``step(rows, commands, start, stop, first)`` flies physics steps ``start`` to ``stop - 1`` of the worlds
@@ -58,7 +58,7 @@ class Fleet:
         self.states, self.flags = np.zeros((n, 6)), np.zeros(n, dtype=np.int64)
 
     @classmethod
-    def of(cls, worlds: list[TruthWorld], hooks: list) -> Fleet | None:
+    def of(cls, worlds: list[TruthWorld], hooks: list) -> WorldFleet | None:
         """A fleet of ``worlds`` under ``hooks`` (each world's own), or None when they cannot fly together: fewer
         than two, no compiled steps, a hook that is not the drag alone flying compiled (``WindForce.flies_compiled``;
         the rotors' effects are stepped by the world), a model with a motor lag's states, or worlds that differ in
